@@ -1,0 +1,49 @@
+"""ament_python package sfda_ros: executables land in lib/sfda_ros (what `ros2 run` looks up)."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'sfda_ros'
+
+
+def tree(directory):
+    """Return (install dir, [files]) pairs for every folder under `directory`."""
+    pairs = []
+    for root, _dirs, files in os.walk(directory):
+        paths = [os.path.join(root, f) for f in sorted(files)]
+        if paths:
+            pairs.append((os.path.join('share', package_name, root), paths))
+    return pairs
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ] + tree('config') + tree('models'),
+    # ROS wheels are never listed here: on a distro they would shadow the system rclpy.
+    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    zip_safe=True,
+    maintainer='sfda_ros maintainers',
+    maintainer_email='maintainers@sfda-ros.invalid',
+    description='sfDA7-X / sfDA6-X multi-agent object collection with ROS 2 nodes.',
+    license='MIT',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'sim = sfda_ros.ros.sim_node:main',
+            'manager = sfda_ros.ros.manager_node:main',
+            'policy = sfda_ros.ros.policy_node:main',
+            'dc = sfda_ros.ros.dc_cli:main',
+            'bringup = sfda_ros.ros.bringup:main',
+            'train = sfda_ros.training.train:main',
+            'evaluate = sfda_ros.training.evaluate:main',
+            'baselines = sfda_ros.training.baselines_table:main',
+        ],
+    },
+)

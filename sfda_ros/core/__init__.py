@@ -1,0 +1,1 @@
+"""ROS-free core: the game, observations, networks and learner (numpy + torch only)."""

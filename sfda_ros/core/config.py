@@ -1,0 +1,340 @@
+"""Configuration: frozen dataclasses loaded from YAML, every field documented once, here.
+
+A config file has up to four sections, `game`, `model`, `learner`, `train`; each maps onto the
+dataclass of the same name. Unknown keys, wrong types and out-of-range values raise
+`ConfigError` naming the offending key and value. Defaults follow the paper (Table I) and the
+public baseline code (see REFERENCE.md); the comment on each field says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+import os
+import typing
+from typing import Any, Mapping
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is malformed."""
+
+
+@dataclass(frozen=True)
+class GameConfig:
+    """The object collection game (paper §III-B, §V-A)."""
+
+    map: str = 'central_room'
+    """Map name in config/maps/ (without .yaml) or a path to a map YAML file."""
+    n_agents: int = 4
+    """N, number of agents (paper: 4)."""
+    n_objects: int = 80
+    """Objects kept in the world; a collected one respawns at once (paper/baseline: 80)."""
+    episode_steps: int = 200
+    """H, steps per episode (paper: 200)."""
+    view_size: int = 7
+    """R_X = R_Y, side of the square local view centred on the agent (paper: 7)."""
+    reward_object: float = 1.0
+    """r_o, for collecting an object inside the agent's own DC (outside it earns 0)."""
+    reward_collision: float = -1.0
+    """r_c, for bumping into a wall or another agent (the move does not happen)."""
+    reward_move: float = 0.0
+    """r_m, for every other step (baseline: 0)."""
+    agent_channels: str = 'per_agent'
+    """'per_agent': the paper's N + 2 local channels (self first, then others by index);
+    'self_others': 4 channels (self, all others, walls, objects), independent of N."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """sfDA6-X / sfDA7-X network (paper §III-D, §IV; sizes from the baseline code)."""
+
+    kind: str = 'sfda7'
+    """'sfda6' (conditional planes: positional matrix, DC) or 'sfda7' (+ ADC)."""
+    embed_dim: int = 64
+    """C_L, width of the local encoder; the conditional streams split it (64 / #streams)."""
+    n_heads: int = 4
+    """Attention heads in every transformer block (baseline: 4)."""
+    cond_layers: int = 1
+    """L_m, transformer blocks per conditional stream (baseline: 1)."""
+    local_layers: int = 1
+    """L_L, transformer blocks of the local encoder (baseline: 1)."""
+    mlp_ratio: int = 4
+    """Hidden width of a block's MLP, as a multiple of its width (baseline: 4)."""
+    cond_patch: int = 5
+    """P_m, patch side of the conditional planes; planes are zero-padded to a multiple."""
+    local_patch: int = 1
+    """P_L, patch side of the local view (baseline: 1 -> 49 tokens for 7 x 7)."""
+    n_cosines: int = 4
+    """Cosine basis functions embedding tau in the IQN head (baseline: 4; IQN paper: 64)."""
+    dueling_hidden: int = 128
+    """Hidden width of the dueling value / advantage MLPs (baseline: [128])."""
+    adc_scale: float = 0.0
+    """ADC planes are divided by this before entering the network; 0 means N - 1."""
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """IQN learner (paper Table I; baseline code for what the paper leaves open)."""
+
+    lr: float = 1e-3
+    """Adam learning rate (paper: 1e-3)."""
+    adam_eps: float = 1e-8
+    """Adam epsilon (paper: 1e-8)."""
+    gamma: float = 0.9
+    """Discount factor (paper: 0.9)."""
+    batch_size: int = 32
+    """Transitions per gradient step (paper: 32)."""
+    n_quantiles: int = 4
+    """N, tau samples for the online network in the loss (baseline: 4)."""
+    n_target_quantiles: int = 4
+    """N', tau samples for the target network in the loss (baseline: 4)."""
+    n_action_quantiles: int = 4
+    """K, tau samples when acting (baseline: 4)."""
+    kappa: float = 1.0
+    """Huber threshold of the quantile loss (IQN: 1)."""
+    double_dqn: bool = True
+    """Pick the next action with the online network, evaluate it with the target (baseline)."""
+    eps_start: float = 1.0
+    """Initial epsilon of epsilon-greedy (paper: 1.0)."""
+    eps_end: float = 0.05
+    """Epsilon floor (paper: 0.05)."""
+    eps_decay: float = 0.998
+    """Epsilon multiplied by this after every episode (paper/baseline: 0.998)."""
+    target_sync_episodes: int = 1
+    """Hard copy online -> target every this many episodes (baseline: 1)."""
+    grad_clip: float = 0.1
+    """Gradient-norm clip (baseline: 0.1)."""
+    replay_capacity: int = 100_000
+    """Replay transitions kept per learner (baseline: 100,000)."""
+    warmup_steps: int = 1_000
+    """Environment steps before the first update (baseline: 1,000)."""
+    updates_per_step: float = 1.0
+    """Gradient steps per vectorized environment step (baseline: 1 per env step)."""
+    shared_params: bool = False
+    """False: one network per agent, as in the paper; True: one network fed by all agents."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training run (paper §V-A)."""
+
+    episodes: int = 20_000
+    """Episodes per environment (paper: 20,000 = 4 M steps at H = 200)."""
+    n_envs: int = 1
+    """B, vectorized environments stepped together (paper: 1)."""
+    seed: int = 0
+    """Seeds game, exploration, replay sampling and network initialisation."""
+    device: str = 'cpu'
+    """Torch device for learning and batched inference ('cpu' or 'cuda')."""
+    threads: int = 0
+    """torch.set_num_threads; 0 leaves torch's default."""
+    dc_set: tuple = ('entire', 'half0', 'half1', 'half2', 'half3')
+    """Training DC set; each agent draws one at random per episode (paper Fig. 8)."""
+    checkpoint_every: int = 100
+    """Write a checkpoint every this many episodes."""
+    keep_checkpoints: int = 3
+    """Periodic checkpoints kept (plus best.pt and last.pt)."""
+    log_every: int = 1
+    """Log a CSV / TensorBoard row every this many episodes."""
+    run_dir: str = 'runs'
+    """Parent folder of run directories."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run needs; what a checkpoint stores so a node can rebuild the model."""
+
+    game: GameConfig = field(default_factory=GameConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def validate(self) -> 'Config':
+        """Raise ConfigError on a value outside its range; return self."""
+        g, m, lr, t = self.game, self.model, self.learner, self.train
+        checks = [
+            (g.n_agents >= 1, 'game.n_agents', g.n_agents, '>= 1'),
+            (g.n_objects >= 0, 'game.n_objects', g.n_objects, '>= 0'),
+            (g.episode_steps >= 1, 'game.episode_steps', g.episode_steps, '>= 1'),
+            (g.view_size >= 3 and g.view_size % 2 == 1, 'game.view_size', g.view_size,
+             'an odd integer >= 3'),
+            (g.agent_channels in ('per_agent', 'self_others'), 'game.agent_channels',
+             g.agent_channels, "'per_agent' or 'self_others'"),
+            (m.kind in ('sfda6', 'sfda7'), 'model.kind', m.kind, "'sfda6' or 'sfda7'"),
+            (m.embed_dim > 0 and m.embed_dim % m.n_heads == 0, 'model.embed_dim', m.embed_dim,
+             'a positive multiple of model.n_heads'),
+            (m.cond_patch >= 1, 'model.cond_patch', m.cond_patch, '>= 1'),
+            (m.local_patch >= 1 and g.view_size % m.local_patch == 0, 'model.local_patch',
+             m.local_patch, 'a divisor of game.view_size'),
+            (m.n_cosines >= 1, 'model.n_cosines', m.n_cosines, '>= 1'),
+            (m.adc_scale >= 0, 'model.adc_scale', m.adc_scale, '>= 0'),
+            (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
+            (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
+            (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),
+            (min(lr.n_quantiles, lr.n_target_quantiles, lr.n_action_quantiles) >= 1,
+             'learner.n_*quantiles', (lr.n_quantiles, lr.n_target_quantiles,
+                                      lr.n_action_quantiles), '>= 1'),
+            (lr.kappa > 0, 'learner.kappa', lr.kappa, '> 0'),
+            (0 <= lr.eps_end <= lr.eps_start <= 1, 'learner.eps_start/eps_end',
+             (lr.eps_start, lr.eps_end), '0 <= eps_end <= eps_start <= 1'),
+            (0 < lr.eps_decay <= 1, 'learner.eps_decay', lr.eps_decay, 'in (0, 1]'),
+            (lr.target_sync_episodes >= 1, 'learner.target_sync_episodes',
+             lr.target_sync_episodes, '>= 1'),
+            (lr.replay_capacity >= lr.batch_size, 'learner.replay_capacity',
+             lr.replay_capacity, '>= learner.batch_size'),
+            (lr.updates_per_step >= 0, 'learner.updates_per_step', lr.updates_per_step, '>= 0'),
+            (t.episodes >= 1, 'train.episodes', t.episodes, '>= 1'),
+            (t.n_envs >= 1, 'train.n_envs', t.n_envs, '>= 1'),
+            (len(t.dc_set) >= 1, 'train.dc_set', t.dc_set, 'a non-empty list of DC names'),
+            (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
+        ]
+        for ok, key, value, expected in checks:
+            if not ok:
+                raise ConfigError(f'{key} = {value!r}: expected {expected}')
+        return self
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (YAML / checkpoint friendly; tuples become lists)."""
+        def plain(value):
+            if isinstance(value, tuple):
+                return [plain(v) for v in value]
+            return value
+        return {section.name: {f.name: plain(getattr(getattr(self, section.name), f.name))
+                               for f in fields(getattr(self, section.name))}
+                for section in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> 'Config':
+        """Build and validate a Config from a nested mapping; missing keys take defaults."""
+        data = {} if data is None else data
+        if not isinstance(data, Mapping):
+            raise ConfigError(f'config must be a mapping of sections, got {type(data).__name__}')
+        section_types = {f.name: _section_type(f) for f in fields(cls)}
+        unknown = set(data) - set(section_types)
+        if unknown:
+            raise ConfigError(f'unknown config section(s) {sorted(unknown)}; '
+                              f'expected some of {sorted(section_types)}')
+        sections = {}
+        for name, section_cls in section_types.items():
+            sections[name] = _build_section(section_cls, name, data.get(name) or {})
+        return cls(**sections).validate()
+
+    def with_overrides(self, overrides: list[str] | tuple[str, ...]) -> 'Config':
+        """Apply `section.key=value` strings (value parsed as YAML), e.g. 'train.seed=3'."""
+        data = self.to_dict()
+        for item in overrides:
+            key, sep, raw = item.partition('=')
+            section, dot, name = key.strip().partition('.')
+            if not sep or not dot:
+                raise ConfigError(f'override {item!r}: expected section.key=value')
+            if section not in data or name not in data[section]:
+                raise ConfigError(f'override {item!r}: unknown key {key.strip()!r}')
+            try:
+                data[section][name] = yaml.safe_load(raw)
+            except yaml.YAMLError as exc:
+                raise ConfigError(f'override {item!r}: value is not valid YAML ({exc})') from exc
+        return Config.from_dict(data)
+
+
+def _section_type(f: dataclasses.Field) -> type:
+    return f.default_factory().__class__  # type: ignore[misc]
+
+
+def _build_section(section_cls: type, section: str, values: Any):
+    if not isinstance(values, Mapping):
+        raise ConfigError(f'section {section!r} must be a mapping, got {values!r}')
+    hints = typing.get_type_hints(section_cls)
+    known = {f.name for f in fields(section_cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise ConfigError(f'unknown key(s) {sorted(unknown)} in section {section!r}; '
+                          f'known keys: {sorted(known)}')
+    kwargs = {}
+    for name, value in values.items():
+        kwargs[name] = _coerce(f'{section}.{name}', hints[name], value)
+    return section_cls(**kwargs)
+
+
+def _coerce(key: str, hint: type, value: Any):
+    """Check `value` against the field type; ints are accepted for floats, lists for tuples."""
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f'{key} = {value!r}: expected true or false')
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f'{key} = {value!r}: expected an integer')
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{key} = {value!r}: expected a number')
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f'{key} = {value!r}: expected a string')
+        return value
+    if hint is tuple:
+        if isinstance(value, str) or not isinstance(value, (list, tuple)):
+            raise ConfigError(f'{key} = {value!r}: expected a list')
+        return tuple(value)
+    return value
+
+
+def load_config(path: str | os.PathLike, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Read a YAML config file (sections game/model/learner/train) and apply overrides."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except FileNotFoundError as exc:
+        raise ConfigError(f'config file {os.fspath(path)!r} does not exist') from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'config file {os.fspath(path)!r} is not valid YAML: {exc}') from exc
+    try:
+        config = Config.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f'{os.fspath(path)}: {exc}') from exc
+    return config.with_overrides(overrides) if overrides else config
+
+
+def save_config(config: Config, path: str | os.PathLike) -> None:
+    """Write the resolved config as YAML."""
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(config.to_dict(), stream, sort_keys=False)
+
+
+def package_share_dir() -> str:
+    """Folder holding config/ (and models/): the source tree or share/sfda_ros when installed."""
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    if os.path.isdir(os.path.join(here, 'config', 'maps')):
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return get_package_share_directory('sfda_ros')
+    except Exception:  # noqa: BLE001 - ament index absent or package not installed
+        pass
+    prefix = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    for root in prefix:
+        candidate = os.path.join(root, 'share', 'sfda_ros')
+        if os.path.isdir(os.path.join(candidate, 'config')):
+            return candidate
+    raise FileNotFoundError('cannot find the sfda_ros config folder (source tree or '
+                            'share/sfda_ros of an installed package)')
+
+
+def resolve_data_path(name_or_path: str, folder: str, suffix: str = '.yaml') -> str:
+    """Resolve `name` to config/<folder>/<name><suffix>, or return an existing path as is."""
+    if os.path.sep in name_or_path or name_or_path.endswith(suffix) or os.path.exists(
+            name_or_path):
+        if not os.path.exists(name_or_path):
+            raise FileNotFoundError(f'{name_or_path!r} does not exist')
+        return name_or_path
+    candidate = os.path.join(package_share_dir(), 'config', folder, name_or_path + suffix)
+    if not os.path.exists(candidate):
+        available = sorted(f[:-len(suffix)] for f in os.listdir(os.path.dirname(candidate))
+                           if f.endswith(suffix)) if os.path.isdir(
+            os.path.dirname(candidate)) else []
+        raise FileNotFoundError(f'no {folder} named {name_or_path!r} (looked for {candidate}); '
+                                f'available: {available}')
+    return candidate
