@@ -1,0 +1,240 @@
+"""Destination channels (DC), aggregated DCs (ADC) and DC scenarios.
+
+A DC is a binary (X, Y) grid indexed [x, y]: 1 where its agent should work (paper §III-E).
+The training set is {entire, half0, half1, half2, half3} with half0 = left (x < X // 2),
+half1 = right, half2 = lower (y < Y // 2), half3 = upper (REFERENCE.md). The ADC of agent i is
+the sum of every other agent's DC (paper eq. 1): one matrix whatever N is.
+
+Scenarios (config/scenarios/*.yaml) name a DC per agent for one or more cases::
+
+    name: exp2
+    cases:
+      - name: exp2
+        dcs: [entire, half0, half1, half2]      # or {rect: [x0, y0, x1, y1]}, {image: a.pgm}
+    random_dcs: [entire, half0, half1, half2, half3]   # optional: draw per episode instead
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+
+import numpy as np
+import yaml
+
+from sfda_ros.core.config import resolve_data_path
+
+TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')
+DC_ALIASES = {'left': 'half0', 'right': 'half1', 'lower': 'half2', 'upper': 'half3',
+              'all': 'entire'}
+DC_NAMES = TRAINING_DCS + tuple(DC_ALIASES) + ('none',)
+
+
+class DCError(ValueError):
+    """A DC, a DC specification or a scenario is malformed."""
+
+
+def named_dc(name: str, shape: tuple[int, int]) -> np.ndarray:
+    """The named DC on a (X, Y) map: entire, half0..3 (or left/right/lower/upper), none."""
+    x_size, y_size = shape
+    dc = np.zeros(shape, dtype=bool)
+    canonical = DC_ALIASES.get(name, name)
+    if canonical == 'entire':
+        dc[:] = True
+    elif canonical == 'half0':
+        dc[:x_size // 2, :] = True
+    elif canonical == 'half1':
+        dc[x_size // 2:, :] = True
+    elif canonical == 'half2':
+        dc[:, :y_size // 2] = True
+    elif canonical == 'half3':
+        dc[:, y_size // 2:] = True
+    elif canonical != 'none':
+        raise DCError(f'unknown DC name {name!r}; expected one of {list(DC_NAMES)}')
+    return dc
+
+
+def rect_dc(shape: tuple[int, int], x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """A DC that is 1 on the rectangle [x0, x1] x [y0, y1] (inclusive, clipped to the map)."""
+    values = (x0, y0, x1, y1)
+    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in values):
+        raise DCError(f'rectangle {list(values)}: corners must be integers')
+    if x0 > x1 or y0 > y1:
+        raise DCError(f'rectangle {list(values)}: expected x0 <= x1 and y0 <= y1')
+    if x1 < 0 or y1 < 0 or x0 >= shape[0] or y0 >= shape[1]:
+        raise DCError(f'rectangle {list(values)} lies outside the {shape[0]} x {shape[1]} map')
+    dc = np.zeros(shape, dtype=bool)
+    dc[max(x0, 0):x1 + 1, max(y0, 0):y1 + 1] = True
+    return dc
+
+
+def read_pgm(path: str) -> np.ndarray:
+    """Read a binary (P5) or ASCII (P2) PGM into an (H, W) array, row 0 = top of the image."""
+    try:
+        with open(path, 'rb') as stream:
+            raw = stream.read()
+    except OSError as exc:
+        raise DCError(f'cannot read image {path!r}: {exc.strerror}') from exc
+    tokens, pos = [], 0
+    # The header holds 4 whitespace-separated tokens (magic, width, height, maxval); '#' starts
+    # a comment up to the end of the line.
+    while len(tokens) < 4 and pos < len(raw):
+        if raw[pos:pos + 1] == b'#':
+            pos = raw.find(b'\n', pos) + 1 or len(raw)
+        elif raw[pos:pos + 1].isspace():
+            pos += 1
+        else:
+            end = pos
+            while end < len(raw) and not raw[end:end + 1].isspace() and raw[end:end + 1] != b'#':
+                end += 1
+            tokens.append(raw[pos:end])
+            pos = end
+    if len(tokens) < 4 or tokens[0] not in (b'P2', b'P5'):
+        raise DCError(f'image {path!r} is not a PGM file (expected P2 or P5 header)')
+    try:
+        width, height, maxval = (int(t) for t in tokens[1:4])
+    except ValueError as exc:
+        raise DCError(f'image {path!r}: malformed PGM header {tokens[1:4]}') from exc
+    if tokens[0] == b'P5':
+        dtype = np.uint8 if maxval < 256 else np.dtype('>u2')
+        data = np.frombuffer(raw[pos + 1:], dtype=dtype)
+    else:
+        data = np.array(raw[pos:].split(), dtype=np.int64)
+    if data.size < width * height:
+        raise DCError(f'image {path!r}: {data.size} pixels for a {width} x {height} image')
+    return data[:width * height].reshape(height, width).astype(np.float64) / max(maxval, 1)
+
+
+def image_dc(path: str, shape: tuple[int, int]) -> np.ndarray:
+    """A DC from a PGM the size of the map: dark pixels (< 50 %) are in the DC.
+
+    Dark = in DC follows map_server, where dark means occupied (100): a DC grid is 100 in the DC.
+    The image's top row is the map's top row (y = Y - 1), as in map_server.
+    """
+    pixels = read_pgm(path)
+    if pixels.shape != (shape[1], shape[0]):
+        raise DCError(f'image {path!r} is {pixels.shape[1]} x {pixels.shape[0]} pixels; the map '
+                      f'is {shape[0]} x {shape[1]} cells')
+    return (pixels < 0.5)[::-1].T.copy()
+
+
+def validate_dc(array, shape: tuple[int, int]) -> np.ndarray:
+    """Check a DC: shape (X, Y) and only 0/1 (or bool) values; return it as (X, Y) bool."""
+    dc = np.asarray(array)
+    if dc.shape != tuple(shape):
+        raise DCError(f'DC has shape {dc.shape}; expected {tuple(shape)} (X, Y)')
+    if dc.dtype == bool:
+        return dc.copy()
+    if not np.issubdtype(dc.dtype, np.number):
+        raise DCError(f'DC has dtype {dc.dtype}; expected 0/1 numbers')
+    bad = ~np.isin(dc, (0, 1))
+    if bad.any():
+        values = np.unique(dc[bad])[:5].tolist()
+        raise DCError(f'DC must be binary (0/1); found {int(bad.sum())} cell(s) with values '
+                      f'such as {values}')
+    return dc.astype(bool)
+
+
+def dc_from_spec(spec, shape: tuple[int, int], base_dir: str = '.') -> np.ndarray:
+    """A DC from a name, {'rect': [x0, y0, x1, y1]}, {'image': path} or a nested 0/1 list."""
+    if isinstance(spec, str):
+        return named_dc(spec, shape)
+    if isinstance(spec, dict):
+        if set(spec) == {'rect'}:
+            corners = spec['rect']
+            if not isinstance(corners, (list, tuple)) or len(corners) != 4:
+                raise DCError(f'rect {corners!r}: expected [x0, y0, x1, y1]')
+            return rect_dc(shape, *corners)
+        if set(spec) == {'image'}:
+            return image_dc(os.path.join(base_dir, str(spec['image'])), shape)
+        raise DCError(f'DC spec {spec!r}: expected a name, {{rect: [...]}} or {{image: path}}')
+    if isinstance(spec, (list, tuple, np.ndarray)):
+        return validate_dc(spec, shape)
+    raise DCError(f'DC spec {spec!r}: expected a name, {{rect: [...]}}, {{image: path}} or a '
+                  f'grid')
+
+
+def aggregate_adc(dcs: np.ndarray) -> np.ndarray:
+    """ADC_i = sum over j != i of DC_j (paper eq. 1).
+
+    Args:
+        dcs: (..., N, X, Y) bool or 0/1.
+    Returns:
+        (..., N, X, Y) float32, values in 0..N-1.
+    """
+    dcs = np.asarray(dcs, dtype=np.float32)
+    if dcs.ndim < 3:
+        raise DCError(f'expected DCs of shape (..., N, X, Y), got {dcs.shape}')
+    return dcs.sum(axis=-3, keepdims=True) - dcs
+
+
+@dataclass(frozen=True, eq=False)
+class ScenarioCase:
+    """One DC assignment: `dcs` is (N, X, Y) bool; `dc_names` says how each was given."""
+
+    name: str
+    dcs: np.ndarray
+    dc_names: tuple
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Named DC cases, or a per-episode random draw from `random_dcs`."""
+
+    name: str
+    cases: tuple
+    random_dcs: tuple | None = None
+
+    def draw(self, rng: np.random.Generator, shape: tuple[int, int], n_agents: int) -> \
+            ScenarioCase:
+        """A case drawn at random: each agent gets one of `random_dcs` (training-like)."""
+        if not self.random_dcs:
+            raise DCError(f'scenario {self.name!r} has no random_dcs to draw from')
+        names = tuple(self.random_dcs[k] for k in rng.integers(len(self.random_dcs),
+                                                               size=n_agents))
+        return ScenarioCase('random', np.stack([named_dc(n, shape) for n in names]), names)
+
+
+def load_scenario(name_or_path: str, shape: tuple[int, int], n_agents: int) -> Scenario:
+    """Load config/scenarios/<name>.yaml (or a path) for a (X, Y) map and N agents."""
+    try:
+        path = resolve_data_path(name_or_path, 'scenarios')
+    except FileNotFoundError as exc:
+        raise DCError(str(exc)) from exc
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise DCError(f'scenario file {path!r} is not valid YAML: {exc}') from exc
+    if not isinstance(data, dict):
+        raise DCError(f'scenario file {path!r} must be a mapping with cases and/or random_dcs')
+    unknown = set(data) - {'name', 'description', 'cases', 'random_dcs'}
+    if unknown:
+        raise DCError(f'scenario file {path!r}: unknown key(s) {sorted(unknown)}')
+    name = str(data.get('name', os.path.splitext(os.path.basename(path))[0]))
+    base_dir = os.path.dirname(os.path.abspath(path))
+    cases = []
+    for k, case in enumerate(data.get('cases') or []):
+        if not isinstance(case, dict) or 'dcs' not in case:
+            raise DCError(f'scenario {path!r}: case {k} must be a mapping with dcs')
+        specs = case['dcs']
+        if not isinstance(specs, list) or len(specs) != n_agents:
+            raise DCError(f'scenario {path!r}: case {case.get("name", k)!r} gives '
+                          f'{len(specs) if isinstance(specs, list) else specs!r} DCs for '
+                          f'{n_agents} agents')
+        try:
+            dcs = np.stack([dc_from_spec(s, shape, base_dir) for s in specs])
+        except DCError as exc:
+            raise DCError(f'scenario {path!r}, case {case.get("name", k)!r}: {exc}') from exc
+        dc_names = tuple(s if isinstance(s, str) else 'custom' for s in specs)
+        cases.append(ScenarioCase(str(case.get('name', f'case{k}')), dcs, dc_names))
+    random_dcs = data.get('random_dcs')
+    if random_dcs is not None:
+        if not isinstance(random_dcs, list) or not random_dcs:
+            raise DCError(f'scenario {path!r}: random_dcs must be a non-empty list of names')
+        for dc_name in random_dcs:
+            named_dc(dc_name, shape)  # raises on an unknown name
+        random_dcs = tuple(random_dcs)
+    if not cases and not random_dcs:
+        raise DCError(f'scenario {path!r} has neither cases nor random_dcs')
+    return Scenario(name=name, cases=tuple(cases), random_dcs=random_dcs)

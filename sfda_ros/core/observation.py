@@ -1,0 +1,105 @@
+"""Observations: the exact arrays the networks take (paper §III-C).
+
+- local view: (B, N, C, R, R) centred on each agent, axes [channel, x, y]. With
+  agent_channels = 'per_agent' (the paper's N_c = N + 2) the channels are: the observing agent
+  itself, then every other agent in index order, walls, objects. With 'self_others' (N-independent,
+  C = 4): self, all other agents, walls, objects. Cells outside the map count as wall.
+- positional matrix: (..., X, Y), 1 at the agent's cell (built where it is needed; replay and
+  messages carry the position instead).
+- DC and ADC planes: (B, N, X, Y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """What every agent observes at one step (arrays are read-only views where possible)."""
+
+    local_view: np.ndarray
+    """(B, N, C, R, R) float32, axes [channel, x, y]."""
+    positions: np.ndarray
+    """(B, N, 2) int64 [x, y]."""
+    dc: np.ndarray
+    """(B, N, X, Y) float32, the agent's own DC."""
+    adc: np.ndarray
+    """(B, N, X, Y) float32, the sum of the other agents' DCs."""
+
+
+def n_local_channels(n_agents: int, agent_channels: str = 'per_agent') -> int:
+    """C of the local view: N + 2 ('per_agent') or 4 ('self_others')."""
+    if agent_channels == 'per_agent':
+        return n_agents + 2
+    if agent_channels == 'self_others':
+        return 4
+    raise ValueError(f"agent_channels = {agent_channels!r}: expected 'per_agent' or "
+                     f"'self_others'")
+
+
+def agent_channel_index(n_agents: int, agent_channels: str = 'per_agent') -> np.ndarray:
+    """(N, N) int: the channel in which observer i sees agent j."""
+    i, j = np.meshgrid(np.arange(n_agents), np.arange(n_agents), indexing='ij')
+    if agent_channels == 'self_others':
+        return np.where(i == j, 0, 1)
+    n_local_channels(n_agents, agent_channels)  # validates the name
+    return np.where(i == j, 0, np.where(j < i, j + 1, j))
+
+
+def local_views(walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
+                view_size: int = 7, agent_channels: str = 'per_agent',
+                dtype=np.float32) -> np.ndarray:
+    """Build every agent's local view.
+
+    Args:
+        walls: (X, Y) bool.
+        objects: (B, X, Y) bool.
+        positions: (B, N, 2) int [x, y], inside the map.
+        view_size: R, odd.
+        agent_channels: 'per_agent' or 'self_others'.
+    Returns:
+        (B, N, C, R, R) of `dtype`, C = n_local_channels(N, agent_channels).
+    """
+    objects = np.asarray(objects, dtype=bool)
+    positions = np.asarray(positions, dtype=np.int64)
+    n_envs, n_agents, _ = positions.shape
+    radius = view_size // 2
+    n_channels = n_local_channels(n_agents, agent_channels)
+    walls_padded = np.pad(np.asarray(walls, dtype=bool), radius, constant_values=True)
+    objects_padded = np.pad(objects, ((0, 0), (radius, radius), (radius, radius)))
+    offsets = np.arange(view_size)
+    xs = positions[..., 0, None] + offsets          # (B, N, R) in padded coordinates
+    ys = positions[..., 1, None] + offsets
+    view = np.zeros((n_envs, n_agents, n_channels, view_size, view_size), dtype=dtype)
+    view[:, :, -2] = walls_padded[xs[..., :, None], ys[..., None, :]]
+    env_index = np.arange(n_envs)[:, None, None, None]
+    view[:, :, -1] = objects_padded[env_index, xs[..., :, None], ys[..., None, :]]
+    # Agent channels: observer i sees agent j at offset pos_j - pos_i when inside the window.
+    relative = positions[:, None, :, :] - positions[:, :, None, :] + radius   # (B, i, j, 2)
+    visible = ((relative >= 0) & (relative < view_size)).all(-1)             # (B, i, j)
+    channel = np.broadcast_to(agent_channel_index(n_agents, agent_channels),
+                              visible.shape)
+    b, i, j = np.nonzero(visible)
+    view[b, i, channel[b, i, j], relative[b, i, j, 0], relative[b, i, j, 1]] = 1
+    return view
+
+
+def positional_matrix(positions: np.ndarray, shape: tuple[int, int],
+                      dtype=np.float32) -> np.ndarray:
+    """One-hot position planes.
+
+    Args:
+        positions: (..., 2) int [x, y].
+        shape: (X, Y).
+    Returns:
+        (..., X, Y) of `dtype`, 1 at the agent's cell.
+    """
+    positions = np.asarray(positions, dtype=np.int64)
+    lead = positions.shape[:-1]
+    planes = np.zeros((int(np.prod(lead, dtype=np.int64)), shape[0] * shape[1]), dtype=dtype)
+    flat = positions.reshape(-1, 2)
+    planes[np.arange(len(flat)), flat[:, 0] * shape[1] + flat[:, 1]] = 1
+    return planes.reshape(*lead, *shape)

@@ -1,0 +1,111 @@
+"""The static world: walls, the area where objects may appear, and the agents' start cells.
+
+Maps live in config/maps/<name>.yaml as ASCII rows a person can edit::
+
+    name: central_room
+    start_cells: [[22, 14], [26, 14], ...]   # agent i starts at start_cells[i], [x, y]
+    rows:                                    # top row (y = height - 1) first; column k is x = k
+      - '#########'
+      - '#..._...#'
+
+'#' is a wall, '.' a free cell where objects may appear, '_' a free cell without objects.
+Every array here is indexed [x, y] with shape (X, Y) = (width, height).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+
+import numpy as np
+import yaml
+
+from sfda_ros.core.config import resolve_data_path
+
+WALL, OBJECT_CELL, FREE_CELL = '#', '.', '_'
+
+
+class WorldError(ValueError):
+    """A map file or map description is malformed."""
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """A grid map. `walls` and `object_area` are (X, Y) bool; `start_cells` is (S, 2) [x, y]."""
+
+    name: str
+    walls: np.ndarray
+    object_area: np.ndarray
+    start_cells: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(X, Y) = (G_X, G_Y)."""
+        return self.walls.shape
+
+    @property
+    def width(self) -> int:
+        """G_X, cells along x."""
+        return self.walls.shape[0]
+
+    @property
+    def height(self) -> int:
+        """G_Y, cells along y."""
+        return self.walls.shape[1]
+
+    @classmethod
+    def from_ascii(cls, rows: list[str], start_cells, name: str = 'map') -> 'World':
+        """Build a world from ASCII rows (top row first) and [x, y] start cells; validate it."""
+        if not isinstance(rows, (list, tuple)) or not rows or not all(
+                isinstance(r, str) for r in rows):
+            raise WorldError(f'map {name!r}: rows must be a non-empty list of strings')
+        widths = {len(r) for r in rows}
+        if len(widths) != 1:
+            raise WorldError(f'map {name!r}: rows have different lengths {sorted(widths)}')
+        bad = sorted({c for r in rows for c in r} - {WALL, OBJECT_CELL, FREE_CELL})
+        if bad:
+            raise WorldError(f'map {name!r}: unknown cell character(s) {bad}; expected '
+                             f"'{WALL}' wall, '{OBJECT_CELL}' object cell, '{FREE_CELL}' free")
+        grid = np.array([list(r) for r in reversed(rows)]).T  # (X, Y), y = 0 at the bottom
+        walls = grid == WALL
+        object_area = grid == OBJECT_CELL
+        try:
+            starts = np.asarray(start_cells, dtype=np.int64).reshape(-1, 2)
+        except (TypeError, ValueError) as exc:
+            raise WorldError(f'map {name!r}: start_cells must be a list of [x, y] pairs, '
+                             f'got {start_cells!r}') from exc
+        if len(starts) == 0:
+            raise WorldError(f'map {name!r}: needs at least one start cell')
+        for x, y in starts:
+            if not (0 <= x < walls.shape[0] and 0 <= y < walls.shape[1]):
+                raise WorldError(f'map {name!r}: start cell [{x}, {y}] is outside the '
+                                 f'{walls.shape[0]} x {walls.shape[1]} map')
+            if walls[x, y]:
+                raise WorldError(f'map {name!r}: start cell [{x}, {y}] is a wall')
+        if len({(int(x), int(y)) for x, y in starts}) != len(starts):
+            raise WorldError(f'map {name!r}: start cells repeat: {starts.tolist()}')
+        for array in (walls, object_area, starts):
+            array.setflags(write=False)
+        return cls(name=name, walls=walls, object_area=object_area, start_cells=starts)
+
+    def to_ascii(self) -> list[str]:
+        """Inverse of from_ascii: rows, top row first."""
+        chars = np.where(self.walls, WALL, np.where(self.object_area, OBJECT_CELL, FREE_CELL))
+        return [''.join(chars[:, y]) for y in range(self.height - 1, -1, -1)]
+
+
+def load_world(name_or_path: str = 'central_room') -> World:
+    """Load config/maps/<name>.yaml (or a map file path) into a validated World."""
+    try:
+        path = resolve_data_path(name_or_path, 'maps')
+    except FileNotFoundError as exc:
+        raise WorldError(str(exc)) from exc
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise WorldError(f'map file {path!r} is not valid YAML: {exc}') from exc
+    if not isinstance(data, dict) or 'rows' not in data or 'start_cells' not in data:
+        raise WorldError(f"map file {path!r} must be a mapping with 'rows' and 'start_cells'")
+    name = str(data.get('name', os.path.splitext(os.path.basename(path))[0]))
+    return World.from_ascii(data['rows'], data['start_cells'], name=name)
