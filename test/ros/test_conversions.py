@@ -1,0 +1,173 @@
+"""numpy <-> message conversions, tested by building messages (no rclpy.init, no graph)."""
+
+import array
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from sfda_ros.ros import conversions as cv
+from std_msgs.msg import String
+
+SHAPE = (49, 25)
+
+
+def info(resolution=1.0, origin=(0.0, 0.0), shape=SHAPE):
+    return cv.make_info(shape, resolution, origin)
+
+
+def test_grid_layout_is_data_y_times_width_plus_x():
+    grid = np.zeros(SHAPE, np.int8)
+    grid[3, 7] = 100
+    grid[48, 0] = 42
+    msg = cv.grid_to_msg(grid, info())
+    assert isinstance(msg.data, array.array) and len(msg.data) == 49 * 25
+    assert msg.data[7 * 49 + 3] == 100
+    assert msg.data[0 * 49 + 48] == 42
+    assert msg.info.width == 49 and msg.info.height == 25
+    assert msg.header.frame_id == 'map'
+    np.testing.assert_array_equal(cv.msg_to_grid(msg), grid)
+
+
+def test_walls_round_trip():
+    rng = np.random.default_rng(0)
+    walls = rng.random(SHAPE) < 0.3
+    msg = cv.walls_to_msg(walls, info())
+    assert set(msg.data) <= {0, 100}
+    np.testing.assert_array_equal(cv.msg_to_walls(msg), walls)
+
+
+def test_objects_round_trip():
+    objects = np.zeros(SHAPE, bool)
+    objects[5, 6] = objects[40, 20] = True
+    msg = cv.objects_to_msg(objects, info())
+    np.testing.assert_array_equal(cv.msg_to_objects(msg, info()), objects)
+
+
+def test_dc_canonical_and_any_positive_value_means_in_dc():
+    dc = np.zeros(SHAPE, bool)
+    dc[:24] = True
+    msg = cv.dc_to_msg(dc, info())
+    assert set(msg.data) == {0, 100}
+    np.testing.assert_array_equal(cv.msg_to_dc(msg, info()), dc)
+    raw = np.zeros(SHAPE, np.int8)
+    raw[1, 1], raw[2, 2] = 1, 55
+    got = cv.msg_to_dc(cv.grid_to_msg(raw, info()), info())
+    assert got.sum() == 2 and got[1, 1] and got[2, 2]
+
+
+@pytest.mark.parametrize('field,value,match', [
+    ('width', 48, '48 x 25'),
+    ('height', 26, '49 x 26'),
+    ('resolution', 0.5, 'resolution'),
+    ('origin', 1.0, 'origin'),
+])
+def test_dc_with_wrong_info_is_rejected(field, value, match):
+    msg = cv.dc_to_msg(np.ones(SHAPE, bool), info())
+    if field == 'origin':
+        msg.info.origin.position.x = value
+    else:
+        setattr(msg.info, field, type(getattr(msg.info, field))(value))
+    with pytest.raises(cv.ConversionError, match=match):
+        cv.msg_to_dc(msg, info())
+
+
+def test_dc_data_length_and_empty_data_rejected():
+    msg = cv.dc_to_msg(np.ones(SHAPE, bool), info())
+    msg.data = array.array('b')
+    with pytest.raises(cv.ConversionError, match='empty data'):
+        cv.msg_to_dc(msg, info())
+    msg.data = array.array('b', [100] * 10)
+    with pytest.raises(cv.ConversionError, match='10 cells'):
+        cv.msg_to_dc(msg, info())
+
+
+@pytest.mark.parametrize('bad', [-1, 127, 101, -128])
+def test_dc_values_outside_semantics_rejected(bad):
+    raw = np.full(SHAPE, 100, np.int8)
+    raw[4, 4] = bad
+    msg = cv.dc_to_msg(np.ones(SHAPE, bool), info())
+    msg.data = array.array('b', raw.T.tobytes())
+    with pytest.raises(cv.ConversionError, match=str(bad)):
+        cv.msg_to_dc(msg, info())
+
+
+def test_all_zero_dc_rejected():
+    msg = cv.grid_to_msg(np.zeros(SHAPE, np.int8), info())
+    with pytest.raises(cv.ConversionError, match='no cell'):
+        cv.msg_to_dc(msg, info())
+
+
+def test_adc_counts_round_trip_and_validation():
+    adc = np.zeros(SHAPE, np.float32)
+    adc[:, :12] = 2
+    adc[:, 12:] = 1
+    msg = cv.adc_to_msg(adc, info())
+    assert msg.data[0] == 2 and msg.data[24 * 49] == 1
+    np.testing.assert_array_equal(cv.msg_to_adc(msg, info()), adc)
+    msg.data[0] = -1
+    with pytest.raises(cv.ConversionError, match='-1'):
+        cv.msg_to_adc(msg, info())
+
+
+def test_pose_array_cell_centres_and_back():
+    inf = info(resolution=0.5, origin=(-3.0, 2.0))
+    positions = np.array([[22, 14], [26, 14], [0, 0], [48, 24]])
+    msg = cv.positions_to_pose_array(positions, inf)
+    assert msg.header.frame_id == 'map' and len(msg.poses) == 4
+    assert msg.poses[0].position.x == pytest.approx(-3.0 + 22.5 * 0.5)
+    assert msg.poses[0].position.y == pytest.approx(2.0 + 14.5 * 0.5)
+    assert msg.poses[0].orientation.w == 1.0
+    np.testing.assert_array_equal(cv.pose_array_to_positions(msg, inf, 4), positions)
+    with pytest.raises(cv.ConversionError, match='expected 5'):
+        cv.pose_array_to_positions(msg, inf, 5)
+    msg.poses[1].position.x = 100.0
+    with pytest.raises(cv.ConversionError, match='outside'):
+        cv.pose_array_to_positions(msg, inf)
+
+
+def test_goal_round_trip_and_frame_check():
+    inf = info(resolution=2.0, origin=(1.0, 1.0))
+    stamp = cv.ns_to_stamp(cv.step_to_ns(7, 0.1))
+    msg = cv.goal_to_msg((5, 9), inf, stamp)
+    assert isinstance(msg, PoseStamped)
+    assert cv.stamp_to_ns(msg.header.stamp) == 700_000_000
+    assert cv.goal_to_cell(msg, inf) == (5, 9)
+    # Any point inside the cell maps to it (a navigator need not hit the centre exactly).
+    msg.pose.position.x += 0.9
+    assert cv.goal_to_cell(msg, inf) == (5, 9)
+    msg.header.frame_id = 'odom'
+    with pytest.raises(cv.ConversionError, match='frame'):
+        cv.goal_to_cell(msg, inf)
+    msg.header.frame_id = ''
+    msg.pose.position.x = float('nan')
+    with pytest.raises(cv.ConversionError, match='finite'):
+        cv.goal_to_cell(msg, inf)
+
+
+def test_stamps_are_exact_integers():
+    for k in (0, 1, 199, 10_000_001):
+        ns = cv.step_to_ns(k, 0.1)
+        assert cv.stamp_to_ns(cv.ns_to_stamp(ns)) == ns
+    assert cv.step_to_ns(3, 0.1) == 300_000_000
+
+
+def test_odometry():
+    msg = cv.odometry_msg((3, 4), info(), cv.ns_to_stamp(5), 'agent_1/base_link')
+    assert msg.pose.pose.position.x == 3.5 and msg.child_frame_id == 'agent_1/base_link'
+
+
+def test_episode_json_round_trip():
+    summary = {'episode': np.int64(2), 'objects': np.array([3, 4]), 'reward': [1.5, np.float32(2)],
+               'collisions': [0, 1]}
+    msg = cv.episode_to_msg(summary)
+    back = cv.msg_to_episode(msg)
+    assert back == {'episode': 2, 'objects': [3, 4], 'reward': [1.5, 2.0], 'collisions': [0, 1]}
+    with pytest.raises(cv.ConversionError, match='JSON'):
+        cv.msg_to_episode(String(data='{nope'))
+    with pytest.raises(cv.ConversionError, match='keys'):
+        cv.msg_to_episode(String(data='{"episode": 1}'))
+
+
+def test_no_rclpy_init_needed():
+    import rclpy
+    assert not rclpy.ok()
