@@ -33,7 +33,6 @@ setup(
     maintainer_email='maintainers@sfda-ros.invalid',
     description='sfDA7-X / sfDA6-X multi-agent object collection with ROS 2 nodes.',
     license='MIT',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'sim = sfda_ros.ros.sim_node:main',

@@ -1,0 +1,56 @@
+"""Local views and positional matrices: the exact tensors the networks take."""
+import numpy as np
+
+from sfda_ros.core.config import GameConfig
+from sfda_ros.core.game import Game
+from sfda_ros.core.observation import local_views, n_local_channels, positional_matrix
+from sfda_ros.core.world import load_world
+
+
+def test_per_agent_channels_self_first_then_others_walls_objects():
+    world = load_world('central_room')
+    objects = np.zeros((1, 49, 25), dtype=bool)
+    objects[0, 3, 2] = True
+    positions = np.array([[[2, 2], [4, 3], [30, 20]]])
+    view = local_views(world.walls, objects, positions, 7, 'per_agent')
+    assert view.shape == (1, 3, 5, 7, 7)
+    # Observer 0 at (2, 2): itself centred in channel 0, agent 1 at offset (+2, +1) in ch. 1.
+    assert view[0, 0, 0, 3, 3] == 1 and view[0, 0, 0].sum() == 1
+    assert view[0, 0, 1, 5, 4] == 1 and view[0, 0, 1].sum() == 1
+    assert view[0, 0, 2].sum() == 0          # agent 2 is out of sight
+    # Observer 1: itself in ch. 0, agent 0 (lower index) in ch. 1, agent 2 in ch. 2.
+    assert view[0, 1, 0, 3, 3] == 1 and view[0, 1, 1, 1, 2] == 1
+    # Walls: x = 0 is wall, and x = -1 (outside the map) counts as wall too.
+    assert view[0, 0, 3, 0, :].all() and view[0, 0, 3, 1, :].all()
+    assert view[0, 0, 3, 2:, 2:].sum() == 0
+    assert view[0, 0, 3, 2:, 0].all()        # y = -1 and y = 0
+    assert view[0, 0, 4, 4, 3] == 1 and view[0, 0, 4].sum() == 1
+
+
+def test_self_others_encoding_is_n_independent():
+    world = load_world('central_room')
+    objects = np.zeros((1, 49, 25), dtype=bool)
+    positions = np.array([[[10, 10], [11, 10], [10, 11], [12, 12]]])
+    view = local_views(world.walls, objects, positions, 7, 'self_others')
+    assert view.shape[2] == n_local_channels(4, 'self_others') == 4
+    assert view[0, 0, 1].sum() == 3 and view[0, 0, 0, 3, 3] == 1
+
+
+def test_game_observation_shapes_and_planes():
+    world = load_world('central_room')
+    game = Game(world, GameConfig(), n_envs=2, seed=0)
+    obs = game.observe()
+    assert obs.local_view.shape == (2, 4, 6, 7, 7) and obs.local_view.dtype == np.float32
+    assert obs.positions.shape == (2, 4, 2)
+    assert obs.dc.shape == obs.adc.shape == (2, 4, 49, 25)
+    assert (obs.adc == 3).all()                     # three others, all entire
+    env = np.arange(2)[:, None]
+    view_objects = obs.local_view[:, :, -1].sum(axis=(-2, -1))
+    assert view_objects.shape == (2, 4) and view_objects.max() <= 49
+    assert obs.local_view[env, np.arange(4), 0, 3, 3].all()
+
+
+def test_positional_matrix_is_one_hot():
+    planes = positional_matrix(np.array([[[1, 2], [48, 24]]]), (49, 25))
+    assert planes.shape == (1, 2, 49, 25)
+    assert planes[0, 0, 1, 2] == 1 and planes[0, 1, 48, 24] == 1 and planes.sum() == 2
