@@ -4,7 +4,7 @@ import pytest
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import named_dc, rect_dc
-from sfda_ros.core.game import ACTION_DELTAS, action_between, Game, GameError
+from sfda_ros.core.game import action_between, ACTION_DELTAS, Game, GameError
 from sfda_ros.core.world import load_world
 
 from core_helpers import box_game, place  # noqa: I100 - test helper beside this file
