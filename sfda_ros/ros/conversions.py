@@ -181,11 +181,13 @@ def dc_to_msg(dc: np.ndarray, info: MapMetaData, stamp: Time | None = None,
                        frame_id)
 
 
-def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC') -> np.ndarray:
+def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
+              allow_none: bool = True) -> np.ndarray:
     """(X, Y) bool DC of a received OccupancyGrid: value > 0 means "in DC".
 
     Raises ConversionError on a size / resolution / origin other than the map's, empty data,
-    values outside [0, 100] (e.g. -1 unknown or 127), or a DC with no cell in it.
+    values outside [0, 100] (e.g. -1 unknown or 127), or, unless `allow_none` (the core's
+    'none' DC: the agent earns nothing), a DC with no cell in it.
     """
     grid = msg_to_grid(msg, expected, what)
     lo, hi = int(grid.min()), int(grid.max())
@@ -194,7 +196,7 @@ def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC') -> np
         raise ConversionError(f'{what} has value {bad}: expected 0 (outside) or 1..100 '
                               '(in DC; canonical 100)')
     dc = grid > 0
-    if not dc.any():
+    if not allow_none and not dc.any():
         raise ConversionError(f'{what} has no cell > 0: a DC must contain at least one cell')
     return dc
 

@@ -93,8 +93,9 @@ def test_dc_values_outside_semantics_rejected(bad):
 
 def test_all_zero_dc_rejected():
     msg = cv.grid_to_msg(np.zeros(SHAPE, np.int8), info())
+    assert not cv.msg_to_dc(msg, info()).any()  # the core's 'none' DC
     with pytest.raises(cv.ConversionError, match='no cell'):
-        cv.msg_to_dc(msg, info())
+        cv.msg_to_dc(msg, info(), allow_none=False)
 
 
 def test_adc_counts_round_trip_and_validation():

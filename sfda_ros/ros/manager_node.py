@@ -1,0 +1,245 @@
+"""`manager`: DC assignments of a scenario, published latched with every agent's ADC.
+
+- Waits for the latched /map (size, resolution, origin), loads the scenario
+  (config/scenarios/<scenario>.yaml, core dc.load_scenario) and publishes /agent_i/dc (canonical:
+  100 in the DC) and /agent_i/adc (ADC_i = sum over j != i of DC_j, a count per cell), latched.
+- Subscribes to every /agent_i/dc: a DC published by anyone else (the `dc` command, a
+  `ros2 topic pub`, a fleet manager) becomes agent i's assignment; the manager re-latches it in
+  canonical form and republishes every ADC at once (well within one step).
+- Parameters `scenario` and `case` may change at runtime (`ros2 param set /manager scenario
+  pattern1`); a scenario that does not load is refused with its error and the last good
+  assignment stays. A `random` scenario (random_dcs) draws a new assignment after every episode
+  reported on /sim/episode; `cycle_cases` walks through the cases one episode at a time.
+- A /agent_k/dc topic for an agent outside the team (k >= n_agents) is reported (log + counter).
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from nav_msgs.msg import OccupancyGrid
+from std_msgs.msg import String
+
+from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, ParameterError
+
+PARAMETERS = {
+    'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '
+                 'random) or a scenario YAML path'),
+    'case': ('0', 'case of the scenario: index or name (paper_biased has 16)'),
+    'n_agents': (4, 'N, number of agents'),
+    'seed': (0, 'seed of the per-episode draws of a random scenario'),
+    'cycle_cases': (False, 'advance to the next case after every episode'),
+}
+
+
+class ManagerNode(Node):
+    """Publishes and adopts DC assignments; keeps every ADC consistent with them."""
+
+    def __init__(self, **kwargs):
+        super().__init__('manager', **kwargs)
+        p = declare(self, PARAMETERS)
+        check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
+        self.n = p['n_agents']
+        self.p = p
+        self.rng = np.random.default_rng(p['seed'])
+        self.counters = collections.Counter()
+        self.info = None
+        self.shape = None
+        self.dcs = None               # (N, X, Y) bool, the current assignment
+        self.dc_names = ['?'] * self.n
+        self.scenario = None
+        self.case_index = 0
+        self.pending_echo = [collections.deque(maxlen=16) for _ in range(self.n)]
+        self.reported_unknown = set()
+
+        self.pub_dc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/dc', qos.LATCHED)
+                       for i in range(self.n)]
+        self.pub_adc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/adc', qos.LATCHED)
+                        for i in range(self.n)]
+        self.create_subscription(OccupancyGrid, 'map', self.on_map, qos.LATCHED)
+        for i in range(self.n):
+            self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg), qos.LATCHED)
+        self.create_subscription(String, 'sim/episode', self.on_episode, qos.EPISODE)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.create_timer(1.0, self.scan_unknown_agents)
+        self.get_logger().info(f"scenario {p['scenario']!r} case {p['case']!r} for {self.n} "
+                               'agents; waiting for /map')
+
+    # -- scenario --------------------------------------------------------------------------
+
+    def load(self, scenario: str, case: str):
+        """(Scenario, case index) or raise DCError with the reason."""
+        loaded = load_scenario(scenario, self.shape, self.n)
+        if not loaded.cases:
+            return loaded, 0
+        names = [c.name for c in loaded.cases]
+        case = str(case)
+        if case in names:
+            return loaded, names.index(case)
+        try:
+            index = int(case)
+        except ValueError:
+            raise DCError(f'scenario {loaded.name!r} has no case {case!r}; cases: {names}')
+        if not 0 <= index < len(names):
+            raise DCError(f'scenario {loaded.name!r} has cases 0..{len(names) - 1}, not {index}')
+        return loaded, index
+
+    def apply_case(self) -> None:
+        """Assign the current case (or a random draw) and publish every DC and ADC."""
+        sc = self.scenario
+        if sc.cases:
+            case = sc.cases[self.case_index % len(sc.cases)]
+        else:
+            case = sc.draw(self.rng, self.shape, self.n)
+        self.dcs = np.array(case.dcs, dtype=bool)
+        self.dc_names = list(case.dc_names)
+        for i in range(self.n):
+            self.publish_dc(i)
+        self.publish_adcs()
+        self.get_logger().info(f'scenario {sc.name!r} case {case.name!r}: '
+                               f'{dict(zip(map(agent_ns, range(self.n)), self.dc_names))}')
+
+    def use_scenario(self, scenario: str, case: str) -> str | None:
+        """Load and apply; on failure log, count and keep the last good assignment."""
+        try:
+            self.scenario, self.case_index = self.load(scenario, case)
+        except (DCError, OSError, ValueError) as exc:
+            self.counters['bad_scenario'] += 1
+            keep = 'keeping the last good assignment' if self.dcs is not None else \
+                'every agent gets the entire map meanwhile'
+            self.get_logger().error(f'scenario {scenario!r} rejected (bad_scenario '
+                                    f'#{self.counters["bad_scenario"]}): {exc}; {keep}')
+            if self.dcs is None:
+                self.dcs = np.ones((self.n,) + self.shape, dtype=bool)
+                self.dc_names = ['entire'] * self.n
+                for i in range(self.n):
+                    self.publish_dc(i)
+                self.publish_adcs()
+            return str(exc)
+        self.apply_case()
+        return None
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        scenario, case = self.p['scenario'], self.p['case']
+        for param in params:
+            if param.name == 'scenario':
+                scenario = param.value
+            elif param.name == 'case':
+                case = str(param.value)
+            elif param.name in ('n_agents', 'seed'):
+                return SetParametersResult(successful=False,
+                                           reason=f'{param.name} is read at start-up only')
+        if (scenario, case) == (self.p['scenario'], self.p['case']):
+            return SetParametersResult(successful=True)
+        if self.shape is None:
+            return SetParametersResult(successful=False, reason='no /map received yet')
+        if scenario != self.p['scenario'] and case == self.p['case']:
+            case = '0'  # a new scenario starts at its first case unless told otherwise
+        error = self.use_scenario(scenario, case)
+        if error:
+            return SetParametersResult(successful=False, reason=error)
+        self.p['scenario'], self.p['case'] = scenario, case
+        return SetParametersResult(successful=True)
+
+    # -- publishing ------------------------------------------------------------------------
+
+    def publish_dc(self, i: int) -> None:
+        msg = cv.dc_to_msg(self.dcs[i], self.info)
+        self.pending_echo[i].append(bytes(msg.data))
+        self.pub_dc[i].publish(msg)
+
+    def publish_adcs(self) -> None:
+        adcs = aggregate_adc(self.dcs)
+        for i in range(self.n):
+            self.pub_adc[i].publish(cv.adc_to_msg(adcs[i], self.info))
+
+    # -- callbacks -------------------------------------------------------------------------
+
+    def on_map(self, msg: OccupancyGrid) -> None:
+        if self.info is not None:
+            if (msg.info.width, msg.info.height) != (self.info.width, self.info.height):
+                self.get_logger().error('a /map of another size arrived; restart the manager '
+                                        'to switch maps (keeping the current one)')
+            return
+        self.info = msg.info
+        self.shape = cv.info_shape(msg.info)
+        self.use_scenario(self.p['scenario'], self.p['case'])
+
+    def on_dc(self, i: int, msg: OccupancyGrid) -> None:
+        if self.info is None:
+            return
+        data = bytes(msg.data)
+        echoes = self.pending_echo[i]
+        if data in echoes:          # our own publication coming back
+            while echoes and echoes.popleft() != data:
+                pass
+            return
+        try:
+            dc = cv.msg_to_dc(msg, self.info, f'DC on /{agent_ns(i)}/dc')
+        except cv.ConversionError as exc:
+            self.counters['bad_dc'] += 1
+            self.get_logger().error(f'rejected {exc} (bad_dc #{self.counters["bad_dc"]}); '
+                                    f'{agent_ns(i)} keeps its last good DC')
+            return
+        if self.dcs is not None and np.array_equal(dc, self.dcs[i]):
+            return
+        self.counters['external_dc'] += 1
+        self.dcs[i] = dc
+        self.dc_names[i] = 'external'
+        self.publish_dc(i)
+        self.publish_adcs()
+        self.get_logger().info(f'{agent_ns(i)} re-directed by an external DC ({int(dc.sum())} '
+                               'cells); every ADC updated')
+
+    def on_episode(self, msg: String) -> None:
+        if self.scenario is None:
+            return
+        if not self.scenario.cases:
+            self.apply_case()             # random scenario: a new draw per episode
+        elif self.p['cycle_cases']:
+            self.case_index = (self.case_index + 1) % len(self.scenario.cases)
+            self.apply_case()
+
+    def scan_unknown_agents(self) -> None:
+        for name, _types in self.get_topic_names_and_types():
+            if not name.endswith('/dc'):
+                continue
+            match = AGENT_NAMESPACE.search(name[:-len('/dc')])
+            if match and int(match.group(1)) >= self.n and name not in self.reported_unknown:
+                self.reported_unknown.add(name)
+                self.counters['unknown_agent'] += 1
+                self.get_logger().error(
+                    f'{name}: agent {match.group(1)} is not in the team (agents 0..{self.n - 1});'
+                    f' ignored (unknown_agent #{self.counters["unknown_agent"]})')
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ManagerNode()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f'[manager] error: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,50 @@
+"""Parameter helpers shared by the nodes: declare with descriptors, read once, validate."""
+
+from __future__ import annotations
+
+import re
+from typing import Any, Callable, Mapping
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+AGENT_NAMESPACE = re.compile(r'(?:^|/)agent_(\d+)$')
+
+
+class ParameterError(ValueError):
+    """A node parameter has a value outside what the node accepts."""
+
+
+def declare(node, spec: Mapping[str, tuple[Any, str]]) -> dict:
+    """Declare every `name: (default, description)` of `spec` and return {name: value}."""
+    values = {}
+    for name, (default, description) in spec.items():
+        node.declare_parameter(name, default, ParameterDescriptor(description=description))
+        values[name] = node.get_parameter(name).value
+    return values
+
+
+def check(ok: bool, name: str, value: Any, expected: str) -> None:
+    """Raise ParameterError naming the parameter unless `ok`."""
+    if not ok:
+        raise ParameterError(f'parameter {name!r} = {value!r}: expected {expected}')
+
+
+def agent_id_from_namespace(namespace: str) -> int | None:
+    """3 for '/agent_3' (or '/robots/agent_3'), None when the namespace names no agent."""
+    match = AGENT_NAMESPACE.search(namespace.rstrip('/'))
+    return int(match.group(1)) if match else None
+
+
+def agent_ns(agent: int) -> str:
+    """'agent_3' for agent 3: the namespace of agent 3's topics (/agent_3/dc, ...)."""
+    return f'agent_{int(agent)}'
+
+
+def run_checked(build: Callable[[], Any], logger_name: str):
+    """Call `build`; on ParameterError print the message and exit with status 2."""
+    import sys
+    try:
+        return build()
+    except ParameterError as exc:
+        print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
+        raise SystemExit(2) from exc

@@ -1,0 +1,423 @@
+"""`policy`: one agent's decision maker (namespace agent_i), a checkpoint or a scripted baseline.
+
+Inputs: latched /map, /objects + /agents/poses (the state, paired by stamp), latched
+/agent_i/dc and /agent_i/adc. Output: /agent_i/goal_pose, the centre of the next cell, stamped
+with the state's stamp. The observation is built with the core's functions
+(sfda_ros.core.observation); the node holds no game rule.
+
+- No DC yet when a state arrives: the node waits up to `dc_wait` seconds after its start for the
+  latched DC (and the ADC when its policy reads it), then uses `entire` (ADC zeros) and says so
+  once.
+- The agent id comes from parameter `agent_id` or the namespace (`agent_3` -> 3); neither ->
+  exit 2 with a message. An id outside the team (poses carry N) -> an error log + counter per
+  state, no goal, the node stays up.
+- `policy:=checkpoint checkpoint:=file.pt`: a missing or incompatible file -> exit 3 naming the
+  file and the problem. sfDA6 checkpoints ignore the ADC.
+- Composition: `python -m sfda_ros.ros.policy_node --agents 0,1,2,3 [--ros-args ...]` runs
+  several policy nodes (namespaces agent_0..) in one process on one executor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from geometry_msgs.msg import PoseArray, PoseStamped
+from nav_msgs.msg import OccupancyGrid
+
+from sfda_ros.core.baselines import make_scripted_policy, SCRIPTED_POLICIES
+from sfda_ros.core.config import GameConfig
+from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+from sfda_ros.ros.params import agent_id_from_namespace, check, declare, ParameterError
+
+MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
+
+PARAMETERS = {
+    'agent_id': (-1, 'agent this node drives; -1: from the namespace agent_<i>'),
+    'policy': ('greedy', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
+    'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'"),
+    'n_agents': (0, 'N of untrained models; 0: the default GameConfig N'),
+    'seed': (0, 'seed of scripted tie-breaks / IQN tau samples / untrained weights'),
+    'device': ('cpu', 'torch device of the model'),
+    'threads': (1, 'torch.set_num_threads for the model (1 suits one process per agent)'),
+    'dc_wait': (2.0, 'seconds after start to wait for the latched DC/ADC before using entire'),
+}
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint cannot drive this agent (missing, unreadable, incompatible)."""
+
+
+# ------------------------------------------------------------------------------ brains
+
+class ScriptedBrain:
+    """A core scripted baseline (random, greedy, adc_greedy) deciding for one agent.
+
+    The core policy acts for all N agents from the full state; a policy node knows only its own
+    DC and ADC, so it passes them in every slot and keeps its own agent's action. Its random
+    stream (seeded like the core's) advances exactly as in a joint core call, so with the same
+    seed a team of nodes replays a core rollout.
+    """
+
+    def __init__(self, name: str, seed: int):
+        self.policy = make_scripted_policy(name, seed)
+        self.needs_adc = name == 'adc_greedy'
+        self.name = name
+        self.n_agents = None
+
+    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        n = len(positions)
+        dcs = np.broadcast_to(dc, (1, n) + dc.shape)
+        adcs = np.broadcast_to(adc, (1, n) + adc.shape)
+        actions = self.policy.act(walls, objects[None], positions[None], dcs, adcs)
+        return int(actions[0, agent])
+
+
+class ModelBrain:
+    """A single-agent sfDA6-X / sfDA7-X network (G = 1), greedy over the IQN quantile means."""
+
+    def __init__(self, net, config, seed: int, device: str):
+        import torch
+        self.torch = torch
+        self.net = net.to(device).eval()
+        self.config = config
+        self.device = device
+        self.needs_adc = net.kind == 'sfda7'
+        self.n_agents = config.game.n_agents if config.game.agent_channels == 'per_agent' \
+            else None
+        self.n_taus = config.learner.n_action_quantiles
+        self.generator = torch.Generator(device='cpu').manual_seed(seed)
+        self.name = net.kind
+
+    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        from sfda_ros.core.observation import local_views
+        torch = self.torch
+        game = self.config.game
+        view = local_views(walls, objects[None], positions[None], game.view_size,
+                           game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
+        with torch.inference_mode():
+            dev = self.device
+            taus = torch.rand((1, 1, self.n_taus), generator=self.generator).to(dev)
+            quantiles = self.net(
+                torch.from_numpy(view).to(dev),
+                torch.from_numpy(positions[agent][None, None].copy()).to(dev),
+                torch.from_numpy(dc[None, None].astype(np.float32)).to(dev),
+                torch.from_numpy(adc[None, None].astype(np.float32)).to(dev)
+                if self.needs_adc else None,
+                taus)                                                          # (1, 1, T, A)
+            return int(quantiles.mean(dim=2)[0, 0].argmax())
+
+
+def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int, device: str):
+    """An sfDA6/7 network with random weights (timing, smoke tests)."""
+    import torch
+    from sfda_ros.core.config import Config
+    from sfda_ros.core.model import build_model
+    from sfda_ros.core.observation import n_local_channels
+    config = Config.from_dict({'game': {'n_agents': n_agents}, 'model': {'kind': kind}})
+    torch.manual_seed(seed + agent)
+    net = build_model(config, grid_shape, n_local_channels(n_agents, config.game.agent_channels),
+                      n_members=1)
+    return ModelBrain(net, config, seed + agent, device)
+
+
+def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
+    """The network of a checkpoint for `agent`; CheckpointError names the file and the problem."""
+    if not path:
+        raise CheckpointError("policy 'checkpoint' needs parameter checkpoint:=<file.pt>")
+    if not os.path.isfile(path):
+        raise CheckpointError(f'checkpoint {path!r} does not exist')
+    try:
+        from sfda_ros.core import checkpoint as core_checkpoint
+    except ImportError as exc:
+        raise CheckpointError(f'checkpoint {path!r}: this build has no checkpoint loader '
+                              f'(sfda_ros.core.checkpoint: {exc})') from exc
+    try:
+        net, config = _load_with_core(core_checkpoint, path, agent, device)
+    except CheckpointError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any loader failure is reported with the file
+        raise CheckpointError(f'checkpoint {path!r} cannot be loaded: '
+                              f'{type(exc).__name__}: {exc}') from exc
+    if grid_shape is not None and tuple(net.grid_shape) != tuple(grid_shape):
+        raise CheckpointError(f'checkpoint {path!r} was trained on a {net.grid_shape} map; '
+                              f'/map is {tuple(grid_shape)}')
+    return ModelBrain(net, config, seed + agent, device)
+
+
+def _load_with_core(core_checkpoint, path: str, agent: int, device: str):
+    """(single-member net, Config) through the core's loader (whichever API it offers)."""
+    if hasattr(core_checkpoint, 'load_policy'):
+        loaded = core_checkpoint.load_policy(path, device)
+    elif hasattr(core_checkpoint, 'load_checkpoint'):
+        loaded = core_checkpoint.load_checkpoint(path, device)
+    else:
+        raise CheckpointError(f'checkpoint {path!r}: sfda_ros.core.checkpoint offers neither '
+                              'load_policy nor load_checkpoint')
+    net = getattr(loaded, 'net', None) or getattr(loaded, 'model', None)
+    config = getattr(loaded, 'config', None)
+    if isinstance(loaded, tuple):
+        net, config = loaded[0], loaded[1]
+    if net is None or config is None:
+        raise CheckpointError(f'checkpoint {path!r}: the loader returned no network/config')
+    if net.n_members > 1:
+        if agent >= net.n_members:
+            raise CheckpointError(f'checkpoint {path!r} holds {net.n_members} agents\' '
+                                  f'networks; there is none for agent {agent}')
+        net = net.member(agent)
+    return net, config
+
+
+# ------------------------------------------------------------------------------ node
+
+class PolicyNode(Node):
+    """One agent's policy: answers every state with a goal stamped like the state."""
+
+    def __init__(self, **kwargs):
+        super().__init__('policy', **kwargs)
+        p = declare(self, PARAMETERS)
+        agent = p['agent_id']
+        if agent < 0:
+            agent = agent_id_from_namespace(self.get_namespace())
+            if agent is None:
+                raise ParameterError(
+                    f'cannot tell which agent this node drives: namespace '
+                    f'{self.get_namespace()!r} is not agent_<i> and parameter agent_id is unset')
+        self.agent = agent
+        self.ns = f'agent_{agent}'
+        check(p['policy'] in SCRIPTED_POLICIES + MODEL_POLICIES, 'policy', p['policy'],
+              f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
+        check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
+        self.p = p
+        self.brain = None
+        if p['policy'] in SCRIPTED_POLICIES:
+            self.brain = ScriptedBrain(p['policy'], p['seed'])
+        else:
+            import torch
+            if p['threads'] > 0:
+                torch.set_num_threads(p['threads'])
+            if p['policy'] == 'checkpoint':   # fail fast, before any topic arrives
+                self.brain = checkpoint_brain(p['checkpoint'], agent, None, p['seed'],
+                                              p['device'])
+        self.counters = collections.Counter()
+        self.info = None
+        self.walls = None
+        self.dc = None
+        self.adc = None
+        self.raw_dc = self.raw_adc = None
+        self.objects = None        # (stamp_ns, (X, Y) bool)
+        self.poses = None          # (stamp_ns, PoseArray)
+        self.last_answered = -1
+        self.pending = None        # a state waiting for the DC (stamp_ns, objects, positions)
+        self.said = set()
+        self.started = self.get_clock().now()
+
+        self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
+        self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
+        self.create_subscription(OccupancyGrid, f'/{self.ns}/dc', self.on_dc, qos.LATCHED)
+        self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
+        self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
+        self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
+        self.wait_timer = self.create_timer(0.1, self.on_wait_timer)
+        self.get_logger().info(f"{self.ns}: policy {p['policy']}"
+                               + (f" ({p['checkpoint']})" if p['checkpoint'] else ''))
+
+    def say_once(self, key: str, text: str) -> None:
+        if key not in self.said:
+            self.said.add(key)
+            self.get_logger().warning(text)
+
+    def count(self, key: str, text: str) -> None:
+        self.counters[key] += 1
+        n = self.counters[key]
+        if n <= 5 or n % 100 == 0:
+            self.get_logger().error(f'{text} ({key} #{n})')
+
+    # -- latched inputs --------------------------------------------------------------------
+
+    def on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            walls = cv.msg_to_walls(msg)
+        except cv.ConversionError as exc:
+            self.count('bad_map', f'rejected /map: {exc}')
+            return
+        if self.info is not None and cv.info_shape(msg.info) != cv.info_shape(self.info):
+            self.count('bad_map', 'a /map of another size arrived; keeping the first one')
+            return
+        self.info, self.walls = msg.info, walls
+        if self.brain is None:
+            self.brain = self.make_model_brain()
+        grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
+        if grid is not None and tuple(grid) != cv.info_shape(msg.info):
+            raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "
+                                  f'built for a {tuple(grid)} map; /map is '
+                                  f'{cv.info_shape(msg.info)}')
+        for raw, handler in ((self.raw_dc, self.on_dc), (self.raw_adc, self.on_adc)):
+            if raw is not None:
+                handler(raw)
+        self.raw_dc = self.raw_adc = None
+
+    def make_model_brain(self):
+        p = self.p
+        shape = cv.info_shape(self.info)
+        try:
+            return untrained_brain(p['policy'].split('_')[1],
+                                   p['n_agents'] or GameConfig().n_agents, shape, self.agent,
+                                   p['seed'], p['device'])
+        except Exception as exc:  # noqa: BLE001 - model construction failures end the node
+            raise CheckpointError(f"{p['policy']}: cannot build the model: {exc}") from exc
+
+    def on_dc(self, msg: OccupancyGrid) -> None:
+        if self.info is None:
+            self.raw_dc = msg
+            return
+        try:
+            self.dc = cv.msg_to_dc(msg, self.info, f'DC on /{self.ns}/dc')
+        except cv.ConversionError as exc:
+            self.count('bad_dc', f'rejected {exc}; keeping the last good DC')
+            return
+        self.flush_pending()
+
+    def on_adc(self, msg: OccupancyGrid) -> None:
+        if self.info is None:
+            self.raw_adc = msg
+            return
+        try:
+            self.adc = cv.msg_to_adc(msg, self.info, f'ADC on /{self.ns}/adc')
+        except cv.ConversionError as exc:
+            self.count('bad_adc', f'rejected {exc}; keeping the last good ADC')
+            return
+        self.flush_pending()
+
+    # -- state -----------------------------------------------------------------------------
+
+    def on_objects(self, msg: OccupancyGrid) -> None:
+        if self.info is None:
+            return
+        try:
+            objects = cv.msg_to_objects(msg, self.info)
+        except cv.ConversionError as exc:
+            self.count('bad_state', f'rejected /objects: {exc}')
+            return
+        self.objects = (cv.stamp_to_ns(msg.header.stamp), objects)
+        self.try_act()
+
+    def on_poses(self, msg: PoseArray) -> None:
+        self.poses = (cv.stamp_to_ns(msg.header.stamp), msg)
+        self.try_act()
+
+    def try_act(self) -> None:
+        if self.objects is None or self.poses is None or self.info is None:
+            return
+        stamp = self.objects[0]
+        if stamp != self.poses[0] or stamp <= self.last_answered:
+            return
+        self.last_answered = stamp
+        try:
+            positions = cv.pose_array_to_positions(self.poses[1], self.info)
+        except cv.ConversionError as exc:
+            self.count('bad_state', f'rejected /agents/poses: {exc}')
+            return
+        n = len(positions)
+        if self.agent >= n:
+            self.count('unknown_agent', f'agent {self.agent} is not in the team of {n} '
+                       f'(agents 0..{n - 1}): no goal sent')
+            return
+        model_n = getattr(self.brain, 'n_agents', None)
+        if model_n is not None and model_n != n:
+            self.count('incompatible', f'the model was built for {model_n} agents; the team '
+                       f'has {n}: no goal sent')
+            return
+        self.pending = (stamp, self.objects[1], positions)
+        self.flush_pending()
+
+    def waiting_for_inputs(self) -> bool:
+        """True while the DC (or a needed ADC) is missing and dc_wait has not passed."""
+        missing = self.dc is None or (self.brain.needs_adc and self.adc is None)
+        if not missing:
+            return False
+        waited = (self.get_clock().now() - self.started).nanoseconds * 1e-9
+        return waited < self.p['dc_wait']
+
+    def on_wait_timer(self) -> None:
+        if self.pending is not None:
+            self.flush_pending()
+        waited = (self.get_clock().now() - self.started).nanoseconds * 1e-9
+        if waited > self.p['dc_wait'] and self.pending is None:
+            self.wait_timer.cancel()
+
+    def flush_pending(self) -> None:
+        if self.pending is None or self.waiting_for_inputs():
+            return
+        stamp, objects, positions = self.pending
+        self.pending = None
+        shape = cv.info_shape(self.info)
+        dc = self.dc
+        if dc is None:
+            self.say_once('no_dc', f'no DC on /{self.ns}/dc yet: using the entire map')
+            dc = np.ones(shape, dtype=bool)
+        adc = self.adc
+        if adc is None:
+            if self.brain.needs_adc:
+                self.say_once('no_adc', f'no ADC on /{self.ns}/adc yet: using zeros')
+            adc = np.zeros(shape, dtype=np.float32)
+        action = self.brain.act(self.agent, self.walls, objects, positions, dc, adc)
+        cell = positions[self.agent] + ACTION_DELTAS[action]
+        self.pub_goal.publish(cv.goal_to_msg(cell, self.info, cv.ns_to_stamp(stamp)))
+
+
+# ------------------------------------------------------------------------------ mains
+
+def _spin(nodes, executor=None) -> None:
+    executor = executor or SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    executor.spin()
+
+
+def main(args=None):
+    """One policy node, or several (`--agents 0,1,2`) composed on one executor."""
+    argv = sys.argv if args is None else args
+    parser = argparse.ArgumentParser(prog='policy', add_help=True)
+    parser.add_argument('--agents', default='',
+                        help='comma-separated agent ids to run in this process (composition)')
+    ours, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    nodes = []
+    code = 0
+    try:
+        if ours.agents:
+            ids = [int(a) for a in ours.agents.split(',') if a.strip()]
+            for agent in ids:
+                nodes.append(PolicyNode(namespace=f'agent_{agent}', parameter_overrides=[
+                    Parameter('agent_id', value=agent)]))
+        else:
+            nodes.append(PolicyNode())
+        _spin(nodes)
+    except ParameterError as exc:
+        print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except CheckpointError as exc:
+        print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
+        code = 3
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

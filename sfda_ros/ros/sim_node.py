@@ -1,0 +1,420 @@
+"""`sim`: the object collection game (core Game, B = 1) as a ROS 2 node.
+
+Publishes /clock, latched /map, /objects, /agents/poses, /agent_i/odom and /sim/episode (JSON);
+consumes /agent_i/goal_pose and /agent_i/dc (the DC decides the reward). All game rules live in
+sfda_ros.core.game; this node only moves messages in and out.
+
+Lockstep (default, reproducible): state k (stamped k * step_period, k counted over episodes) is
+published; the node steps as soon as every agent's goal stamped k has arrived, or after
+`action_timeout` seconds, when every agent without a goal holds still (counted, logged).
+Realtime: the node steps at `rate_hz` with the latest goal of each agent.
+
+A goal must be the centre (any point) of a cell adjacent to the agent's cell: that is the move.
+A goal on the agent's own cell is an explicit hold (the paper has no "stay" action; policies
+never send one, a robot navigator may). Anything else - not adjacent, outside the map, another
+frame, a stamp from the past or the future, a second goal for the same state - is rejected with
+a log line and a counter, and the agent holds still.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from nav_msgs.msg import OccupancyGrid, Odometry
+from geometry_msgs.msg import PoseArray, PoseStamped
+from std_msgs.msg import String
+
+from sfda_ros.core import game as core_game
+from sfda_ros.core.config import GameConfig
+from sfda_ros.core.world import load_world, WorldError
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+from sfda_ros.ros.params import agent_ns, check, declare, ParameterError
+
+_DEFAULT_GAME = GameConfig()
+
+PARAMETERS = {
+    'map': (_DEFAULT_GAME.map, 'map name in config/maps/ or a map YAML path'),
+    'n_agents': (_DEFAULT_GAME.n_agents, 'N, number of agents (namespaces agent_0..agent_{N-1})'),
+    'n_objects': (_DEFAULT_GAME.n_objects, 'objects kept in the world'),
+    'episode_steps': (_DEFAULT_GAME.episode_steps, 'H, steps per episode'),
+    'seed': (0, 'game seed (objects, contests); the same seed and policy replay exactly'),
+    'episodes': (0, 'episodes to play, then stop stepping (0: forever)'),
+    'step_period': (0.1, 'sim seconds per step (/clock advances by this each step)'),
+    'action_timeout': (0.5, 'lockstep: wall seconds to wait for goals before late agents hold'),
+    'startup_timeout': (10.0, 'wall seconds to wait for every policy and DC before state 0'),
+    'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
+    'rate_hz': (10.0, 'realtime: steps per wall second'),
+    'resolution': (1.0, 'metres per cell of /map'),
+    'origin_x': (0.0, 'map frame x of the corner of cell (0, 0)'),
+    'origin_y': (0.0, 'map frame y of the corner of cell (0, 0)'),
+    'frame_id': (cv.MAP_FRAME, 'frame of every grid and pose'),
+    'publish_odom': (True, 'publish /agent_i/odom every step'),
+    'record_trajectory': (False, 'add every step\'s positions and actions to /sim/episode'),
+}
+
+
+FIRST_STATE_TIMEOUT = 3.0
+"""Wall seconds the very first state waits for goals (at least action_timeout)."""
+
+
+def make_hold_stepper(game):
+    """A function step(actions (N,) int, hold (N,) bool) -> StepResult for a B = 1 game.
+
+    Uses the core's hold action when it has one (core_game.HOLD); otherwise a held agent bumps
+    into an adjacent wall (it stays where it is but the game scores a collision). See ROS.md.
+    """
+    hold_action = getattr(core_game, 'HOLD', None)
+    deltas = core_game.ACTION_DELTAS
+
+    def step(actions, hold):
+        actions = np.asarray(actions, dtype=np.int64).copy()
+        if hold.any():
+            if hold_action is not None:
+                actions[hold] = hold_action
+            else:
+                walls = game.walls
+                x_size, y_size = walls.shape
+                for i in np.flatnonzero(hold):
+                    for a, (dx, dy) in enumerate(deltas):
+                        x, y = game.positions[0, i] + (dx, dy)
+                        if not (0 <= x < x_size and 0 <= y < y_size) or walls[x, y]:
+                            actions[i] = a
+                            break
+        return game.step(actions[None])
+    return step
+
+
+class SimNode(Node):
+    """The game as a node; see the module docstring for the protocol."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        p = declare(self, PARAMETERS)
+        check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
+        check(p['episode_steps'] >= 1, 'episode_steps', p['episode_steps'], '>= 1')
+        check(p['step_period'] > 0, 'step_period', p['step_period'], '> 0')
+        check(p['action_timeout'] > 0, 'action_timeout', p['action_timeout'], '> 0')
+        check(p['mode'] in ('lockstep', 'realtime'), 'mode', p['mode'],
+              "'lockstep' or 'realtime'")
+        check(p['rate_hz'] > 0, 'rate_hz', p['rate_hz'], '> 0')
+        check(p['episodes'] >= 0, 'episodes', p['episodes'], '>= 0')
+        self.p = p
+        try:
+            self.world = load_world(p['map'])
+        except WorldError as exc:
+            raise ParameterError(f"parameter 'map' = {p['map']!r}: {exc}") from exc
+        self.config = GameConfig(map=p['map'], n_agents=p['n_agents'], n_objects=p['n_objects'],
+                                 episode_steps=p['episode_steps'])
+        try:
+            self.game = core_game.Game(self.world, self.config, n_envs=1, seed=p['seed'])
+        except ValueError as exc:
+            raise ParameterError(f'game parameters rejected: {exc}') from exc
+        self._step = make_hold_stepper(self.game)
+        self.n = p['n_agents']
+        self.info = cv.make_info(self.world.shape, p['resolution'],
+                                 (p['origin_x'], p['origin_y']))
+        self.frame = p['frame_id']
+        self.period_ns = cv.step_to_ns(1, p['step_period'])
+        self.dcs = np.ones((self.n,) + self.world.shape, dtype=bool)
+        self.dc_received = [False] * self.n
+        self.counters = collections.Counter()
+
+        self.pub_map = self.create_publisher(OccupancyGrid, 'map', qos.LATCHED)
+        self.pub_objects = self.create_publisher(OccupancyGrid, 'objects', qos.STATE)
+        self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
+        self.pub_clock = self.create_publisher(Clock, 'clock', qos.CLOCK)
+        self.pub_episode = self.create_publisher(String, 'sim/episode', qos.EPISODE)
+        self.pub_odom = [self.create_publisher(Odometry, f'{agent_ns(i)}/odom', qos.STATE)
+                         for i in range(self.n)] if p['publish_odom'] else []
+        self.goal_subs = [
+            self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
+                                     lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
+            for i in range(self.n)]
+        for i in range(self.n):
+            self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg), qos.LATCHED)
+        self.pub_map.publish(cv.walls_to_msg(self.world.walls, self.info, frame_id=self.frame))
+
+        self.global_step = 0          # k of the state on the graph
+        self.episodes_done = 0
+        self.running = False
+        self.finished = False
+        self.goals = [None] * self.n  # lockstep: action (int) or 'hold' per agent for state k
+        self.latest_goal = [None] * self.n  # realtime: (stamp_ns, PoseStamped)
+        self.started_at = self.get_clock().now()
+        self.startup_timer = self.create_timer(0.05, self.check_startup)
+        self.timeout_timer = None
+        self.grace_ticks = 0
+        self.tick_timer = None
+        self.get_logger().info(
+            f"map {self.world.name!r} {self.world.width} x {self.world.height}, "
+            f"{self.n} agents, seed {p['seed']}, {p['mode']}, waiting for policies and DCs")
+
+    # -- start-up --------------------------------------------------------------------------
+
+    def missing(self) -> list[str]:
+        """What state 0 still waits for: a matched policy and a DC per agent."""
+        out = []
+        for i in range(self.n):
+            if self.goal_subs[i].get_publisher_count() == 0:
+                out.append(f'{agent_ns(i)} policy')
+            if not self.dc_received[i]:
+                out.append(f'{agent_ns(i)} DC')
+        for pub, topic in ((self.pub_objects, '/objects'), (self.pub_poses, '/agents/poses')):
+            if pub.get_subscription_count() < self.n:
+                out.append(f'{self.n} subscribers of {topic}')
+        return out
+
+    def check_startup(self) -> None:
+        missing = self.missing()
+        waited = (self.get_clock().now() - self.started_at).nanoseconds * 1e-9
+        if missing and waited < self.p['startup_timeout']:
+            return
+        if missing:
+            self.get_logger().warning(f'starting after {waited:.1f} s without: '
+                                      f'{", ".join(missing)} (missing DCs are entire)')
+        self.startup_timer.cancel()
+        self.start_episode()
+        if self.p['mode'] == 'lockstep':
+            self.timeout_timer = self.create_timer(self.p['action_timeout'], self.on_timeout)
+            # State 0 waits longer: a policy may still be waiting for its latched DC.
+            self.grace_ticks = int(np.ceil(FIRST_STATE_TIMEOUT / self.p['action_timeout'])) - 1
+        else:
+            self.tick_timer = self.create_timer(1.0 / self.p['rate_hz'], self.on_tick)
+        self.publish_state()
+
+    # -- episodes --------------------------------------------------------------------------
+
+    def start_episode(self) -> None:
+        self.game.reset(self.dcs[None])
+        self.running = True
+        self.stats = {
+            'reward': np.zeros(self.n, np.float64),
+            'objects': np.zeros(self.n, np.int64),
+            'objects_in_dc': np.zeros(self.n, np.int64),
+            'collisions': np.zeros(self.n, np.int64),
+            'late': np.zeros(self.n, np.int64),
+            'rejected': np.zeros(self.n, np.int64),
+            'holds': np.zeros(self.n, np.int64),
+            'collections': [],
+            'trajectory': [self.game.positions[0].tolist()],
+            'actions': [],
+        }
+
+    def end_episode(self) -> None:
+        s = self.stats
+        summary = {
+            'episode': self.episodes_done,
+            'steps': int(self.game.t),
+            'seed': self.p['seed'],
+            'map': self.world.name,
+            'objects': s['objects'],
+            'objects_total': int(s['objects'].sum()),
+            'objects_in_dc': s['objects_in_dc'],
+            'reward': s['reward'],
+            'reward_total': float(s['reward'].sum()),
+            'collisions': s['collisions'],
+            'late': s['late'],
+            'rejected': s['rejected'],
+            'holds': s['holds'],
+            'collections': s['collections'],
+            'counters': dict(self.counters),
+        }
+        if self.p['record_trajectory']:
+            summary['trajectory'] = s['trajectory']
+            summary['actions'] = s['actions']
+        self.pub_episode.publish(cv.episode_to_msg(summary))
+        self.get_logger().info(
+            f"episode {self.episodes_done}: objects {summary['objects_total']} "
+            f"{s['objects'].tolist()}, reward {summary['reward_total']:.0f}, "
+            f"late {int(s['late'].sum())}, rejected {int(s['rejected'].sum())}")
+        self.episodes_done += 1
+        self.running = False
+        if self.p['episodes'] and self.episodes_done >= self.p['episodes']:
+            self.finished = True
+            self.get_logger().info(f'played {self.episodes_done} episodes; stepping stops')
+            return
+        self.start_episode()
+
+    # -- state out -------------------------------------------------------------------------
+
+    def state_stamp_ns(self) -> int:
+        return self.global_step * self.period_ns
+
+    def publish_state(self) -> None:
+        stamp = cv.ns_to_stamp(self.state_stamp_ns())
+        self.goals = [None] * self.n
+        self.pub_clock.publish(Clock(clock=stamp))
+        positions = self.game.positions[0]
+        self.pub_objects.publish(cv.objects_to_msg(self.game.objects[0], self.info, stamp,
+                                                   self.frame))
+        self.pub_poses.publish(cv.positions_to_pose_array(positions, self.info, stamp,
+                                                          self.frame))
+        for i, pub in enumerate(self.pub_odom):
+            pub.publish(cv.odometry_msg(positions[i], self.info, stamp,
+                                        f'{agent_ns(i)}/base_link', self.frame))
+        if self.timeout_timer is not None:
+            self.timeout_timer.reset()
+
+    # -- goals in --------------------------------------------------------------------------
+
+    def reject(self, i: int, kind: str, detail: str) -> None:
+        self.counters[f'goal_{kind}'] += 1
+        if self.running:
+            self.stats['rejected'][i] += 1
+        n = self.counters[f'goal_{kind}']
+        if n <= 5 or n % 100 == 0:
+            self.get_logger().warning(f'rejected goal of {agent_ns(i)} ({kind} #{n}): {detail}; '
+                                      'the agent holds still')
+
+    def goal_to_action(self, i: int, msg: PoseStamped):
+        """The action of a goal for state k, 'hold', or None (rejected and logged)."""
+        try:
+            cell = cv.goal_to_cell(msg, self.info, self.frame)
+        except cv.ConversionError as exc:
+            self.reject(i, 'malformed', str(exc))
+            return None
+        here = self.game.positions[0, i]
+        if tuple(cell) == tuple(here):
+            self.counters['goal_hold'] += 1
+            return 'hold'
+        action = core_game.action_between(here, cell)
+        if action is None:
+            self.reject(i, 'not_adjacent', f'cell {tuple(cell)} is not adjacent to the agent\'s '
+                        f'cell {tuple(int(v) for v in here)}')
+        return action
+
+    def on_goal(self, i: int, msg: PoseStamped) -> None:
+        if not self.running:
+            return
+        stamp = cv.stamp_to_ns(msg.header.stamp)
+        now = self.state_stamp_ns()
+        if stamp > now:
+            self.reject(i, 'future', f'stamp {stamp * 1e-9:.3f} s is after the current state '
+                        f'{now * 1e-9:.3f} s')
+            return
+        if self.p['mode'] == 'realtime':
+            if stamp < now - self.period_ns:
+                self.reject(i, 'stale', f'stamp {stamp * 1e-9:.3f} s is older than the last '
+                            f'two states ({now * 1e-9:.3f} s)')
+                return
+            self.latest_goal[i] = msg
+            return
+        if stamp < now:
+            self.reject(i, 'stale', f'stamp {stamp * 1e-9:.3f} s is before the current state '
+                        f'{now * 1e-9:.3f} s')
+            return
+        if self.goals[i] is not None:
+            self.counters['goal_duplicate'] += 1
+            self.get_logger().warning(f'second goal of {agent_ns(i)} for state '
+                                      f'{now * 1e-9:.3f} s ignored (duplicate '
+                                      f'#{self.counters["goal_duplicate"]})')
+            return
+        action = self.goal_to_action(i, msg)
+        self.goals[i] = 'hold' if action is None else action
+        if all(g is not None for g in self.goals):
+            self.advance()
+
+    def on_timeout(self) -> None:
+        if not self.running or self.p['mode'] != 'lockstep':
+            return
+        if self.grace_ticks > 0:
+            self.grace_ticks -= 1
+            return
+        late = [i for i, g in enumerate(self.goals) if g is None]
+        for i in late:
+            self.counters['late'] += 1
+            self.stats['late'][i] += 1
+            n = self.counters['late']
+            if n <= 5 or n % 100 == 0:
+                self.get_logger().warning(
+                    f'{agent_ns(i)} sent no goal for state {self.state_stamp_ns() * 1e-9:.3f} s '
+                    f"within {self.p['action_timeout']} s: it holds still (late #{n})")
+            self.goals[i] = 'hold'
+        self.advance()
+
+    def on_tick(self) -> None:
+        if not self.running:
+            return
+        for i in range(self.n):
+            msg, self.latest_goal[i] = self.latest_goal[i], None
+            if msg is None:
+                self.counters['late'] += 1
+                self.stats['late'][i] += 1
+                self.goals[i] = 'hold'
+            else:
+                action = self.goal_to_action(i, msg)
+                self.goals[i] = 'hold' if action is None else action
+        self.advance()
+
+    # -- dynamics --------------------------------------------------------------------------
+
+    def advance(self) -> None:
+        """Step the game with the collected goals and publish the next state."""
+        self.grace_ticks = 0
+        hold = np.array([g == 'hold' for g in self.goals])
+        actions = np.array([0 if g == 'hold' else g for g in self.goals], dtype=np.int64)
+        self.stats['holds'] += hold
+        result = self._step(actions, hold)
+        s = self.stats
+        s['reward'] += result.rewards[0]
+        s['objects'] += result.collected[0]
+        s['objects_in_dc'] += result.collected_in_dc[0]
+        s['collisions'] += result.collided[0]
+        for i in np.flatnonzero(result.collected[0]):
+            x, y = result.positions[0, i]
+            s['collections'].append([int(i), int(x), int(y), bool(result.collected_in_dc[0, i])])
+        if self.p['record_trajectory']:
+            s['trajectory'].append(result.positions[0].tolist())
+            s['actions'].append([-1 if h else int(a) for a, h in zip(actions, hold)])
+        self.global_step += 1
+        if result.done:
+            self.end_episode()
+            if self.finished:
+                self.goals = [None] * self.n
+                self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(self.state_stamp_ns())))
+                return
+        self.publish_state()
+
+    # -- DCs in ----------------------------------------------------------------------------
+
+    def on_dc(self, i: int, msg: OccupancyGrid) -> None:
+        try:
+            dc = cv.msg_to_dc(msg, self.info, f'DC on /{agent_ns(i)}/dc')
+        except cv.ConversionError as exc:
+            self.counters['bad_dc'] += 1
+            self.get_logger().error(f'rejected {exc} (bad_dc #{self.counters["bad_dc"]}); '
+                                    f'{agent_ns(i)} keeps its last good DC')
+            return
+        self.dcs[i] = dc
+        self.dc_received[i] = True
+        self.game.set_dcs(self.dcs[None])
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f'[sim] error: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,185 @@
+"""Real nodes in subprocesses over loopback DDS; every test gets its own ROS_DOMAIN_ID.
+
+`ros` fixture: `ros.start(module, name, params=..., ns=...)` starts
+`sys.executable -m sfda_ros.ros.<module>` in its own process group with the test's domain;
+`ros.node` is an rclpy node of the test (own Context) on the same domain; `ros.spin_until(pred)`
+spins it. Teardown sends SIGINT, then SIGTERM, then SIGKILL to every process group, so no test
+leaves an orphan.
+"""
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+VENV = os.path.dirname(os.path.dirname(sys.executable))
+# Domains 0 (default) and a few popular ones stay free for whoever else runs ROS here.
+_DOMAINS = [d for d in range(1, 101) if d not in (0, 1, 2, 7, 10, 42, 100)]
+_counter = itertools.count()
+
+
+def _domain_for_test() -> int:
+    return _DOMAINS[(os.getpid() * 13 + next(_counter)) % len(_DOMAINS)]
+
+
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.setdefault('AMENT_PREFIX_PATH', VENV)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    env['PYTHONPATH'] = REPO + os.pathsep + env.get('PYTHONPATH', '')
+    env['OMP_NUM_THREADS'] = '1'
+    return env
+
+
+def ros_args(name=None, ns=None, params=None):
+    args = ['--ros-args']
+    if name:
+        args += ['-r', f'__node:={name}']
+    if ns:
+        args += ['-r', f'__ns:={ns}']
+    for key, value in (params or {}).items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        elif isinstance(value, str):
+            value = f"'{value}'" if value == '' or value[0].isdigit() else value
+        args += ['-p', f'{key}:={value}']
+    return args
+
+
+class Proc:
+    """A node process and its log."""
+
+    def __init__(self, popen, log_path, label):
+        self.popen = popen
+        self.log_path = log_path
+        self.label = label
+
+    def output(self) -> str:
+        with open(self.log_path, encoding='utf-8', errors='replace') as stream:
+            return stream.read()
+
+    def wait_for_output(self, text: str, timeout: float = 15.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if self.popen.poll() is not None:
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def stop(self, sig=signal.SIGINT, timeout=5.0) -> int | None:
+        if self.popen.poll() is None:
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        return self.popen.poll()
+
+
+class RosHarness:
+    def __init__(self, tmp_path):
+        self.domain = _domain_for_test()
+        self.env = ros_env(self.domain)
+        self.tmp = tmp_path
+        self.procs = []
+        self._node = None
+        self._context = None
+
+    # -- processes ---------------------------------------------------------------------
+    def start(self, module, name=None, ns=None, params=None, extra=()):
+        label = f'{ns or ""}_{name or module}'.strip('_').replace('/', '_')
+        log_path = os.path.join(self.tmp, f'{label}_{len(self.procs)}.log')
+        cmd = [sys.executable, '-m', f'sfda_ros.ros.{module}', *extra,
+               *ros_args(name, ns, params)]
+        with open(log_path, 'w') as log:
+            popen = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        proc = Proc(popen, log_path, label)
+        self.procs.append(proc)
+        return proc
+
+    def run(self, module, args, timeout=30.0):
+        """Run a command-line module to completion: (returncode, output)."""
+        cmd = [sys.executable, '-m', f'sfda_ros.ros.{module}', *args]
+        done = subprocess.run(cmd, cwd=REPO, env=self.env, capture_output=True, text=True,
+                              timeout=timeout, start_new_session=True)
+        return done.returncode, done.stdout + done.stderr
+
+    # -- the test's own node -----------------------------------------------------------
+    @property
+    def node(self):
+        if self._node is None:
+            import rclpy
+            self._context = rclpy.Context()
+            rclpy.init(context=self._context, domain_id=self.domain)
+            self._node = rclpy.create_node('test_probe', context=self._context)
+            from rclpy.executors import SingleThreadedExecutor
+            self._executor = SingleThreadedExecutor(context=self._context)
+            self._executor.add_node(self._node)
+        return self._node
+
+    def spin_until(self, predicate, timeout=20.0) -> bool:
+        node = self.node
+        assert node is not None
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self._executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def close(self):
+        for proc in self.procs:
+            proc.stop(signal.SIGINT, 5.0)
+        for proc in self.procs:
+            if proc.stop(signal.SIGTERM, 3.0) is None:
+                proc.stop(signal.SIGKILL, 3.0)
+        if self._node is not None:
+            import rclpy
+            self._executor.shutdown()
+            self._node.destroy_node()
+            rclpy.try_shutdown(context=self._context)
+
+    def logs(self) -> str:
+        return '\n'.join(f'----- {p.label} (rc {p.popen.poll()})\n{p.output()[-4000:]}'
+                         for p in self.procs)
+
+
+@pytest.fixture
+def ros(tmp_path, request):
+    harness = RosHarness(str(tmp_path))
+    yield harness
+    failed = getattr(request.node, 'rep_call', None)
+    harness.close()
+    if failed is not None and failed.failed:
+        print(harness.logs())
+
+
+@pytest.hookimpl(tryfirst=True, hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, 'rep_' + rep.when, rep)
+
+
+@pytest.fixture(scope='session')
+def scratch():
+    with tempfile.TemporaryDirectory() as folder:
+        yield folder
