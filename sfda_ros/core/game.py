@@ -2,7 +2,8 @@
 
 Rules
 -----
-- Actions: 0 up (y + 1), 1 down (y - 1), 2 left (x - 1), 3 right (x + 1). No "stay".
+- Actions: 0 up (y + 1), 1 down (y - 1), 2 left (x - 1), 3 right (x + 1). No "stay" for
+  policies; HOLD (-1) keeps an agent that did not act (a late robot) in place, as an obstacle.
 - Rewards: r_o for collecting an object inside the agent's own DC (an object collected outside
   it still disappears and respawns, but earns r_m); r_c for a blocked move (wall or agent),
   which then does not happen; r_m otherwise. A collision replaces the step's reward, as in the
@@ -46,6 +47,9 @@ from sfda_ros.core.world import World
 
 ACTIONS = ('up', 'down', 'left', 'right')
 ACTION_DELTAS = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]], dtype=np.int64)
+HOLD = -1
+"""Not a policy action: the agent stays put without a collision (r_m). The ROS sim uses it for
+an agent whose goal did not arrive in time; learned and scripted policies never choose it."""
 
 
 class GameError(ValueError):
@@ -180,14 +184,20 @@ class Game:
                 actions.dtype, np.integer):
             raise GameError(f'actions must be integers of shape {(self.n_envs, self.n_agents)}'
                             f', got {actions.dtype} {actions.shape}')
-        if ((actions < 0) | (actions >= len(ACTIONS))).any():
-            raise GameError(f'actions must be in 0..{len(ACTIONS) - 1} {ACTIONS}')
+        if ((actions < HOLD) | (actions >= len(ACTIONS))).any():
+            raise GameError(f'actions must be in 0..{len(ACTIONS) - 1} {ACTIONS} (or HOLD = '
+                            f'{HOLD} for an agent that did not act)')
+        acting = actions != HOLD
         positions = self.positions
         x_size, y_size = self.world.shape
-        target = positions + ACTION_DELTAS[actions]                         # (B, N, 2)
+        if acting.all():
+            target = positions + ACTION_DELTAS[actions]                     # (B, N, 2)
+        else:
+            target = positions + np.where(acting[..., None],
+                                          ACTION_DELTAS[np.where(acting, actions, 0)], 0)
         inside = ((target >= 0) & (target < (x_size, y_size))).all(-1)
         clipped = np.clip(target, 0, (x_size - 1, y_size - 1))
-        moving = inside & ~self.walls[clipped[..., 0], clipped[..., 1]]
+        moving = acting & inside & ~self.walls[clipped[..., 0], clipped[..., 1]]
         target_flat = self._flat(clipped)
         others = ~np.eye(self.n_agents, dtype=bool)
 
@@ -209,7 +219,7 @@ class Game:
             if (grown == proceeds).all():
                 break
             proceeds = grown
-        collided = ~proceeds
+        collided = acting & ~proceeds
         new_positions = np.where(proceeds[..., None], target, positions)
 
         env_index = np.arange(self.n_envs)[:, None]

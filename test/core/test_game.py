@@ -4,7 +4,7 @@ import pytest
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import named_dc, rect_dc
-from sfda_ros.core.game import action_between, ACTION_DELTAS, Game, GameError
+from sfda_ros.core.game import action_between, ACTION_DELTAS, Game, GameError, HOLD
 from sfda_ros.core.world import load_world
 
 from core_helpers import box_game, place  # noqa: I100 - test helper beside this file
@@ -192,3 +192,12 @@ def test_too_many_agents_or_objects_rejected():
         Game(world, GameConfig(map='tiny', n_agents=9))
     with pytest.raises(GameError, match='do not fit'):
         Game(world, GameConfig(map='tiny', n_agents=2, n_objects=500))
+
+
+def test_hold_stays_without_collision_and_blocks_others():
+    game = box_game(2)
+    place(game, [(1, 2), (2, 2)])
+    result = game.step([[RIGHT, HOLD]])
+    assert game.positions[0].tolist() == [[1, 2], [2, 2]]
+    assert result.collided[0].tolist() == [True, False]
+    assert result.rewards[0].tolist() == [-1.0, 0.0]
