@@ -64,6 +64,9 @@ class ModelConfig:
     """Hidden width of a block's MLP, as a multiple of its width (baseline: 4)."""
     cond_patch: int = 5
     """P_m, patch side of the conditional planes; planes are zero-padded to a multiple."""
+    cond_dim: int = 0
+    """C_m, width of every conditional stream; 0 means embed_dim // #streams rounded down to a
+    multiple of n_heads (baseline: 64 / 2 = 32 for sfda6; sfda7: 64 / 3 -> 20)."""
     local_patch: int = 1
     """P_L, patch side of the local view (baseline: 1 -> 49 tokens for 7 x 7)."""
     n_cosines: int = 4
@@ -121,7 +124,8 @@ class TrainConfig:
     """Training run (paper §V-A)."""
 
     episodes: int = 20_000
-    """Episodes per environment (paper: 20,000 = 4 M steps at H = 200)."""
+    """Episodes in total, over all n_envs environments (paper: 20,000 = 4 M steps at
+    H = 200); the trainer runs ceil(episodes / n_envs) rounds of n_envs parallel episodes."""
     n_envs: int = 1
     """B, vectorized environments stepped together (paper: 1)."""
     seed: int = 0
@@ -140,6 +144,11 @@ class TrainConfig:
     """Log a CSV / TensorBoard row every this many episodes."""
     run_dir: str = 'runs'
     """Parent folder of run directories."""
+    matmul_precision: str = 'float32'
+    """Matmul operands of training and acting: 'float32' (exact) or 'bfloat16' (CPU AMX /
+    GPU tensor cores; parameters, losses and every other op stay float32)."""
+    save_replay: bool = True
+    """Write the replay buffer next to each checkpoint (replay.pt) so a resume is exact."""
 
 
 @dataclass(frozen=True)
@@ -189,6 +198,8 @@ class Config:
             (t.n_envs >= 1, 'train.n_envs', t.n_envs, '>= 1'),
             (len(t.dc_set) >= 1, 'train.dc_set', t.dc_set, 'a non-empty list of DC names'),
             (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
+            (t.matmul_precision in ('float32', 'bfloat16'), 'train.matmul_precision',
+             t.matmul_precision, "'float32' or 'bfloat16'"),
         ]
         for ok, key, value, expected in checks:
             if not ok:

@@ -1,0 +1,364 @@
+"""sfDA6-X and sfDA7-X networks with an IQN head (paper §III-D, §IV; sizes from ModelConfig).
+
+Structure (paper notation)::
+
+    conditional module, one stream m per conditional plane (positional matrix, DC[, ADC]):
+        plane (X, Y) -> zero-pad to a multiple of P_m -> patches x_m (I_m, P_m^2)
+        g_{m,0} = [u_m^sal; x_m E_m^cond] + P_m^cond;  g_{m,l} = TEL_m^cond(g_{m,l-1}), l <= L_m
+    v^sal = concat_m(g^0_{m,L_m})                         (vector integration)
+    h_0 = [phi(v^sal); y E^local] + P^local;  h_l = TEL^local(h_{l-1}), l <= L_L
+    Z_tau(s, .) = dueling(h^0_{L_L} * relu(W cos(pi i tau)))   (IQN head)
+
+sfDA7-X is sfDA6-X plus the ADC stream; nothing else differs (phi's input grows with it).
+
+Ensembles: every parameter carries a leading member axis G, so G independent networks (the
+paper's one network per agent) run as one batched computation; G = 1 is a single network.
+Inputs are therefore laid out (G, B, ...): member g sees its own B samples.
+
+Stream width: `model.cond_dim`, or if 0, embed_dim // #streams rounded down to a multiple of
+n_heads (baseline 64 / 2 = 32 for sfDA6; 64 / 3 = 21 -> 20 for sfDA7, since 21 is not divisible
+by 4 heads).
+
+Conditional planes may be given densely, (G, B, X, Y), or as `Planes(table, index)`: a table of
+distinct planes (U, X, Y) and each sample's row in it (G, B). Each distinct plane is then
+encoded once and gathered, which is exact (a batch holds few distinct DC / ADC planes). The
+positional matrix is built inside the model from integer positions; its patch embedding is
+computed directly (one non-zero patch), which equals embedding the one-hot plane.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+from sfda_ros.core.config import Config, ModelConfig
+from sfda_ros.core.iqn import cosine_basis_functions
+
+N_ACTIONS = 4
+
+
+class Planes(NamedTuple):
+    """Conditional planes as a table of distinct planes plus one row index per sample."""
+
+    table: torch.Tensor
+    """(U, X, Y) float planes."""
+    index: torch.Tensor
+    """(G, B) int64 rows of `table`."""
+
+
+def stream_names(kind: str) -> tuple[str, ...]:
+    """Conditional streams of a model kind: sfda6 (position, dc), sfda7 (+ adc)."""
+    if kind == 'sfda6':
+        return ('position', 'dc')
+    if kind == 'sfda7':
+        return ('position', 'dc', 'adc')
+    raise ValueError(f'model kind {kind!r}: expected sfda6 or sfda7')
+
+
+def stream_width(config: ModelConfig) -> int:
+    """Width C_m of every conditional stream (see the module docstring)."""
+    if config.cond_dim > 0:
+        return config.cond_dim
+    width = (config.embed_dim // len(stream_names(config.kind))) // config.n_heads
+    return max(1, width) * config.n_heads
+
+
+# ---------------------------------------------------------------- batched (ensemble) layers
+
+class BLinear(nn.Module):
+    """G independent linear layers: (G, ..., in) -> (G, ..., out)."""
+
+    def __init__(self, n_members: int, d_in: int, d_out: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(d_in)
+        self.weight = nn.Parameter(torch.empty(n_members, d_in, d_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n_members, 1, d_out).uniform_(-bound, bound))
+        self.matmul_dtype: torch.dtype | None = None
+        """None: float32 matmul; torch.bfloat16: bf16 operands, float32 result (CPU AMX)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        g = x.shape[0]
+        assert g == self.weight.shape[0], (x.shape, self.weight.shape)
+        flat = x.reshape(g, -1, x.shape[-1])
+        if self.matmul_dtype is None:
+            out = torch.baddbmm(self.bias, flat, self.weight)
+        else:
+            out = torch.bmm(flat.to(self.matmul_dtype), self.weight.to(self.matmul_dtype))
+            out = out.float() + self.bias
+        return out.view(*x.shape[:-1], out.shape[-1])
+
+
+class BLayerNorm(nn.Module):
+    """G independent LayerNorms over the last axis of (G, ..., d)."""
+
+    def __init__(self, n_members: int, dim: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(n_members, dim))
+        self.bias = nn.Parameter(torch.zeros(n_members, dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+        return F.layer_norm(x, x.shape[-1:]) * self.weight.view(shape) + self.bias.view(shape)
+
+
+class Block(nn.Module):
+    """Pre-norm transformer encoder layer (TEL): x + MHA(LN(x)), then x + MLP(LN(x))."""
+
+    def __init__(self, n_members: int, dim: int, n_heads: int, mlp_ratio: int):
+        super().__init__()
+        assert dim % n_heads == 0, (dim, n_heads)
+        self.n_heads = n_heads
+        self.norm1 = BLayerNorm(n_members, dim)
+        self.qkv = BLinear(n_members, dim, 3 * dim)
+        self.proj = BLinear(n_members, dim, dim)
+        self.norm2 = BLayerNorm(n_members, dim)
+        self.fc1 = BLinear(n_members, dim, mlp_ratio * dim)
+        self.fc2 = BLinear(n_members, mlp_ratio * dim, dim)
+
+    def forward(self, x: torch.Tensor, want_saliency: bool = False):
+        """x: (G, B, T, d) -> (G, B, T, d), and (G, B, heads, T) CLS attention or None."""
+        g, b, t, d = x.shape
+        h, dh = self.n_heads, d // self.n_heads
+        qkv = self.qkv(self.norm1(x)).view(g * b, t, 3, h, dh).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]                                  # (G*B, h, T, dh)
+        saliency = None
+        if want_saliency:
+            weights = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(dh), dim=-1)
+            attended = weights @ v
+            saliency = weights[:, :, 0, :].reshape(g, b, h, t)
+        else:
+            attended = F.scaled_dot_product_attention(q, k, v)
+        attended = attended.transpose(1, 2).reshape(g, b, t, d)
+        x = x + self.proj(attended)
+        x = x + self.fc2(F.gelu(self.fc1(self.norm2(x))))
+        return x, saliency
+
+
+class Encoder(nn.Module):
+    """Saliency (CLS) token + positional embedding + L blocks + final LayerNorm."""
+
+    def __init__(self, n_members: int, n_tokens: int, dim: int, n_layers: int, n_heads: int,
+                 mlp_ratio: int, learned_cls: bool = True):
+        super().__init__()
+        if learned_cls:
+            self.cls = nn.Parameter(torch.randn(n_members, 1, dim) * 0.02)
+        self.pos = nn.Parameter(torch.randn(n_members, n_tokens + 1, dim) * 0.02)
+        self.blocks = nn.ModuleList(Block(n_members, dim, n_heads, mlp_ratio)
+                                    for _ in range(n_layers))
+        self.norm = BLayerNorm(n_members, dim)
+
+    def forward(self, tokens: torch.Tensor, cls: torch.Tensor | None = None,
+                want_saliency: bool = False):
+        """tokens (G, B, I, d), cls (G, B, d) or None (learned) -> (G, B, d) and saliency.
+
+        saliency: (G, B, heads, I + 1), the CLS row of the last block's attention, or None.
+        """
+        g, b, _, d = tokens.shape
+        if cls is None:
+            cls = self.cls.expand(g, b, d)
+        x = torch.cat([cls.reshape(g, b, 1, d), tokens], dim=2) + self.pos.unsqueeze(1)
+        saliency = None
+        for i, block in enumerate(self.blocks):
+            x, s = block(x, want_saliency and i == len(self.blocks) - 1)
+            saliency = s if s is not None else saliency
+        return self.norm(x[:, :, 0]), saliency
+
+
+def pad_and_patch(planes: torch.Tensor, patch: int) -> torch.Tensor:
+    """Zero-pad (..., X, Y) to multiples of `patch` and cut it into patches.
+
+    Returns:
+        (..., I, patch * patch) with I = ceil(X / P) * ceil(Y / P), patch-major order
+        (patch (i, j) covers x in [iP, iP + P), y in [jP, jP + P)).
+    """
+    x_size, y_size = planes.shape[-2:]
+    px, py = -(-x_size // patch), -(-y_size // patch)
+    padded = F.pad(planes, (0, py * patch - y_size, 0, px * patch - x_size))
+    lead = planes.shape[:-2]
+    patches = padded.reshape(*lead, px, patch, py, patch).transpose(-3, -2)
+    return patches.reshape(*lead, px * py, patch * patch)
+
+
+class ConditionalStream(nn.Module):
+    """One conditional submodule m: patch embedding E_m, saliency token u_m, L_m blocks."""
+
+    def __init__(self, n_members: int, grid_shape: tuple[int, int], config: ModelConfig,
+                 width: int):
+        super().__init__()
+        self.patch = config.cond_patch
+        self.grid_shape = tuple(grid_shape)
+        self.patches_x = -(-grid_shape[0] // self.patch)
+        self.patches_y = -(-grid_shape[1] // self.patch)
+        n_tokens = self.patches_x * self.patches_y
+        self.embed = BLinear(n_members, self.patch * self.patch, width)
+        self.encoder = Encoder(n_members, n_tokens, width, config.cond_layers, config.n_heads,
+                               config.mlp_ratio)
+
+    def forward(self, planes: torch.Tensor, want_saliency: bool = False):
+        """planes (G, U, X, Y) float -> (G, U, C_m) saliency vectors (+ attention)."""
+        assert planes.shape[2:] == self.grid_shape, (planes.shape, self.grid_shape)
+        return self.encoder(self.embed(pad_and_patch(planes, self.patch)),
+                            want_saliency=want_saliency)
+
+    def forward_positions(self, positions: torch.Tensor, want_saliency: bool = False):
+        """positions (G, B, 2) int -> (G, B, C_m): the stream applied to the positional matrix.
+
+        The one-hot plane has a single non-zero patch, so its embedding is the bias everywhere
+        plus the weight row of the agent's offset inside its patch, at its patch: exact.
+        """
+        g, b, _ = positions.shape
+        pos = positions.long()
+        x, y = pos[..., 0], pos[..., 1]
+        patch_index = (x // self.patch) * self.patches_y + (y // self.patch)   # (G, B)
+        offset = (x % self.patch) * self.patch + (y % self.patch)               # (G, B)
+        weight, bias = self.embed.weight, self.embed.bias                      # (G, P2, C)
+        n_tokens = self.patches_x * self.patches_y
+        rows = torch.gather(weight, 1, offset.unsqueeze(-1).expand(g, b, weight.shape[2]))
+        onehot = F.one_hot(patch_index, n_tokens).to(weight.dtype)              # (G, B, I)
+        tokens = bias.unsqueeze(1) + onehot.unsqueeze(-1) * rows.unsqueeze(2)   # (G, B, I, C)
+        return self.encoder(tokens, want_saliency=want_saliency)
+
+
+class SfdaNet(nn.Module):
+    """sfDA6-X / sfDA7-X with an IQN head, G ensemble members (one per independent learner)."""
+
+    def __init__(self, config: ModelConfig, n_local_channels: int, view_size: int,
+                 grid_shape: tuple[int, int], n_members: int = 1, adc_scale: float = 1.0,
+                 n_actions: int = N_ACTIONS):
+        super().__init__()
+        self.config = config
+        self.kind = config.kind
+        self.n_members = n_members
+        self.grid_shape = tuple(int(s) for s in grid_shape)
+        self.n_local_channels = n_local_channels
+        self.view_size = view_size
+        self.adc_scale = float(adc_scale)
+        self.n_actions = n_actions
+        self.streams_order = stream_names(config.kind)
+        width = stream_width(config)
+        self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
+                                                              config, width)
+                                      for name in self.streams_order})
+        d = config.embed_dim
+        self.phi = BLinear(n_members, width * len(self.streams_order), d)
+        p = config.local_patch
+        assert view_size % p == 0, (view_size, p)
+        self.local_embed = BLinear(n_members, n_local_channels * p * p, d)
+        self.local = Encoder(n_members, (view_size // p) ** 2, d, config.local_layers,
+                             config.n_heads, config.mlp_ratio, learned_cls=False)
+        self.tau_embed = BLinear(n_members, config.n_cosines, d)
+        self.value1 = BLinear(n_members, d, config.dueling_hidden)
+        self.value2 = BLinear(n_members, config.dueling_hidden, 1)
+        self.adv1 = BLinear(n_members, d, config.dueling_hidden)
+        self.adv2 = BLinear(n_members, config.dueling_hidden, n_actions)
+
+    # -------------------------------------------------------------------------- stages
+    def _stream(self, name: str, planes, want_saliency: bool):
+        stream = self.streams[name]
+        if isinstance(planes, Planes):
+            ids, inverse = torch.unique(planes.index, return_inverse=True)      # (U,), (G, B)
+            g = planes.index.shape[0]
+            table = planes.table[ids].unsqueeze(0).expand(g, -1, -1, -1)
+            vectors, sal = stream(table, want_saliency)                         # (G, U, C)
+            gathered = torch.gather(vectors, 1, inverse.unsqueeze(-1).expand(
+                -1, -1, vectors.shape[-1]))
+            if sal is not None:
+                sal = torch.gather(sal, 1, inverse.view(*inverse.shape, 1, 1).expand(
+                    -1, -1, sal.shape[2], sal.shape[3]))
+            return gathered, sal
+        return stream(planes, want_saliency)
+
+    def conditional(self, positions: torch.Tensor, dc, adc=None, want_saliency: bool = False):
+        """The conditional module: v^sal (G, B, sum C_m) and per-stream saliency."""
+        vectors = []
+        saliency = {}
+        v, saliency['position'] = self.streams['position'].forward_positions(
+            positions, want_saliency)
+        vectors.append(v)
+        v, saliency['dc'] = self._stream('dc', dc, want_saliency)
+        vectors.append(v)
+        if self.kind == 'sfda7':
+            if adc is None:
+                raise ValueError('an sfda7 model needs the ADC planes')
+            if isinstance(adc, Planes):
+                adc = Planes(adc.table / self.adc_scale, adc.index)
+            else:
+                adc = adc / self.adc_scale
+            v, saliency['adc'] = self._stream('adc', adc, want_saliency)
+            vectors.append(v)
+        return torch.cat(vectors, dim=-1), saliency
+
+    def embed_state(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
+                    want_saliency: bool = False):
+        """State embedding h^0_{L_L}.
+
+        Args:
+            local_view: (G, B, C, R, R) float.
+            positions: (G, B, 2) int [x, y].
+            dc: (G, B, X, Y) float or Planes.
+            adc: same, or None for sfda6 (ignored by sfda6).
+        Returns:
+            (G, B, d) and a saliency dict {stream name: (G, B, heads, I_m + 1),
+            'local': (G, B, heads, I_L + 1)} (values None unless want_saliency).
+        """
+        g, b = local_view.shape[:2]
+        assert local_view.shape[2:] == (self.n_local_channels, self.view_size,
+                                        self.view_size), local_view.shape
+        assert positions.shape == (g, b, 2), positions.shape
+        v_sal, saliency = self.conditional(positions, dc, adc, want_saliency)
+        cls = self.phi(v_sal)                                                  # (G, B, d)
+        p = self.config.local_patch
+        r = self.view_size
+        patches = local_view.reshape(g, b, self.n_local_channels, r // p, p, r // p, p)
+        patches = patches.permute(0, 1, 3, 5, 2, 4, 6).reshape(g, b, (r // p) ** 2, -1)
+        h, saliency['local'] = self.local(self.local_embed(patches), cls, want_saliency)
+        return h, saliency
+
+    def head(self, h: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+        """IQN dueling head: h (G, B, d), taus (G, B, T) -> quantiles (G, B, T, A)."""
+        assert taus.shape[:2] == h.shape[:2], (taus.shape, h.shape)
+        phi_tau = F.relu(self.tau_embed(cosine_basis_functions(taus, self.config.n_cosines)))
+        x = h.unsqueeze(2) * phi_tau                                           # (G, B, T, d)
+        value = self.value2(F.relu(self.value1(x)))                            # (G, B, T, 1)
+        adv = self.adv2(F.relu(self.adv1(x)))                                  # (G, B, T, A)
+        return value + adv - adv.mean(dim=-1, keepdim=True)
+
+    def forward(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc,
+                taus: torch.Tensor, want_saliency: bool = False):
+        """Quantiles Z_tau(s, a): (G, B, T, A); with want_saliency also the saliency dict."""
+        h, saliency = self.embed_state(local_view, positions, dc, adc, want_saliency)
+        quantiles = self.head(h, taus)
+        return (quantiles, saliency) if want_saliency else quantiles
+
+    # ------------------------------------------------------------------------ helpers
+    def set_matmul_precision(self, precision: str) -> 'SfdaNet':
+        """'float32' (exact) or 'bfloat16' (bf16 matmul operands, float32 everything else)."""
+        if precision not in ('float32', 'bfloat16'):
+            raise ValueError(f'matmul precision {precision!r}: expected float32 or bfloat16')
+        dtype = None if precision == 'float32' else torch.bfloat16
+        for module in self.modules():
+            if isinstance(module, BLinear):
+                module.matmul_dtype = dtype
+        return self
+
+    def member(self, index: int) -> 'SfdaNet':
+        """A single-member (G = 1) copy of member `index` (a policy for one agent)."""
+        net = SfdaNet(self.config, self.n_local_channels, self.view_size, self.grid_shape, 1,
+                      self.adc_scale, self.n_actions)
+        state = {k: v[index:index + 1].clone() for k, v in self.state_dict().items()}
+        net.load_state_dict(state)
+        return net
+
+
+def build_model(config: Config, grid_shape: tuple[int, int], n_local_channels: int,
+                n_members: int | None = None) -> SfdaNet:
+    """The network a config describes; n_members defaults to N (independent) or 1 (shared)."""
+    if n_members is None:
+        n_members = 1 if config.learner.shared_params else config.game.n_agents
+    adc_scale = config.model.adc_scale or max(1, config.game.n_agents - 1)
+    return SfdaNet(config.model, n_local_channels, config.game.view_size, grid_shape,
+                   n_members, adc_scale)

@@ -1,0 +1,347 @@
+"""Train sfDA6-IQN / sfDA7-IQN on the vectorized object collection game (no ROS needed).
+
+    train --config config/train/sfda7_iqn.yaml [--set section.key=value ...]
+          [--device cpu|cuda] [--resume CKPT] [--run-dir DIR] [--no-progress]
+
+Each round plays n_envs episodes in parallel; every agent of every environment draws its DC
+from train.dc_set per episode (paper Fig. 8). Acting is batched over all B * N agents. One
+vector step adds B * N transitions to the replay; learner.updates_per_step gradient steps
+follow it once learner.warmup_steps environment steps have been played.
+
+Run directory: config.yaml (resolved), progress.csv (one row per episode), tb/ (TensorBoard),
+checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), best.pt (the highest mean
+objects per episode between two checkpoints), last.pt, and replay.pt (the replay buffer of
+last.pt, for an exact resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+from sfda_ros.core.agent import act, Learner
+from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_checkpoint,
+                                      save_checkpoint)
+from sfda_ros.core.config import Config, load_config, save_config
+from sfda_ros.core.dc import named_dc
+from sfda_ros.core.game import Game
+from sfda_ros.core.model import Planes
+from sfda_ros.core.observation import n_local_channels
+from sfda_ros.core.replay import PlaneTable, ReplayBuffer
+from sfda_ros.core.world import load_world
+
+CSV_FIELDS = ('episode', 'env', 'env_steps', 'objects', 'reward', 'objects_in_dc',
+              'collisions', 'loss', 'epsilon', 'env_steps_per_s', 'wall_s')
+
+
+class Trainer:
+    """The training loop; `run()` plays rounds until train.episodes episodes are done."""
+
+    def __init__(self, config: Config, run_dir: str, device: str | None = None,
+                 resume: str | None = None, progress: bool = True):
+        self.config = config
+        self.run_dir = run_dir
+        self.device = torch.device(device or config.train.device)
+        self.progress = progress
+        t = config.train
+        if t.threads > 0:
+            torch.set_num_threads(t.threads)
+        torch.manual_seed(t.seed)                       # network initialisation
+        self.rng = np.random.default_rng([t.seed, 1])   # DC draws, exploration, replay sampling
+        self.world = load_world(config.game.map)
+        g = config.game
+        self.n_envs = t.n_envs
+        self.game = Game(self.world, g, n_envs=t.n_envs, seed=t.seed)
+        self.n_channels = n_local_channels(g.n_agents, g.agent_channels)
+        self.learner = Learner(config, self.world.shape, self.n_channels, self.device)
+        self.replay = ReplayBuffer(config.learner.replay_capacity, g.n_agents,
+                                   self.n_channels, g.view_size)
+        self.dc_table = PlaneTable(self.world.shape)
+        self.adc_table = PlaneTable(self.world.shape)
+        self.dc_library = np.stack([named_dc(name, self.world.shape) for name in t.dc_set])
+        self.dc_library_ids = self.dc_table.ids(self.dc_library)
+        self.rounds_total = math.ceil(t.episodes / t.n_envs)
+        self.round = 0
+        self.episodes = 0
+        self.env_steps = 0
+        self.epsilon = config.learner.eps_start
+        self.update_credit = 0.0
+        self.last_sync = 0
+        self.best_objects = -math.inf
+        self.window_objects: list[float] = []
+        self.wall_before = 0.0
+        self.losses: list[float] = []
+        os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
+        if resume:
+            self._resume(resume)
+        save_config(config, os.path.join(run_dir, 'config.yaml'))
+        self.csv_path = os.path.join(run_dir, 'progress.csv')
+        if not os.path.exists(self.csv_path) or self.episodes == 0:
+            with open(self.csv_path, 'w', newline='', encoding='utf-8') as stream:
+                csv.writer(stream).writerow(CSV_FIELDS)
+        self.writer = None
+
+    # ------------------------------------------------------------------ one round
+    def _round(self) -> dict:
+        """Play n_envs episodes in parallel, learning along; returns the round's figures."""
+        cfg = self.config
+        lc = cfg.learner
+        b, n = self.n_envs, cfg.game.n_agents
+        choice = self.rng.integers(0, len(self.dc_library), size=(b, n))
+        self.game.reset(self.dc_library[choice])
+        dc_ids = self.dc_library_ids[choice]
+        adc_ids = self.adc_table.ids(self.game.adcs)
+        dc_table = self.dc_table.tensor(self.device)
+        adc_table = self.adc_table.tensor(self.device)
+        is_sfda7 = cfg.model.kind == 'sfda7'
+        obs = self.game.observe(np.uint8)
+        view, positions = obs.local_view, obs.positions
+        objects = np.zeros(b, dtype=np.int64)
+        in_dc = np.zeros(b, dtype=np.int64)
+        collisions = np.zeros(b, dtype=np.int64)
+        reward = np.zeros(b, dtype=np.float64)
+        losses = []
+        while not self.game.done:
+            actions = act(self.learner.online, view, positions, Planes(dc_table, dc_ids),
+                          Planes(adc_table, adc_ids) if is_sfda7 else None, self.epsilon,
+                          lc.n_action_quantiles, self.rng, self.learner.generator,
+                          self.device)
+            result = self.game.step(actions)
+            nxt = self.game.observe(np.uint8)
+            # The episode's last step (t = H) is a truncation: stored like any other, it
+            # bootstraps from s' (the game has no terminal state).
+            self.replay.add(view, positions, dc_ids, adc_ids, actions, result.rewards,
+                            nxt.local_view, nxt.positions)
+            objects += result.collected.sum(axis=1)
+            in_dc += result.collected_in_dc.sum(axis=1)
+            collisions += result.collided.sum(axis=1)
+            reward += result.rewards.sum(axis=1)
+            view, positions = nxt.local_view, nxt.positions
+            self.env_steps += b
+            if self.env_steps >= lc.warmup_steps:
+                self.update_credit += lc.updates_per_step
+                while self.update_credit >= 1.0:
+                    batch = self.replay.sample(lc.batch_size, self.learner.n_members, self.rng,
+                                               self.device)
+                    losses.append(self.learner.update(batch, dc_table, adc_table))
+                    self.update_credit -= 1.0
+            if self.env_steps - self.last_sync >= lc.target_sync_episodes * \
+                    cfg.game.episode_steps:
+                self.learner.sync_target()
+                self.last_sync = self.env_steps
+        self.round += 1
+        self.episodes += b
+        epsilon_used = self.epsilon
+        self.epsilon = max(lc.eps_end, self.epsilon * lc.eps_decay ** b)
+        return {'objects': objects, 'reward': reward, 'in_dc': in_dc,
+                'collisions': collisions, 'epsilon': epsilon_used,
+                'loss': float(np.mean(losses)) if losses else float('nan')}
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> dict:
+        from torch.utils.tensorboard import SummaryWriter
+        self.writer = SummaryWriter(os.path.join(self.run_dir, 'tb'))
+        if self.episodes == 0:
+            self.writer.add_text('config', '```\n' + repr(self.config.to_dict()) + '\n```')
+        start = time.time()
+        start_steps = self.env_steps
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=self.rounds_total * self.n_envs, initial=self.episodes,
+                       unit='ep', dynamic_ncols=True, file=sys.stderr)
+        ckpt_every = self.config.train.checkpoint_every
+        last_round = {}
+        try:
+            while self.round < self.rounds_total:
+                episodes_before = self.episodes
+                last_round = self._round()
+                wall = self.wall_before + time.time() - start
+                sps = (self.env_steps - start_steps) / max(1e-9, time.time() - start)
+                self._log(last_round, episodes_before, sps, wall)
+                self.window_objects.extend(last_round['objects'].tolist())
+                if bar is not None:
+                    bar.update(self.n_envs)
+                    bar.set_postfix(objects=f"{last_round['objects'].mean():.1f}",
+                                    eps=f"{last_round['epsilon']:.3f}", sps=f'{sps:.0f}')
+                crossed = self.episodes // ckpt_every > episodes_before // ckpt_every
+                if crossed or self.round == self.rounds_total:
+                    self.save(wall)
+        finally:
+            if bar is not None:
+                bar.close()
+            self.writer.close()
+        wall = self.wall_before + time.time() - start
+        return {'episodes': self.episodes, 'env_steps': self.env_steps,
+                'updates': self.learner.updates, 'wall_s': wall,
+                'last_objects_mean': float(last_round['objects'].mean()) if last_round else None,
+                'run_dir': self.run_dir}
+
+    def _log(self, figures: dict, episodes_before: int, sps: float, wall: float) -> None:
+        rows = []
+        for env in range(self.n_envs):
+            rows.append([episodes_before + env + 1, env, self.env_steps,
+                         int(figures['objects'][env]), float(figures['reward'][env]),
+                         int(figures['in_dc'][env]), int(figures['collisions'][env]),
+                         figures['loss'], figures['epsilon'], round(sps, 2), round(wall, 2)])
+        with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
+            csv.writer(stream).writerows(rows)
+        if self.round % max(1, self.config.train.log_every) == 0:
+            step = self.env_steps
+            w = self.writer
+            w.add_scalar('episode/objects', float(figures['objects'].mean()), step)
+            w.add_scalar('episode/reward', float(figures['reward'].mean()), step)
+            w.add_scalar('episode/objects_in_dc', float(figures['in_dc'].mean()), step)
+            w.add_scalar('episode/collisions', float(figures['collisions'].mean()), step)
+            if not math.isnan(figures['loss']):
+                w.add_scalar('train/loss', figures['loss'], step)
+            w.add_scalar('train/epsilon', figures['epsilon'], step)
+            w.add_scalar('train/env_steps_per_s', sps, step)
+
+    # ------------------------------------------------------------------ checkpoints
+    def training_state(self, wall: float) -> dict:
+        return {
+            'learner': self.learner.state_dict(),
+            'counters': {'round': self.round, 'episodes': self.episodes,
+                         'env_steps': self.env_steps, 'epsilon': self.epsilon,
+                         'update_credit': self.update_credit, 'last_sync': self.last_sync,
+                         'best_objects': self.best_objects, 'wall_s': wall},
+            'rng': self.rng.bit_generator.state,
+            'game_rngs': [r.bit_generator.state for r in self.game.rngs],
+            'game_episode': self.game.episode,
+            'dc_table': self.dc_table.state_dict(),
+            'adc_table': self.adc_table.state_dict(),
+            'torch_rng': torch.get_rng_state(),
+        }
+
+    def save(self, wall: float) -> str:
+        """Write ckpt_<episode>.pt, last.pt, maybe best.pt, and replay.pt; prune old ones."""
+        t = self.config.train
+        window = self.window_objects
+        score = float(np.mean(window)) if window else -math.inf
+        self.window_objects = []
+        if score > self.best_objects:
+            self.best_objects = score
+            save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config,
+                            self.learner.online,
+                            {'counters': {'episodes': self.episodes,
+                                          'env_steps': self.env_steps,
+                                          'objects_mean': score}})
+        state = self.training_state(wall)
+        path = os.path.join(self.run_dir, 'checkpoints', f'ckpt_{self.episodes:07d}.pt')
+        save_checkpoint(path, self.config, self.learner.online, state)
+        save_checkpoint(os.path.join(self.run_dir, 'last.pt'), self.config,
+                        self.learner.online, state)
+        if t.save_replay:
+            atomic_torch_save({'episodes': self.episodes, 'replay': self.replay.state_dict()},
+                              os.path.join(self.run_dir, 'replay.pt'))
+        periodic = sorted(glob.glob(os.path.join(self.run_dir, 'checkpoints', 'ckpt_*.pt')))
+        for old in periodic[:-max(1, t.keep_checkpoints)]:
+            os.unlink(old)
+        return path
+
+    def _resume(self, path: str) -> None:
+        data = load_checkpoint(path, self.device)
+        state = data.get('training')
+        if not state or 'learner' not in state:
+            raise CheckpointError(f'checkpoint {path!r} holds no training state to resume from')
+        self.learner.load_state_dict(state['learner'])
+        c = state['counters']
+        self.round, self.episodes, self.env_steps = c['round'], c['episodes'], c['env_steps']
+        self.epsilon, self.update_credit = c['epsilon'], c['update_credit']
+        self.last_sync, self.best_objects = c['last_sync'], c['best_objects']
+        self.wall_before = c['wall_s']
+        self.rng.bit_generator.state = state['rng']
+        if len(state['game_rngs']) != len(self.game.rngs):
+            raise CheckpointError(f'checkpoint {path!r} was trained with '
+                                  f"{len(state['game_rngs'])} environments, not {self.n_envs}")
+        for r, s in zip(self.game.rngs, state['game_rngs']):
+            r.bit_generator.state = s
+        self.game.episode = state['game_episode']
+        self.dc_table.load_state_dict(state['dc_table'])
+        self.adc_table.load_state_dict(state['adc_table'])
+        torch.set_rng_state(state['torch_rng'])
+        replay_path = os.path.join(self.run_dir, 'replay.pt')
+        replay = None
+        if os.path.exists(replay_path):
+            replay = torch.load(replay_path, weights_only=True)
+        if replay is not None and replay['episodes'] == self.episodes:
+            self.replay.load_state_dict(replay['replay'])
+        else:
+            print(f'warning: no replay buffer saved at episode {self.episodes} next to {path}; '
+                  'resuming with an empty replay (not an exact resume)', file=sys.stderr)
+        csv_path = os.path.join(self.run_dir, 'progress.csv')
+        if os.path.exists(csv_path):   # drop rows logged after the checkpoint
+            with open(csv_path, newline='', encoding='utf-8') as stream:
+                rows = list(csv.reader(stream))
+            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= self.episodes]
+            with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
+                csv.writer(stream).writerows(kept)
+
+
+def default_run_dir(config: Config) -> str:
+    stamp = time.strftime('%Y%m%d_%H%M%S')
+    return os.path.join(config.train.run_dir, f'{config.model.kind}_iqn_s{config.train.seed}_'
+                                              f'{stamp}')
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='train', description=__doc__.split('\n')[0])
+    parser.add_argument('--config', help='training YAML (config/train/*.yaml)')
+    parser.add_argument('--set', dest='overrides', action='append', default=[],
+                        metavar='SECTION.KEY=VALUE', help='override a config value (repeatable)')
+    parser.add_argument('--device', choices=('cpu', 'cuda'), help='overrides train.device')
+    parser.add_argument('--resume', metavar='CKPT', help='resume from a checkpoint (its config '
+                        'is used; --set may change e.g. train.episodes)')
+    parser.add_argument('--run-dir', help='run directory (default: <train.run_dir>/<name>, or '
+                        'the resumed checkpoint\'s run directory)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    args = parser.parse_args(argv)
+    if not args.config and not args.resume:
+        parser.error('one of --config or --resume is required')
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from sfda_ros.core.config import ConfigError
+    try:
+        if args.resume:
+            config = load_checkpoint(args.resume)['config_object']
+            if args.overrides:
+                config = config.with_overrides(args.overrides)
+            folder = os.path.dirname(os.path.abspath(args.resume))
+            if os.path.basename(folder) == 'checkpoints':
+                folder = os.path.dirname(folder)
+            run_dir = args.run_dir or folder
+        else:
+            config = load_config(args.config, args.overrides)
+            run_dir = args.run_dir or default_run_dir(config)
+        if args.device:
+            config = config.with_overrides([f'train.device={args.device}'])
+    except (ConfigError, CheckpointError) as exc:
+        print(f'train: {exc}', file=sys.stderr)
+        return 2
+    if config.train.device == 'cuda' and not torch.cuda.is_available():
+        print('train: --device cuda but no CUDA device is available', file=sys.stderr)
+        return 2
+    os.makedirs(run_dir, exist_ok=True)
+    trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
+    print(f'train: run directory {run_dir}', file=sys.stderr)
+    summary = trainer.run()
+    print(f"train: done, {summary['episodes']} episodes, {summary['env_steps']} env steps, "
+          f"{summary['updates']} updates in {summary['wall_s']:.0f} s; last objects/episode "
+          f"{summary['last_objects_mean']}", file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
