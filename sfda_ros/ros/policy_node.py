@@ -95,26 +95,29 @@ class ModelBrain:
         self.n_agents = config.game.n_agents if config.game.agent_channels == 'per_agent' \
             else None
         self.n_taus = config.learner.n_action_quantiles
-        self.generator = torch.Generator(device='cpu').manual_seed(seed)
+        self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
+        self._dc_key = self._adc_key = self._dc_t = self._adc_t = None
 
     def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        from sfda_ros.core.agent import greedy_policy_actions
         from sfda_ros.core.observation import local_views
         torch = self.torch
         game = self.config.game
         view = local_views(walls, objects[None], positions[None], game.view_size,
                            game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
-        with torch.inference_mode():
-            dev = self.device
-            taus = torch.rand((1, 1, self.n_taus), generator=self.generator).to(dev)
-            quantiles = self.net(
-                torch.from_numpy(view).to(dev),
-                torch.from_numpy(positions[agent][None, None].copy()).to(dev),
-                torch.from_numpy(dc[None, None].astype(np.float32)).to(dev),
-                torch.from_numpy(adc[None, None].astype(np.float32)).to(dev)
-                if self.needs_adc else None,
-                taus)                                                          # (1, 1, T, A)
-            return int(quantiles.mean(dim=2)[0, 0].argmax())
+        dev = self.device
+        if self._dc_key is not dc:        # planes change rarely: convert once
+            self._dc_key, self._dc_t = dc, torch.from_numpy(
+                dc[None, None].astype(np.float32)).to(dev)
+        if self.needs_adc and self._adc_key is not adc:
+            self._adc_key, self._adc_t = adc, torch.from_numpy(
+                adc[None, None].astype(np.float32)).to(dev)
+        actions = greedy_policy_actions(
+            self.net, torch.from_numpy(view).to(dev),
+            torch.from_numpy(positions[agent][None, None].copy()).to(dev), self._dc_t,
+            self._adc_t if self.needs_adc else None, self.n_taus, self.generator)
+        return int(actions[0, 0])
 
 
 def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int, device: str):
@@ -155,26 +158,15 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
 
 
 def _load_with_core(core_checkpoint, path: str, agent: int, device: str):
-    """(single-member net, Config) through the core's loader (whichever API it offers)."""
-    if hasattr(core_checkpoint, 'load_policy'):
-        loaded = core_checkpoint.load_policy(path, device)
-    elif hasattr(core_checkpoint, 'load_checkpoint'):
-        loaded = core_checkpoint.load_checkpoint(path, device)
-    else:
-        raise CheckpointError(f'checkpoint {path!r}: sfda_ros.core.checkpoint offers neither '
-                              'load_policy nor load_checkpoint')
-    net = getattr(loaded, 'net', None) or getattr(loaded, 'model', None)
-    config = getattr(loaded, 'config', None)
-    if isinstance(loaded, tuple):
-        net, config = loaded[0], loaded[1]
-    if net is None or config is None:
-        raise CheckpointError(f'checkpoint {path!r}: the loader returned no network/config')
-    if net.n_members > 1:
-        if agent >= net.n_members:
-            raise CheckpointError(f'checkpoint {path!r} holds {net.n_members} agents\' '
-                                  f'networks; there is none for agent {agent}')
-        net = net.member(agent)
-    return net, config
+    """(single-member net, Config) of `agent` through core checkpoint.load_policy."""
+    try:
+        config, nets = core_checkpoint.load_policy(path, device)
+    except core_checkpoint.CheckpointError as exc:
+        raise CheckpointError(str(exc)) from exc
+    if agent >= len(nets):
+        raise CheckpointError(f'checkpoint {path!r} was trained for {len(nets)} agents; there '
+                              f'is no network for agent {agent}')
+    return nets[agent], config
 
 
 # ------------------------------------------------------------------------------ node
@@ -217,6 +209,7 @@ class PolicyNode(Node):
         self.objects = None        # (stamp_ns, (X, Y) bool)
         self.poses = None          # (stamp_ns, PoseArray)
         self.last_answered = -1
+        self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.pending = None        # a state waiting for the DC (stamp_ns, objects, positions)
         self.said = set()
         self.started = self.get_clock().now()
@@ -254,6 +247,7 @@ class PolicyNode(Node):
             self.count('bad_map', 'a /map of another size arrived; keeping the first one')
             return
         self.info, self.walls = msg.info, walls
+        self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
             self.brain = self.make_model_brain()
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
@@ -319,8 +313,16 @@ class PolicyNode(Node):
         if self.objects is None or self.poses is None or self.info is None:
             return
         stamp = self.objects[0]
-        if stamp != self.poses[0] or stamp <= self.last_answered:
+        if stamp != self.poses[0] or stamp < self.last_answered:
             return
+        if stamp == self.last_answered:
+            # The sim re-published a state it got no goal for: send the same goal again.
+            if self.last_goal is not None and self.last_goal[0] == stamp:
+                self.counters['goal_resent'] += 1
+                self.pub_goal.publish(self.last_goal[1])
+            return
+        if self.last_answered < 0:
+            self.get_logger().info(f'first state ({stamp * 1e-9:.3f} s) received')
         self.last_answered = stamp
         try:
             positions = cv.pose_array_to_positions(self.poses[1], self.info)
@@ -372,7 +374,9 @@ class PolicyNode(Node):
             adc = np.zeros(shape, dtype=np.float32)
         action = self.brain.act(self.agent, self.walls, objects, positions, dc, adc)
         cell = positions[self.agent] + ACTION_DELTAS[action]
-        self.pub_goal.publish(cv.goal_to_msg(cell, self.info, cv.ns_to_stamp(stamp)))
+        goal = cv.goal_to_msg(cell, self.info, cv.ns_to_stamp(stamp))
+        self.last_goal = (stamp, goal)
+        self.pub_goal.publish(goal)
 
 
 # ------------------------------------------------------------------------------ mains

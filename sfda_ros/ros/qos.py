@@ -19,12 +19,13 @@ STATE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-# /sim/episode: summaries are rare and must not be lost by a briefly slow reader.
+# /sim/episode: summaries are rare; the last 100 stay available to a reader that joins late
+# (transient local), so a slow discovery never loses an episode.
 EPISODE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 # /clock: as rclpy's time source subscribes to it (best effort is accepted by a reliable

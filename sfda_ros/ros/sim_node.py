@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -48,6 +49,7 @@ PARAMETERS = {
     'episodes': (0, 'episodes to play, then stop stepping (0: forever)'),
     'step_period': (0.1, 'sim seconds per step (/clock advances by this each step)'),
     'action_timeout': (0.5, 'lockstep: wall seconds to wait for goals before late agents hold'),
+    'resend_period': (0.1, 'lockstep: re-publish an unanswered state every this many seconds'),
     'startup_timeout': (10.0, 'wall seconds to wait for every policy and DC before state 0'),
     'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
     'rate_hz': (10.0, 'realtime: steps per wall second'),
@@ -64,33 +66,6 @@ FIRST_STATE_TIMEOUT = 3.0
 """Wall seconds the very first state waits for goals (at least action_timeout)."""
 
 
-def make_hold_stepper(game):
-    """A function step(actions (N,) int, hold (N,) bool) -> StepResult for a B = 1 game.
-
-    Uses the core's hold action when it has one (core_game.HOLD); otherwise a held agent bumps
-    into an adjacent wall (it stays where it is but the game scores a collision). See ROS.md.
-    """
-    hold_action = getattr(core_game, 'HOLD', None)
-    deltas = core_game.ACTION_DELTAS
-
-    def step(actions, hold):
-        actions = np.asarray(actions, dtype=np.int64).copy()
-        if hold.any():
-            if hold_action is not None:
-                actions[hold] = hold_action
-            else:
-                walls = game.walls
-                x_size, y_size = walls.shape
-                for i in np.flatnonzero(hold):
-                    for a, (dx, dy) in enumerate(deltas):
-                        x, y = game.positions[0, i] + (dx, dy)
-                        if not (0 <= x < x_size and 0 <= y < y_size) or walls[x, y]:
-                            actions[i] = a
-                            break
-        return game.step(actions[None])
-    return step
-
-
 class SimNode(Node):
     """The game as a node; see the module docstring for the protocol."""
 
@@ -103,6 +78,7 @@ class SimNode(Node):
         check(p['action_timeout'] > 0, 'action_timeout', p['action_timeout'], '> 0')
         check(p['mode'] in ('lockstep', 'realtime'), 'mode', p['mode'],
               "'lockstep' or 'realtime'")
+        check(0 < p['resend_period'], 'resend_period', p['resend_period'], '> 0')
         check(p['rate_hz'] > 0, 'rate_hz', p['rate_hz'], '> 0')
         check(p['episodes'] >= 0, 'episodes', p['episodes'], '>= 0')
         self.p = p
@@ -116,7 +92,6 @@ class SimNode(Node):
             self.game = core_game.Game(self.world, self.config, n_envs=1, seed=p['seed'])
         except ValueError as exc:
             raise ParameterError(f'game parameters rejected: {exc}') from exc
-        self._step = make_hold_stepper(self.game)
         self.n = p['n_agents']
         self.info = cv.make_info(self.world.shape, p['resolution'],
                                  (p['origin_x'], p['origin_y']))
@@ -147,11 +122,13 @@ class SimNode(Node):
         self.running = False
         self.finished = False
         self.goals = [None] * self.n  # lockstep: action (int) or 'hold' per agent for state k
+        self.answered = [-1] * self.n  # stamp (ns) of each agent's last accepted goal
         self.latest_goal = [None] * self.n  # realtime: (stamp_ns, PoseStamped)
         self.started_at = self.get_clock().now()
         self.startup_timer = self.create_timer(0.05, self.check_startup)
         self.timeout_timer = None
-        self.grace_ticks = 0
+        self.deadline = 0.0           # lockstep: monotonic time when late agents hold
+        self.state_published_at = 0.0
         self.tick_timer = None
         self.get_logger().info(
             f"map {self.world.name!r} {self.world.width} x {self.world.height}, "
@@ -183,12 +160,13 @@ class SimNode(Node):
         self.startup_timer.cancel()
         self.start_episode()
         if self.p['mode'] == 'lockstep':
-            self.timeout_timer = self.create_timer(self.p['action_timeout'], self.on_timeout)
-            # State 0 waits longer: a policy may still be waiting for its latched DC.
-            self.grace_ticks = int(np.ceil(FIRST_STATE_TIMEOUT / self.p['action_timeout'])) - 1
+            period = min(self.p['resend_period'], self.p['action_timeout'])
+            self.timeout_timer = self.create_timer(period, self.on_timeout)
         else:
             self.tick_timer = self.create_timer(1.0 / self.p['rate_hz'], self.on_tick)
         self.publish_state()
+        # State 0 waits longer: a policy may still be waiting for its latched DC.
+        self.deadline = time.monotonic() + max(FIRST_STATE_TIMEOUT, self.p['action_timeout'])
 
     # -- episodes --------------------------------------------------------------------------
 
@@ -248,9 +226,12 @@ class SimNode(Node):
     def state_stamp_ns(self) -> int:
         return self.global_step * self.period_ns
 
-    def publish_state(self) -> None:
+    def publish_state(self, resend: bool = False) -> None:
+        """Publish state k; a resend (same stamp) recovers a sample lost in discovery."""
         stamp = cv.ns_to_stamp(self.state_stamp_ns())
-        self.goals = [None] * self.n
+        if not resend:
+            self.goals = [None] * self.n
+            self.deadline = time.monotonic() + self.p['action_timeout']
         self.pub_clock.publish(Clock(clock=stamp))
         positions = self.game.positions[0]
         self.pub_objects.publish(cv.objects_to_msg(self.game.objects[0], self.info, stamp,
@@ -307,26 +288,25 @@ class SimNode(Node):
                 return
             self.latest_goal[i] = msg
             return
+        if stamp <= self.answered[i]:
+            self.counters['goal_duplicate'] += 1   # a repeated answer to a re-published state
+            return
         if stamp < now:
             self.reject(i, 'stale', f'stamp {stamp * 1e-9:.3f} s is before the current state '
                         f'{now * 1e-9:.3f} s')
             return
-        if self.goals[i] is not None:
-            self.counters['goal_duplicate'] += 1
-            self.get_logger().warning(f'second goal of {agent_ns(i)} for state '
-                                      f'{now * 1e-9:.3f} s ignored (duplicate '
-                                      f'#{self.counters["goal_duplicate"]})')
-            return
         action = self.goal_to_action(i, msg)
         self.goals[i] = 'hold' if action is None else action
+        self.answered[i] = stamp
         if all(g is not None for g in self.goals):
             self.advance()
 
     def on_timeout(self) -> None:
         if not self.running or self.p['mode'] != 'lockstep':
             return
-        if self.grace_ticks > 0:
-            self.grace_ticks -= 1
+        if time.monotonic() < self.deadline:
+            self.counters['state_resent'] += 1
+            self.publish_state(resend=True)
             return
         late = [i for i, g in enumerate(self.goals) if g is None]
         for i in late:
@@ -358,11 +338,11 @@ class SimNode(Node):
 
     def advance(self) -> None:
         """Step the game with the collected goals and publish the next state."""
-        self.grace_ticks = 0
         hold = np.array([g == 'hold' for g in self.goals])
-        actions = np.array([0 if g == 'hold' else g for g in self.goals], dtype=np.int64)
+        actions = np.array([core_game.HOLD if g == 'hold' else g for g in self.goals],
+                           dtype=np.int64)
         self.stats['holds'] += hold
-        result = self._step(actions, hold)
+        result = self.game.step(actions[None])
         s = self.stats
         s['reward'] += result.rewards[0]
         s['objects'] += result.collected[0]
@@ -373,7 +353,7 @@ class SimNode(Node):
             s['collections'].append([int(i), int(x), int(y), bool(result.collected_in_dc[0, i])])
         if self.p['record_trajectory']:
             s['trajectory'].append(result.positions[0].tolist())
-            s['actions'].append([-1 if h else int(a) for a, h in zip(actions, hold)])
+            s['actions'].append(actions.tolist())
         self.global_step += 1
         if result.done:
             self.end_episode()
