@@ -1,0 +1,283 @@
+"""`bringup`: start sim + manager + N policy nodes, play episodes, report, shut down cleanly.
+
+The Python equivalent of launch/sfda.launch.py for installs without `launch` (the PyPI wheels):
+the same executables (`python -m sfda_ros.ros.<node>`), namespaces and parameters.
+
+    bringup --scenario pattern1 --episodes 3            # what `make demo` runs
+    bringup --policy greedy --compose --out runs/demo   # scripted, policies in one process
+
+It prints objects per episode (from /sim/episode), writes episodes.json and per-agent collection
+heatmaps (PNG) into --out, then stops every child (SIGINT, then SIGTERM, then SIGKILL; children
+also die with this process) and exits 0 when every episode arrived and every child ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import glob
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from sfda_ros.core.config import package_share_dir
+
+NODE_MODULES = {'sim': 'sfda_ros.ros.sim_node', 'manager': 'sfda_ros.ros.manager_node',
+                'policy': 'sfda_ros.ros.policy_node'}
+
+
+def default_checkpoint() -> str:
+    """The shipped sfDA7 checkpoint in models/ (share/sfda_ros/models when installed), or ''."""
+    try:
+        folder = os.path.join(package_share_dir(), 'models')
+    except FileNotFoundError:
+        return ''
+    for pattern in ('sfda7*.pt', '*.pt'):
+        found = sorted(glob.glob(os.path.join(folder, pattern)))
+        if found:
+            return found[0]
+    return ''
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
+    parser.add_argument('--scenario', default='pattern1', help='config/scenarios/<name>')
+    parser.add_argument('--case', default='0', help='case index or name of the scenario')
+    parser.add_argument('--episodes', type=int, default=3)
+    parser.add_argument('--episode-steps', type=int, default=200, help='H (paper: 200)')
+    parser.add_argument('--n-agents', type=int, default=4)
+    parser.add_argument('--map', default='central_room')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--policy', default='auto',
+                        help="auto (shipped checkpoint, else greedy), checkpoint, greedy, "
+                             "adc_greedy, random, untrained_sfda7, untrained_sfda6")
+    parser.add_argument('--checkpoint', default='', help='checkpoint for --policy checkpoint')
+    parser.add_argument('--compose', action='store_true',
+                        help='run the N policy nodes in one process (one executor)')
+    parser.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
+    parser.add_argument('--action-timeout', type=float, default=0.5)
+    parser.add_argument('--out', default='runs/demo', help='folder for logs, JSON and PNGs')
+    parser.add_argument('--timeout', type=float, default=120.0,
+                        help='seconds allowed per episode before giving up')
+    args = parser.parse_args(argv)
+    if args.policy == 'auto':
+        args.checkpoint = args.checkpoint or default_checkpoint()
+        args.policy = 'checkpoint' if args.checkpoint else 'greedy'
+    return args
+
+
+def ros_params(params: dict) -> list[str]:
+    out = []
+    for key, value in params.items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        elif isinstance(value, str):
+            value = f"'{value}'" if not value or value[0].isdigit() else value
+        out += ['-p', f'{key}:={value}']
+    return out
+
+
+def node_commands(args) -> list[tuple[str, list[str]]]:
+    """(label, argv) of every process, as the launch file describes them."""
+    py = sys.executable
+    sim = {'map': args.map, 'n_agents': args.n_agents, 'seed': args.seed,
+           'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
+           'action_timeout': args.action_timeout}
+    manager = {'scenario': args.scenario, 'case': str(args.case), 'n_agents': args.n_agents}
+    policy = {'policy': args.policy, 'checkpoint': args.checkpoint, 'seed': args.seed,
+              'n_agents': args.n_agents}
+    cmds = [('sim', [py, '-m', NODE_MODULES['sim'], '--ros-args', *ros_params(sim)]),
+            ('manager', [py, '-m', NODE_MODULES['manager'], '--ros-args',
+                         *ros_params(manager)])]
+    if args.compose:
+        agents = ','.join(str(i) for i in range(args.n_agents))
+        cmds.append(('policies', [py, '-m', NODE_MODULES['policy'], '--agents', agents,
+                                  '--ros-args', *ros_params(policy)]))
+    else:
+        for i in range(args.n_agents):
+            cmds.append((f'agent_{i}', [py, '-m', NODE_MODULES['policy'], '--ros-args',
+                                        '-r', f'__ns:=/agent_{i}', *ros_params(policy)]))
+    return cmds
+
+
+def _die_with_parent():
+    """preexec_fn: the child gets SIGTERM if bringup dies (Linux), so nothing is orphaned."""
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+    os.setpgid(0, 0)
+
+
+class Children:
+    """The node processes; stop() ends them all, gently first."""
+
+    def __init__(self, log_dir: str):
+        self.log_dir = log_dir
+        self.procs = []
+
+    def start(self, label: str, argv: list[str]) -> None:
+        log = open(os.path.join(self.log_dir, f'{label}.log'), 'w')
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                preexec_fn=_die_with_parent)
+        log.close()
+        self.procs.append((label, proc))
+
+    def dead(self) -> list[tuple[str, int]]:
+        return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
+
+    def stop(self) -> bool:
+        """SIGINT, then SIGTERM, then SIGKILL; True when every child ended by itself."""
+        clean = True
+        for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            alive = [(label, p) for label, p in self.procs if p.poll() is None]
+            if not alive:
+                break
+            if sig != signal.SIGINT:
+                clean = False
+            for _label, p in alive:
+                try:
+                    os.killpg(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            for _label, p in alive:
+                try:
+                    p.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        return clean
+
+
+def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int) -> list[str]:
+    """Per-agent collection heatmaps over all episodes: heatmap_agent_<i>.png + heatmaps.png."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from sfda_ros.core.world import load_world
+    world = load_world(map_name)
+    counts = np.zeros((n_agents,) + world.shape)
+    for summary in episodes:
+        for agent, x, y, _in_dc in summary.get('collections', []):
+            counts[agent, x, y] += 1
+    walls = np.ma.masked_where(~world.walls.T, world.walls.T)
+    paths = []
+    fig_all, axes = plt.subplots(1, n_agents, figsize=(4.2 * n_agents, 2.8), squeeze=False)
+    for i in range(n_agents):
+        fig, ax = plt.subplots(figsize=(6, 3.4))
+        for a in (ax, axes[0, i]):
+            image = a.imshow(counts[i].T, origin='lower', cmap='viridis')
+            a.imshow(walls, origin='lower', cmap='gray_r', vmin=0, vmax=1.5)
+            a.set_title(f'agent_{i}: {int(counts[i].sum())} objects')
+            a.set_xticks([])
+            a.set_yticks([])
+            if a is ax:
+                fig.colorbar(image, ax=ax, shrink=0.8)
+        path = os.path.join(out, f'heatmap_agent_{i}.png')
+        fig.savefig(path, dpi=100, bbox_inches='tight')
+        plt.close(fig)
+        paths.append(path)
+    fig_all.suptitle(f'where each agent collected ({len(episodes)} episodes)')
+    path = os.path.join(out, 'heatmaps.png')
+    fig_all.savefig(path, dpi=100, bbox_inches='tight')
+    plt.close(fig_all)
+    return paths + [path]
+
+
+def collect_episodes(args, children: Children) -> list[dict]:
+    """Listen on /sim/episode until --episodes arrived (or a timeout / a dead sim)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    from sfda_ros.ros import conversions as cv
+    from sfda_ros.ros import qos
+
+    episodes = []
+
+    def on_episode(msg):
+        try:
+            summary = cv.msg_to_episode(msg)
+        except cv.ConversionError as exc:
+            print(f'bringup: ignored a /sim/episode message: {exc}', file=sys.stderr)
+            return
+        episodes.append(summary)
+        print(f"episode {summary['episode']}: objects {summary.get('objects_total')} "
+              f"per agent {summary['objects']}, reward {summary.get('reward_total', 0):.0f}"
+              f", late {sum(summary.get('late', []))}", flush=True)
+
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=rclpy.SignalHandlerOptions.NO)
+    node = rclpy.create_node('bringup', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    node.create_subscription(String, '/sim/episode', on_episode, qos.EPISODE)
+    deadline = time.monotonic() + args.timeout * (args.episodes + 1)
+    try:
+        while len(episodes) < args.episodes and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+            dead = children.dead()
+            if any(label in ('sim', 'manager') for label, _ in dead) or \
+                    len(dead) == len(children.procs):
+                print(f'bringup: node(s) ended early: {dead}; see {children.log_dir}',
+                      file=sys.stderr)
+                break
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return episodes
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    os.makedirs(args.out, exist_ok=True)
+    log_dir = os.path.join(args.out, 'logs')
+    os.makedirs(log_dir, exist_ok=True)
+    print(f'bringup: {args.n_agents} agents, scenario {args.scenario} case {args.case}, policy '
+          f'{args.policy}{" " + args.checkpoint if args.checkpoint else ""}, {args.episodes} '
+          f'episodes of {args.episode_steps} steps; logs in {log_dir}', flush=True)
+    children = Children(log_dir)
+    interrupted = False
+    episodes = []
+
+    def on_signal(signum, _frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        for label, cmd in node_commands(args):
+            children.start(label, cmd)
+        episodes = collect_episodes(args, children)
+    except KeyboardInterrupt:
+        interrupted = True
+        print('bringup: interrupted, shutting down', file=sys.stderr)
+    finally:
+        clean = children.stop()
+        signal.signal(signal.SIGTERM, previous)
+    failed = [(label, p.returncode) for label, p in children.procs if p.returncode not in (
+        0, -signal.SIGINT)]
+    if episodes:
+        with open(os.path.join(args.out, 'episodes.json'), 'w') as stream:
+            json.dump(episodes, stream)
+        paths = write_heatmaps(episodes, args.out, args.map, args.n_agents)
+        total = [e.get('objects_total', sum(e['objects'])) for e in episodes]
+        print(f'objects per episode: {total} (mean {sum(total) / len(total):.1f}); '
+              f'heatmaps: {", ".join(paths)}', flush=True)
+    if not clean or failed:
+        print(f'bringup: not every node ended cleanly: {failed}; see {log_dir}',
+              file=sys.stderr)
+    if interrupted:
+        sys.exit(130)
+    ok = len(episodes) >= args.episodes and clean and not failed
+    if len(episodes) < args.episodes:
+        print(f'bringup: only {len(episodes)} of {args.episodes} episodes arrived; see '
+              f'{log_dir}', file=sys.stderr)
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,138 @@
+"""`dc`: re-direct one agent by publishing its DC, then exit once it is delivered.
+
+    ros2 run sfda_ros dc agent_2 lower          # entire | half0..3 | left | right | lower | upper
+    ros2 run sfda_ros dc agent_2 --rect 0 0 23 11
+    ros2 run sfda_ros dc agent_2 --image area.pgm   # map-sized PGM, dark = in the DC
+
+It waits for the latched /map (size, resolution, origin), builds the DC with the core's DC
+library, publishes it latched on /agent_i/dc (100 in the DC, 0 outside) and exits 0 once the
+subscribers (manager, policy, sim) acknowledged it. Exit 1: no /map, no subscriber or no
+acknowledgement within --timeout (the message says which); exit 2: bad arguments or DC.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from nav_msgs.msg import OccupancyGrid
+from geometry_msgs.msg import PoseArray
+
+from sfda_ros.core.dc import DC_NAMES, DCError, image_dc, named_dc, rect_dc
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(
+        prog='dc', description='Publish a destination channel (DC) for one agent.')
+    parser.add_argument('agent', help='agent_<i>, /agent_<i> or <i>')
+    parser.add_argument('name', nargs='?', help=f'named DC: {", ".join(DC_NAMES)}')
+    parser.add_argument('--rect', nargs=4, type=int, metavar=('X0', 'Y0', 'X1', 'Y1'),
+                        help='rectangle of cells, inclusive')
+    parser.add_argument('--image', help='PGM image the size of the map; dark pixels are in')
+    parser.add_argument('--timeout', type=float, default=10.0,
+                        help='seconds to wait for /map and for delivery (default 10)')
+    args = parser.parse_args(argv)
+    given = [args.name is not None, args.rect is not None, args.image is not None]
+    if sum(given) != 1:
+        parser.error('give exactly one of: a DC name, --rect X0 Y0 X1 Y1, --image FILE')
+    match = re.fullmatch(r'/?(?:agent_)?(\d+)', args.agent)
+    if not match:
+        parser.error(f'agent {args.agent!r}: expected agent_<i> (e.g. agent_2)')
+    args.agent_id = int(match.group(1))
+    return args
+
+
+def build_dc(args, shape):
+    if args.name is not None:
+        return named_dc(args.name, shape)
+    if args.rect is not None:
+        return rect_dc(shape, *args.rect)
+    return image_dc(args.image, shape)
+
+
+def describe(args) -> str:
+    if args.name is not None:
+        return args.name
+    if args.rect is not None:
+        return 'rect ' + ' '.join(map(str, args.rect))
+    return f'image {args.image}'
+
+
+def spin_until(node, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return predicate()
+
+
+def run(args) -> int:
+    node = rclpy.create_node('dc_cli')
+    log = node.get_logger()
+    topic = f'/agent_{args.agent_id}/dc'
+    got = {}
+    node.create_subscription(OccupancyGrid, '/map', lambda m: got.setdefault('map', m),
+                             qos.LATCHED)
+    node.create_subscription(PoseArray, '/agents/poses', lambda m: got.setdefault('poses', m),
+                             qos.STATE)
+    try:
+        if not spin_until(node, lambda: 'map' in got, args.timeout):
+            print(f'dc: no /map within {args.timeout:.0f} s: is the sim running (same '
+                  'ROS_DOMAIN_ID)?', file=sys.stderr)
+            return 1
+        info = got['map'].info
+        try:
+            dc = build_dc(args, cv.info_shape(info))
+        except DCError as exc:
+            print(f'dc: {exc}', file=sys.stderr)
+            return 2
+        if not dc.any():
+            log.warning(f'the DC for agent_{args.agent_id} holds no cell: it earns nothing')
+        pub = node.create_publisher(OccupancyGrid, topic, qos.LATCHED)
+        if not spin_until(node, lambda: pub.get_subscription_count() > 0, args.timeout):
+            print(f'dc: nobody subscribes to {topic} within {args.timeout:.0f} s: agent_'
+                  f'{args.agent_id} is not part of the team (no manager, policy or sim for it)',
+                  file=sys.stderr)
+            return 1
+        spin_until(node, lambda: 'poses' in got, 1.0)
+        if 'poses' in got and args.agent_id >= len(got['poses'].poses):
+            print(f'dc: agent_{args.agent_id} is not in the team of {len(got["poses"].poses)} '
+                  f'(agents 0..{len(got["poses"].poses) - 1})', file=sys.stderr)
+            return 1
+        pub.publish(cv.dc_to_msg(dc, info))
+        # Latched: subscribers that match late still get it while this process lives.
+        if not pub.wait_for_all_acked(Duration(seconds=args.timeout)):
+            print(f'dc: {topic} was not acknowledged within {args.timeout:.0f} s',
+                  file=sys.stderr)
+            return 1
+        print(f'dc: {topic} <- {describe(args)} ({int(dc.sum())} of {dc.size} cells) delivered to '
+              f'{pub.get_subscription_count()} subscriber(s)')
+        return 0
+    finally:
+        node.destroy_node()
+
+
+def main(args=None):
+    argv = sys.argv if args is None else args
+    parsed = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    code = 1
+    try:
+        code = run(parsed)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()
