@@ -1,0 +1,289 @@
+"""Evaluate a checkpoint (greedy) or a scripted policy on DC scenarios; plot learning curves.
+
+    evaluate --checkpoint PATH | --policy random|greedy|adc_greedy
+             --scenario paper_biased|pattern1|pattern2|exp2|FILE.yaml [--scenario ...]
+             [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
+    evaluate plot-curves RUN_DIR [RUN_DIR ...] [--out PNG] [--smoothing 0.99]
+
+Prints a markdown table: per scenario the team objects and reward per episode (mean +- std),
+and per agent its objects per episode and its DC compliance (the share of its collections
+inside its own DC). A scenario with several cases (paper_biased: 16) pools their episodes.
+--heatmaps writes one PNG per scenario with each agent's collection heatmap (paper Figs. 11-15).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import torch
+
+from sfda_ros.core.agent import act
+from sfda_ros.core.checkpoint import build_net, CheckpointError, load_checkpoint
+from sfda_ros.core.config import ConfigError, GameConfig, load_config
+from sfda_ros.core.dc import DCError, load_scenario
+from sfda_ros.core.game import GameError
+from sfda_ros.core.model import Planes
+from sfda_ros.core.replay import PlaneTable
+from sfda_ros.core.rollout import RolloutStats, run_episodes
+from sfda_ros.core.world import load_world, WorldError
+
+
+def network_policy(net, config, seed: int, device='cpu'):
+    """A rollout act function: greedy (epsilon 0) over the mean of K quantile samples."""
+    generator = torch.Generator(device=device)
+    generator.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    shape = net.grid_shape
+    dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
+    k = config.learner.n_action_quantiles
+
+    def act_fn(game):
+        obs = game.observe()
+        dc = Planes(None, dc_table.ids(game.dcs))
+        adc = Planes(None, adc_table.ids(game.adcs)) if net.kind == 'sfda7' else None
+        dc = Planes(dc_table.tensor(device), dc.index)
+        adc = Planes(adc_table.tensor(device), adc.index) if adc is not None else None
+        return act(net, obs.local_view, obs.positions, dc, adc, 0.0, k, rng, generator, device)
+    return act_fn
+
+
+def scripted_policy(name: str, seed: int):
+    from sfda_ros.core.baselines import make_scripted_policy
+    policy = make_scripted_policy(name, seed)
+
+    def act_fn(game):
+        return policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    return act_fn
+
+
+def evaluate_scenario(world, game_config: GameConfig, scenario_name: str, act_fn,
+                      episodes: int, seed: int, n_envs: int | None = None):
+    """Pooled RolloutStats over the scenario's cases (each case gets `episodes` episodes)."""
+    scenario = load_scenario(scenario_name, world.shape, game_config.n_agents)
+    cases = list(scenario.cases)
+    if not cases:   # random scenario: one drawn case per episode
+        rng = np.random.default_rng([seed, 7])
+        parts = [run_episodes(world, game_config, scenario.draw(rng, world.shape,
+                                                                game_config.n_agents).dcs,
+                              act_fn, 1, seed=seed * 100003 + e) for e in range(episodes)]
+        return scenario, RolloutStats.concatenate(parts), []
+    parts = []
+    for case in cases:
+        parts.append(run_episodes(world, game_config, case.dcs, act_fn, episodes, seed=seed,
+                                  n_envs=n_envs))
+    return scenario, RolloutStats.concatenate(parts), list(zip(cases, parts))
+
+
+def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
+    """The JSON record of one scenario."""
+    episodes = len(stats.team_objects)
+    compliance = stats.compliance
+    agents = []
+    for i in range(stats.agent_objects.shape[1]):
+        agents.append({'agent': i,
+                       'objects': float(stats.agent_objects[:, i].mean()),
+                       'objects_in_dc': float(stats.agent_in_dc[:, i].mean()),
+                       'collisions': float(stats.agent_collisions[:, i].mean()),
+                       'compliance': None if math.isnan(compliance[i]) else
+                       float(compliance[i])})
+    return {
+        'scenario': scenario_name,
+        'episodes': episodes,
+        'objects_mean': float(stats.team_objects.mean()),
+        'objects_std': float(stats.team_objects.std()),
+        'reward_mean': float(stats.team_reward.mean()),
+        'reward_std': float(stats.team_reward.std()),
+        'agents': agents,
+        'cases': [{'name': case.name, 'dcs': list(case.dc_names),
+                   'objects_mean': float(part.team_objects.mean()),
+                   'reward_mean': float(part.team_reward.mean())}
+                  for case, part in case_parts],
+    }
+
+
+def markdown_table(policy: str, records: list[dict]) -> str:
+    n = len(records[0]['agents']) if records else 0
+    head = ('| policy | scenario | episodes | objects / episode | reward / episode | '
+            + ' | '.join(f'agent {i} objects (compliance)' for i in range(n)) + ' |')
+    lines = [head, '|' + '---|' * (5 + n)]
+    for r in records:
+        agents = ' | '.join(
+            f"{a['objects']:.1f} ({'-' if a['compliance'] is None else format(a['compliance'], '.3f')})"
+            for a in r['agents'])
+        lines.append(f"| {policy} | {r['scenario']} | {r['episodes']} | "
+                     f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
+                     f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | {agents} |")
+    return '\n'.join(lines)
+
+
+def save_heatmaps(stats: RolloutStats, path: str, title: str, dc_names=None) -> None:
+    """One PNG: each agent's collection heatmap (x right, y up, as the paper's figures)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    n = stats.heatmaps.shape[0]
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.4), squeeze=False)
+    vmax = max(1, int(stats.heatmaps.max()))
+    for i, ax in enumerate(axes[0]):
+        image = ax.imshow(stats.heatmaps[i].T, origin='lower', cmap='Reds', vmin=0, vmax=vmax)
+        label = f'agent {i}' + (f' ({dc_names[i]})' if dc_names else '')
+        ax.set_title(label, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label='collections')
+    fig.suptitle(title, fontsize=10)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------- learning curves
+
+def ema(values, smoothing: float = 0.99) -> np.ndarray:
+    """Exponential moving average with debiasing (as TensorBoard): (E,) -> (E,)."""
+    out = np.empty(len(values))
+    acc, weight = 0.0, 0.0
+    for i, v in enumerate(values):
+        acc = smoothing * acc + (1 - smoothing) * float(v)
+        weight = smoothing * weight + (1 - smoothing)
+        out[i] = acc / weight
+    return out
+
+
+def read_curve(run_dir: str):
+    """(env steps (E,), objects (E,), label) from a run directory's progress.csv."""
+    path = os.path.join(run_dir, 'progress.csv')
+    if not os.path.exists(path):
+        raise FileNotFoundError(f'{path} does not exist (not a run directory?)')
+    with open(path, newline='', encoding='utf-8') as stream:
+        rows = sorted(csv.DictReader(stream), key=lambda r: int(r['episode']))
+    label = os.path.basename(os.path.normpath(run_dir))
+    steps = 200
+    config_path = os.path.join(run_dir, 'config.yaml')
+    if os.path.exists(config_path):
+        import yaml
+        with open(config_path, encoding='utf-8') as stream:
+            cfg = yaml.safe_load(stream)
+        label = f"{cfg['model']['kind']}-IQN ({label})"
+        steps = cfg['game']['episode_steps']
+    episodes = np.array([int(r['episode']) for r in rows])
+    objects = np.array([float(r['objects']) for r in rows])
+    return episodes * steps, objects, label
+
+
+def plot_curves(run_dirs: list[str], out: str, smoothing: float = 0.99) -> str:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for run_dir in run_dirs:
+        steps, objects, label = read_curve(run_dir)
+        ax.plot(steps, ema(objects, smoothing), label=label)
+    ax.set_xlabel('environment steps')
+    ax.set_ylabel(f'objects per episode (EMA {smoothing})')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+# ---------------------------------------------------------------- command line
+
+def plot_main(argv) -> int:
+    parser = argparse.ArgumentParser(prog='evaluate plot-curves',
+                                     description='EMA learning curves of run directories')
+    parser.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
+    parser.add_argument('--out', help='PNG path (default RUN_DIR/learning_curve.png)')
+    parser.add_argument('--smoothing', type=float, default=0.99)
+    args = parser.parse_args(argv)
+    out = args.out or os.path.join(args.run_dirs[0], 'learning_curve.png')
+    try:
+        plot_curves(args.run_dirs, out, args.smoothing)
+    except FileNotFoundError as exc:
+        print(f'evaluate plot-curves: {exc}', file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == 'plot-curves':
+        return plot_main(argv[1:])
+    parser = argparse.ArgumentParser(prog='evaluate', description=__doc__.split('\n')[0])
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument('--checkpoint', help='a training checkpoint (.pt)')
+    who.add_argument('--policy', choices=('random', 'greedy', 'adc_greedy'),
+                     help='a scripted baseline instead of a checkpoint')
+    parser.add_argument('--scenario', action='append', default=None,
+                        help='paper_biased, pattern1, pattern2, exp2, random or a YAML file '
+                        '(repeatable; default paper_biased)')
+    parser.add_argument('--episodes', type=int, default=10, help='episodes per scenario case')
+    parser.add_argument('--seed', type=int, default=0, help='evaluation seed')
+    parser.add_argument('--config', help='a training YAML whose game section the scripted '
+                        'policies play (default: the paper game)')
+    parser.add_argument('--map', help='map (default: the checkpoint\'s or config\'s, else '
+                        'central_room)')
+    parser.add_argument('--n-envs', type=int, default=None, help='episodes played together')
+    parser.add_argument('--json', help='write the results as JSON here')
+    parser.add_argument('--heatmaps', metavar='DIR', help='write per-agent heatmap PNGs here')
+    parser.add_argument('--device', default='cpu')
+    args = parser.parse_args(argv)
+    scenarios = args.scenario or ['paper_biased']
+    try:
+        if args.checkpoint:
+            data = load_checkpoint(args.checkpoint, args.device)
+            config = data['config_object']
+            game_config = config.game
+            if args.map:
+                game_config = config.with_overrides([f'game.map={args.map}']).game
+            net = build_net(data, args.checkpoint, args.device)
+            world = load_world(game_config.map)
+            if tuple(world.shape) != tuple(net.grid_shape):
+                raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
+                                      f'{tuple(net.grid_shape)} map, not {world.shape}')
+            act_fn = network_policy(net, config, args.seed, args.device)
+            policy = f'{net.kind}-IQN'
+        else:
+            game_config = load_config(args.config).game if args.config else GameConfig()
+            if args.map:
+                game_config = dataclasses.replace(game_config, map=args.map)
+            world = load_world(game_config.map)
+            act_fn = scripted_policy(args.policy, args.seed)
+            policy = args.policy
+        records = []
+        for name in scenarios:
+            scenario, stats, case_parts = evaluate_scenario(world, game_config, name, act_fn,
+                                                            args.episodes, args.seed,
+                                                            args.n_envs)
+            records.append(summarize(scenario.name, stats, case_parts))
+            if args.heatmaps:
+                dc_names = list(case_parts[0][0].dc_names) if len(case_parts) == 1 else None
+                save_heatmaps(stats, os.path.join(args.heatmaps, f'{scenario.name}.png'),
+                              f'{policy}: {scenario.name}, {len(stats.team_objects)} episodes',
+                              dc_names)
+    except (CheckpointError, ConfigError, DCError, GameError, WorldError,
+            FileNotFoundError) as exc:
+        print(f'evaluate: {exc}', file=sys.stderr)
+        return 2
+    print(markdown_table(policy, records))
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            json.dump({'policy': policy, 'checkpoint': args.checkpoint, 'seed': args.seed,
+                       'results': records}, stream, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
