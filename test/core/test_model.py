@@ -1,0 +1,156 @@
+"""sfDA6-X / sfDA7-X: shapes of every stage, padding, Planes == dense, sfDA7 = sfDA6 + ADC."""
+
+import dataclasses
+
+import pytest
+import torch
+
+from sfda_ros.core.config import Config, ModelConfig
+from sfda_ros.core.model import (build_model, pad_and_patch, Planes, SfdaNet, stream_names,
+                                 stream_width)
+
+GRID = (49, 25)
+
+
+def inputs(g=2, b=3, c=6, r=7, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    local_view = (torch.rand(g, b, c, r, r, generator=gen) < 0.3).float()
+    positions = torch.stack([torch.randint(1, 48, (g, b), generator=gen),
+                             torch.randint(1, 24, (g, b), generator=gen)], dim=-1)
+    dc = (torch.rand(g, b, *GRID, generator=gen) < 0.5).float()
+    adc = torch.randint(0, 4, (g, b, *GRID), generator=gen).float()
+    taus = torch.rand(g, b, 4, generator=gen)
+    return local_view, positions, dc, adc, taus
+
+
+def make(kind='sfda7', members=2, **model):
+    torch.manual_seed(0)
+    config = ModelConfig(kind=kind, **model)
+    return SfdaNet(config, 6, 7, GRID, n_members=members, adc_scale=3.0)
+
+
+def test_stream_widths_rule():
+    assert stream_width(ModelConfig(kind='sfda6')) == 32
+    assert stream_width(ModelConfig(kind='sfda7')) == 20           # 64 / 3 -> 20 (4 heads)
+    assert stream_width(ModelConfig(kind='sfda7', cond_dim=24)) == 24
+    assert stream_names('sfda7') == ('position', 'dc', 'adc')
+
+
+def test_pad_and_patch_keeps_every_cell():
+    planes = torch.arange(49 * 25, dtype=torch.float32).view(1, 49, 25)
+    patches = pad_and_patch(planes, 5)
+    assert patches.shape == (1, 10 * 5, 25)
+    # every cell appears exactly once; the padding is zero
+    values = patches[patches > 0]
+    assert sorted(values.tolist()) == list(range(1, 49 * 25))
+    assert patches[0, 0].tolist()[:5] == [0, 1, 2, 3, 4]           # patch (0, 0): x 0, y 0..4
+
+
+def test_shapes_of_every_stage():
+    net = make()
+    local_view, positions, dc, adc, taus = inputs()
+    v_sal, sal = net.conditional(positions, dc, adc, want_saliency=True)
+    assert v_sal.shape == (2, 3, 60)
+    assert sal['position'].shape == (2, 3, 4, 51) and sal['adc'].shape == (2, 3, 4, 51)
+    h, sal = net.embed_state(local_view, positions, dc, adc, want_saliency=True)
+    assert h.shape == (2, 3, 64)
+    assert sal['local'].shape == (2, 3, 4, 50)
+    assert torch.allclose(sal['local'].sum(-1), torch.ones(2, 3, 4), atol=1e-5)
+    quantiles = net.head(h, taus)
+    assert quantiles.shape == (2, 3, 4, 4)
+    q2, saliency = net(local_view, positions, dc, adc, taus, want_saliency=True)
+    assert torch.allclose(q2, net(local_view, positions, dc, adc, taus), atol=1e-5)
+    assert set(saliency) == {'position', 'dc', 'adc', 'local'}
+
+
+def test_last_column_and_row_are_not_dropped():
+    net = make()
+    local_view, positions, dc, adc, taus = inputs()
+    base = net(local_view, positions, dc, adc, taus)
+    dc2 = dc.clone()
+    dc2[..., 48, 24] = 1 - dc2[..., 48, 24]     # the cells stride-5 patching used to drop
+    assert not torch.allclose(base, net(local_view, positions, dc2, adc, taus))
+
+
+def test_positional_fast_path_equals_one_hot_plane():
+    net = make()
+    _, positions, _, _, _ = inputs()
+    stream = net.streams['position']
+    plane = torch.zeros(2, 3, *GRID)
+    g, b = torch.meshgrid(torch.arange(2), torch.arange(3), indexing='ij')
+    plane[g, b, positions[..., 0], positions[..., 1]] = 1.0
+    fast, _ = stream.forward_positions(positions)
+    dense, _ = stream(plane)
+    assert torch.allclose(fast, dense, atol=1e-5)
+
+
+def test_planes_table_equals_dense():
+    net = make()
+    local_view, positions, _, _, taus = inputs()
+    table = (torch.rand(5, *GRID) < 0.5).float()
+    adc_table = torch.randint(0, 4, (7, *GRID)).float()
+    index = torch.tensor([[0, 4, 4], [2, 0, 1]])
+    adc_index = torch.tensor([[6, 6, 0], [3, 1, 6]])
+    dense = net(local_view, positions, table[index], adc_table[adc_index], taus)
+    compact = net(local_view, positions, Planes(table, index), Planes(adc_table, adc_index),
+                  taus)
+    assert torch.allclose(dense, compact, atol=1e-5)
+
+
+def test_sfda7_is_sfda6_plus_adc_stream():
+    sfda6 = make('sfda6', cond_dim=20).state_dict()
+    sfda7 = make('sfda7', cond_dim=20).state_dict()
+    assert set(sfda6) < set(sfda7)
+    extra = set(sfda7) - set(sfda6)
+    assert extra and all(k.startswith('streams.adc.') for k in extra)
+    differing = {k for k in sfda6 if sfda6[k].shape != sfda7[k].shape}
+    assert differing == {'phi.weight'}                 # phi reads one more saliency vector
+    assert sfda6['phi.weight'].shape == (2, 40, 64) and sfda7['phi.weight'].shape == (2, 60, 64)
+    # default widths (64 / #streams): still a superset, only the ADC stream is new
+    assert set(make('sfda6').state_dict()) < set(make('sfda7').state_dict())
+
+
+def test_sfda6_ignores_adc_and_sfda7_needs_it():
+    net6 = make('sfda6')
+    local_view, positions, dc, adc, taus = inputs()
+    assert torch.equal(net6(local_view, positions, dc, adc, taus),
+                       net6(local_view, positions, dc, None, taus))
+    net7 = make('sfda7')
+    with pytest.raises(ValueError):
+        net7(local_view, positions, dc, None, taus)
+    assert not torch.allclose(net7(local_view, positions, dc, adc, taus),
+                              net7(local_view, positions, dc, adc * 0, taus))
+
+
+def test_members_are_independent_and_extractable():
+    net = make(members=2)
+    local_view, positions, dc, adc, taus = inputs()
+    out = net(local_view, positions, dc, adc, taus)
+    out[0].sum().backward()                               # a loss of member 0 only
+    for name, p in net.named_parameters():
+        assert p.grad[1].abs().max() == 0, name
+    single = net.member(1)
+    assert single.n_members == 1
+    alone = single(local_view[1:], positions[1:], dc[1:], adc[1:], taus[1:])
+    assert torch.allclose(alone, out[1:], atol=1e-5)
+
+
+def test_build_model_members_follow_shared_params():
+    config = Config()
+    assert build_model(config, GRID, 6).n_members == 4
+    shared = dataclasses.replace(config, learner=dataclasses.replace(config.learner,
+                                                                     shared_params=True))
+    assert build_model(shared, GRID, 6).n_members == 1
+    n_params = sum(p.numel() for p in build_model(shared, GRID, 6).parameters())
+    assert 50_000 < n_params < 200_000
+
+
+def test_bfloat16_matmul_is_close():
+    net = make()
+    local_view, positions, dc, adc, taus = inputs()
+    exact = net(local_view, positions, dc, adc, taus)
+    approx = net.set_matmul_precision('bfloat16')(local_view, positions, dc, adc, taus)
+    assert approx.dtype == torch.float32
+    assert torch.allclose(exact, approx, atol=0.05)
+    with pytest.raises(ValueError):
+        net.set_matmul_precision('int8')
