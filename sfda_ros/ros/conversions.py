@@ -78,6 +78,20 @@ def make_info(shape: tuple[int, int], resolution: float = 1.0,
     return info
 
 
+def copy_info(info: MapMetaData) -> MapMetaData:
+    """An independent copy (messages share no MapMetaData, so editing one edits no other)."""
+    out = MapMetaData()
+    out.map_load_time.sec, out.map_load_time.nanosec = (info.map_load_time.sec,
+                                                         info.map_load_time.nanosec)
+    out.resolution, out.width, out.height = info.resolution, info.width, info.height
+    src, dst = info.origin, out.origin
+    dst.position.x, dst.position.y, dst.position.z = (src.position.x, src.position.y,
+                                                      src.position.z)
+    dst.orientation.x, dst.orientation.y = src.orientation.x, src.orientation.y
+    dst.orientation.z, dst.orientation.w = src.orientation.z, src.orientation.w
+    return out
+
+
 def info_shape(info: MapMetaData) -> tuple[int, int]:
     """(X, Y) = (width, height) of a MapMetaData."""
     return int(info.width), int(info.height)
@@ -124,7 +138,7 @@ def grid_to_msg(grid: np.ndarray, info: MapMetaData, stamp: Time | None = None,
     msg.header.frame_id = frame_id
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.info = info
+    msg.info = copy_info(info)
     msg.data = array.array('b', np.ascontiguousarray(grid.T).tobytes())
     return msg
 

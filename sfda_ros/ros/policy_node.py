@@ -229,10 +229,11 @@ class PolicyNode(Node):
             self.said.add(key)
             self.get_logger().warning(text)
 
-    def count(self, key: str, text: str) -> None:
+    def count(self, key: str, text: str, every: bool = False) -> None:
+        """Count a bad input and log it (per-state problems: the first 5, then every 100th)."""
         self.counters[key] += 1
         n = self.counters[key]
-        if n <= 5 or n % 100 == 0:
+        if every or n <= 5 or n % 100 == 0:
             self.get_logger().error(f'{text} ({key} #{n})')
 
     # -- latched inputs --------------------------------------------------------------------
@@ -241,10 +242,10 @@ class PolicyNode(Node):
         try:
             walls = cv.msg_to_walls(msg)
         except cv.ConversionError as exc:
-            self.count('bad_map', f'rejected /map: {exc}')
+            self.count('bad_map', f'rejected /map: {exc}', every=True)
             return
         if self.info is not None and cv.info_shape(msg.info) != cv.info_shape(self.info):
-            self.count('bad_map', 'a /map of another size arrived; keeping the first one')
+            self.count('bad_map', 'a /map of another size arrived; keeping the first one', every=True)
             return
         self.info, self.walls = msg.info, walls
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
@@ -277,7 +278,7 @@ class PolicyNode(Node):
         try:
             self.dc = cv.msg_to_dc(msg, self.info, f'DC on /{self.ns}/dc')
         except cv.ConversionError as exc:
-            self.count('bad_dc', f'rejected {exc}; keeping the last good DC')
+            self.count('bad_dc', f'rejected {exc}; keeping the last good DC', every=True)
             return
         self.flush_pending()
 
@@ -288,7 +289,7 @@ class PolicyNode(Node):
         try:
             self.adc = cv.msg_to_adc(msg, self.info, f'ADC on /{self.ns}/adc')
         except cv.ConversionError as exc:
-            self.count('bad_adc', f'rejected {exc}; keeping the last good ADC')
+            self.count('bad_adc', f'rejected {exc}; keeping the last good ADC', every=True)
             return
         self.flush_pending()
 

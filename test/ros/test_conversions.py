@@ -28,6 +28,13 @@ def test_grid_layout_is_data_y_times_width_plus_x():
     np.testing.assert_array_equal(cv.msg_to_grid(msg), grid)
 
 
+def test_messages_do_not_share_info():
+    inf = info()
+    msg = cv.grid_to_msg(np.zeros(SHAPE, np.int8), inf)
+    msg.info.width = 3
+    assert inf.width == 49
+
+
 def test_walls_round_trip():
     rng = np.random.default_rng(0)
     walls = rng.random(SHAPE) < 0.3

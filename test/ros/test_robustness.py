@@ -1,0 +1,273 @@
+"""Bad input never kills a node nor corrupts its state: a log line, a counter, last good kept."""
+
+import array
+import json
+import signal
+import time
+
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sfda_ros.core.dc import aggregate_adc, named_dc
+from sfda_ros.core.world import load_world
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+from std_msgs.msg import String
+
+WORLD = load_world('central_room')
+SHAPE = WORLD.shape
+INFO = cv.make_info(SHAPE)
+
+
+def bad_dcs():
+    """(label, message) of every malformed DC the issue lists."""
+    good = cv.dc_to_msg(named_dc('upper', SHAPE), INFO)
+
+    def variant(**change):
+        msg = cv.dc_to_msg(named_dc('upper', SHAPE), INFO)
+        for key, value in change.items():
+            if key == 'origin_x':
+                msg.info.origin.position.x = value
+            elif key == 'data':
+                msg.data = value
+            else:
+                setattr(msg.info, key, value)
+        return msg
+    cells = SHAPE[0] * SHAPE[1]
+    minus_one = np.frombuffer(good.data, np.int8).copy()
+    minus_one[5] = -1
+    big = np.frombuffer(good.data, np.int8).copy()
+    big[7] = 127
+    return [
+        ('width', variant(width=48, data=array.array('b', bytes(48 * 25)))),
+        ('height', variant(height=26, data=array.array('b', bytes(49 * 26)))),
+        ('resolution', variant(resolution=0.5)),
+        ('origin', variant(origin_x=2.0)),
+        ('empty', variant(data=array.array('b'))),
+        ('short', variant(data=array.array('b', bytes(cells - 1)))),
+        ('minus_one', variant(data=array.array('b', minus_one.tobytes()))),
+        ('127', variant(data=array.array('b', big.tobytes()))),
+    ]
+
+
+def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
+    episodes, adcs = [], []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    ros.node.create_subscription(OccupancyGrid, '/agent_0/adc', adcs.append, qos.LATCHED)
+    sim = ros.start('sim_node', params={'episodes': 0, 'episode_steps': 40,
+                                        'action_timeout': 1.0})
+    manager = ros.start('manager_node', params={'scenario': 'exp2'})
+    policies = ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: len(adcs) >= 1, 30), ros.logs()
+    pub = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 3, 10)
+    cases = bad_dcs()
+    for k, (_label, msg) in enumerate(cases, 1):
+        pub.publish(msg)
+        for proc in (manager, sim, policies):    # every node rejects every one of them
+            assert proc.wait_for_output(f'bad_dc #{k})', 10), (_label, proc.output())
+    out = manager.output()
+    for text in ('48 x 25 cells', '49 x 26 cells', 'resolution 0.5', 'origin (2.0',
+                 'empty data', '1224 cells', 'value -1', 'value 127'):
+        assert text in out, (text, out)
+    # Nothing changed: the ADC of agent 0 was never re-published, the game went on.
+    assert len(adcs) == 1
+    before = len(episodes)
+    assert ros.spin_until(lambda: len(episodes) >= before + 1, 30), ros.logs()
+    assert all(p.popen.poll() is None for p in ros.procs), ros.logs()
+    # A good DC afterwards is adopted: the state was intact.
+    pub.publish(cv.dc_to_msg(named_dc('upper', SHAPE), INFO))
+    want = aggregate_adc(np.stack([named_dc(n, SHAPE) for n in
+                                   ('entire', 'upper', 'half1', 'half2')]))[0]
+    assert ros.spin_until(lambda: np.array_equal(cv.msg_to_grid(adcs[-1]), want), 10)
+
+
+def test_dc_for_an_agent_outside_the_team_is_reported(ros):
+    ros.start('sim_node', params={'episodes': 0})
+    manager = ros.start('manager_node', params={'scenario': 'exp2'})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    pub = ros.node.create_publisher(OccupancyGrid, '/agent_7/dc', qos.LATCHED)
+    pub.publish(cv.dc_to_msg(named_dc('upper', SHAPE), INFO))
+    assert manager.wait_for_output('/agent_7/dc: agent 7 is not in the team', 15), \
+        manager.output()
+    assert 'unknown_agent #1' in manager.output()
+
+
+def test_bad_goals_are_rejected_and_the_agent_holds(ros):
+    """The probe is agent 0's policy: not adjacent, future, stale, wrong frame, own cell."""
+    episodes = []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    states, stamps = [], set()
+
+    def on_state(msg):                   # one entry per state (the sim may re-publish one)
+        key = cv.stamp_to_ns(msg.header.stamp)
+        if key not in stamps:
+            stamps.add(key)
+            states.append(msg)
+    ros.node.create_subscription(PoseArray, '/agents/poses', on_state, qos.STATE)
+    ros.node.create_subscription(OccupancyGrid, '/objects', lambda m: None, qos.STATE)
+    goal = ros.node.create_publisher(__import__('geometry_msgs.msg').msg.PoseStamped,
+                                     '/agent_0/goal_pose', qos.STATE)
+    dc = ros.node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
+    dc.publish(cv.dc_to_msg(named_dc('entire', SHAPE), INFO))
+    sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 6,
+                                        'action_timeout': 1.0, 'record_trajectory': True})
+    start = tuple(WORLD.start_cells[0])
+
+    def wait_state(k):
+        assert ros.spin_until(lambda: len(states) > k, 20), ros.logs()
+        msg = states[k]
+        return msg.header.stamp, tuple(cv.pose_array_to_positions(msg, INFO)[0])
+
+    def send(cell, stamp, frame='map'):
+        goal.publish(cv.goal_to_msg(cell, INFO, stamp, frame))
+
+    stamp, here = wait_state(0)
+    assert here == start
+    send((here[0] + 2, here[1]), stamp)                      # not adjacent -> hold
+    stamp, here = wait_state(1)
+    future = cv.ns_to_stamp(cv.stamp_to_ns(stamp) + 100_000_000)
+    send((here[0], here[1] + 1), future)                     # future -> rejected
+    ros.spin_for(0.1)
+    send((here[0], here[1] + 1), stamp)                      # valid: up
+    stamp2, here = wait_state(2)                             # no answer: late -> hold
+    stamp, here = wait_state(3)
+    send((here[0] + 1, here[1]), stamp2)                     # stale -> rejected
+    ros.spin_for(0.1)
+    send((here[0] + 1, here[1]), stamp, frame='odom')        # wrong frame -> hold
+    stamp, here = wait_state(4)
+    send(here, stamp)                                        # own cell: explicit hold
+    stamp, here = wait_state(5)
+    send((here[0] + 1, here[1]), stamp)                      # valid: right
+    assert ros.spin_until(lambda: episodes, 20), ros.logs()
+    summary = episodes[0]
+    x, y = start
+    assert summary['trajectory'] == [[[x, y]], [[x, y]], [[x, y + 1]], [[x, y + 1]],
+                                     [[x, y + 1]], [[x, y + 1]], [[x + 1, y + 1]]]
+    assert summary['rejected'] == [4] and summary['late'] == [1]
+    assert summary['holds'] == [4] and summary['collisions'] == [0]
+    counters = summary['counters']
+    for key in ('goal_not_adjacent', 'goal_future', 'goal_stale', 'goal_malformed'):
+        assert counters[key] == 1, counters
+    out = sim.output()
+    for text in ('not adjacent', 'after the current state', 'before the current state',
+                 "goal frame 'odom'"):
+        assert text in out, (text, out)
+    assert sim.popen.poll() is None
+
+
+def test_policy_that_dies_does_not_stop_the_others(ros):
+    episodes = []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    states = []
+    ros.node.create_subscription(PoseArray, '/agents/poses', states.append, qos.STATE)
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60, 'action_timeout': 0.2})
+    ros.start('manager_node', params={'scenario': 'exp2'})
+    ros.start('policy_node', extra=['--agents', '0,1,2'])
+    victim = ros.start('policy_node', ns='/agent_3')
+    assert ros.spin_until(lambda: len(states) >= 15, 40), ros.logs()
+    victim.stop(signal.SIGKILL, 5)
+    assert ros.spin_until(lambda: episodes, 60), ros.logs()
+    summary = episodes[0]
+    assert summary['steps'] == 60
+    assert summary['late'][:3] == [0, 0, 0]
+    assert 10 <= summary['late'][3] <= 46, summary['late']
+    assert sum(summary['objects'][:3]) > 0
+
+
+def test_unknown_agent_namespace_exits_with_a_message(ros):
+    code, out = ros.run('policy_node', ['--ros-args', '-r', '__ns:=/robot_x'], timeout=30)
+    assert code == 2 and "namespace '/robot_x' is not agent_<i>" in out, out
+
+
+def test_agent_outside_the_team_is_reported_and_node_stays_up(ros):
+    ros.start('sim_node', params={'episodes': 0, 'n_agents': 2, 'startup_timeout': 0.5})
+    stray = ros.start('policy_node', ns='/agent_5')
+    assert stray.wait_for_output('agent 5 is not in the team of 2', 30), ros.logs()
+    assert stray.popen.poll() is None
+
+
+@pytest.mark.parametrize('kind', ['missing', 'garbage', 'no_network_for_agent'])
+def test_bad_checkpoint_exits_non_zero_naming_the_file(ros, tmp_path, kind):
+    path = tmp_path / f'{kind}.pt'
+    agent = 0
+    if kind == 'garbage':
+        path.write_bytes(b'not a checkpoint at all')
+    elif kind == 'no_network_for_agent':
+        from sfda_ros.core.checkpoint import save_checkpoint
+        from sfda_ros.core.config import Config
+        from sfda_ros.core.model import build_model
+        config = Config.from_dict({'game': {'n_agents': 2, 'map': 'tiny', 'n_objects': 4}})
+        net = build_model(config, (9, 7), 4)
+        save_checkpoint(path, config, net)
+        agent = 3
+    code, out = ros.run('policy_node', ['--ros-args', '-r', f'__ns:=/agent_{agent}', '-p',
+                                        'policy:=checkpoint', '-p', f'checkpoint:={path}'],
+                        timeout=60)
+    assert code == 3, out
+    assert str(path) in out, out
+    problem = {'missing': 'does not exist', 'garbage': 'cannot be read',
+               'no_network_for_agent': 'no network for agent 3'}[kind]
+    assert problem in out, out
+
+
+def set_parameter(ros, node_name, name, value):
+    client = ros.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+    assert client.wait_for_service(timeout_sec=10)
+    request = SetParameters.Request()
+    request.parameters = [ParameterMsg(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_STRING, string_value=value))]
+    future = client.call_async(request)
+    assert ros.spin_until(future.done, 10)
+    return future.result().results[0]
+
+
+def test_broken_scenario_keeps_the_last_good_assignment(ros, tmp_path):
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('name: broken\ncases:\n  - dcs: [entire, half0\n')
+    wrong_n = tmp_path / 'three.yaml'
+    wrong_n.write_text('cases:\n  - dcs: [entire, half0, half1]\n')
+    seen = {}
+    for i in range(4):
+        ros.node.create_subscription(OccupancyGrid, f'/agent_{i}/dc',
+                                     lambda m, i=i: seen.__setitem__(i, m), qos.LATCHED)
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    manager = ros.start('manager_node', params={'scenario': str(broken)})
+    assert manager.wait_for_output('bad_scenario #1', 20), manager.output()
+    assert 'not valid YAML' in manager.output()
+    assert ros.spin_until(lambda: len(seen) == 4 and all(
+        cv.msg_to_grid(seen[i]).min() == 100 for i in range(4)), 10)   # entire meanwhile
+    result = set_parameter(ros, 'manager', 'scenario', 'pattern2')
+    assert result.successful, result.reason
+    want = named_dc('right', SHAPE)
+    assert ros.spin_until(lambda: np.array_equal(cv.msg_to_grid(seen[0]) > 0, want), 10)
+    for bad, reason in ((broken, 'not valid YAML'), (wrong_n, 'gives 3 DCs for 4 agents'),
+                        ('no_such_scenario', 'no scenarios named')):
+        result = set_parameter(ros, 'manager', 'scenario', str(bad))
+        assert not result.successful and reason in result.reason, result.reason
+    ros.spin_for(0.5)
+    assert np.array_equal(cv.msg_to_grid(seen[0]) > 0, want)     # last good stays
+    assert 'bad_scenario #4' in manager.output()
+    assert manager.popen.poll() is None
+
+
+@pytest.mark.parametrize('delay', [0.3, 4.0])
+def test_sigint_at_any_time_ends_every_node(ros, delay):
+    procs = [ros.start('sim_node', params={'episodes': 0}),
+             ros.start('manager_node'),
+             ros.start('policy_node', extra=['--agents', '0,1,2,3'])]
+    time.sleep(delay)
+    for proc in procs:
+        code = proc.stop(signal.SIGINT, 10)
+        assert code is not None, f'{proc.label} ignored SIGINT'
+        if delay > 1:
+            assert code == 0, (proc.label, code, proc.output())
+            assert 'Traceback' not in proc.output(), proc.output()
