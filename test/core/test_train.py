@@ -1,0 +1,100 @@
+"""Trainer: end to end on the tiny map, determinism, exact resume, CLI errors."""
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from sfda_ros.core.checkpoint import load_checkpoint
+from sfda_ros.core.config import load_config
+from sfda_ros.training.train import main, Trainer
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TINY = os.path.join(ROOT, 'config', 'train', 'tiny.yaml')
+QUICK = ['train.episodes=8', 'train.n_envs=4', 'game.episode_steps=20',
+         'learner.warmup_steps=20', 'train.checkpoint_every=4', 'learner.replay_capacity=400']
+
+
+def run(tmp_path, name, overrides=(), resume=None):
+    config = load_config(TINY, QUICK + list(overrides))
+    trainer = Trainer(config, str(tmp_path / name), resume=resume, progress=False)
+    trainer.run()
+    return trainer
+
+
+def weights(trainer):
+    return {k: v.clone() for k, v in trainer.learner.online.state_dict().items()}
+
+
+def assert_same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_train_cli_end_to_end(tmp_path):
+    run_dir = tmp_path / 'run'
+    rc = main(['--config', TINY, '--run-dir', str(run_dir), '--no-progress']
+              + [x for o in QUICK for x in ('--set', o)])
+    assert rc == 0
+    for name in ('config.yaml', 'progress.csv', 'last.pt', 'best.pt', 'replay.pt'):
+        assert (run_dir / name).exists(), name
+    assert len(os.listdir(run_dir / 'checkpoints')) == 2          # keep_checkpoints
+    assert any(f.startswith('events') for f in os.listdir(run_dir / 'tb'))
+    with open(run_dir / 'progress.csv', newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [int(r['episode']) for r in rows] == list(range(1, 9))
+    assert {'objects', 'reward', 'loss', 'epsilon', 'env_steps_per_s'} <= set(rows[0])
+    assert int(rows[-1]['env_steps']) == 8 * 20
+    assert float(rows[-1]['epsilon']) < 1.0 and rows[-1]['loss'] != 'nan'
+    data = load_checkpoint(run_dir / 'last.pt')
+    assert data['training']['counters']['episodes'] == 8
+    assert data['config']['train']['episodes'] == 8
+    assert os.path.getsize(run_dir / 'best.pt') < os.path.getsize(run_dir / 'last.pt')
+
+
+def test_same_seed_same_weights_other_seed_differs(tmp_path):
+    a = weights(run(tmp_path, 'a'))
+    b = weights(run(tmp_path, 'b'))
+    assert_same(a, b)
+    c = weights(run(tmp_path, 'c', ['train.seed=1']))
+    assert any(not torch.equal(a[k], c[k]) for k in a)
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    full = run(tmp_path, 'full')
+    half = run(tmp_path, 'half', ['train.episodes=4'])
+    resumed_dir = tmp_path / 'resumed'
+    shutil.copytree(tmp_path / 'half', resumed_dir)
+    config = load_config(TINY, QUICK)
+    resumed = Trainer(config, str(resumed_dir), resume=str(resumed_dir / 'last.pt'),
+                      progress=False)
+    assert resumed.episodes == 4 and len(resumed.replay) == len(half.replay)
+    resumed.run()
+    assert resumed.episodes == 8 and resumed.env_steps == full.env_steps
+    assert resumed.learner.updates == full.learner.updates
+    assert resumed.epsilon == full.epsilon
+    assert_same(weights(full), weights(resumed))
+    with open(resumed_dir / 'progress.csv', newline='') as stream:
+        assert [int(r['episode']) for r in csv.DictReader(stream)] == list(range(1, 9))
+
+
+def test_cli_errors(tmp_path, capsys):
+    assert main(['--config', str(tmp_path / 'nope.yaml')]) == 2
+    assert 'does not exist' in capsys.readouterr().err
+    assert main(['--config', TINY, '--set', 'learner.gamma=2']) == 2
+    assert 'learner.gamma' in capsys.readouterr().err
+    assert main(['--resume', str(tmp_path / 'missing.pt')]) == 2
+    with pytest.raises(SystemExit):
+        main([])
+
+
+def test_module_entry_point_help():
+    out = subprocess.run([sys.executable, '-m', 'sfda_ros.training.train', '--help'],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120,
+                         env={**os.environ, 'PYTHONPATH': ROOT})
+    assert out.returncode == 0 and '--resume' in out.stdout
