@@ -19,7 +19,7 @@ import torch
 
 from sfda_ros.core.config import Config
 from sfda_ros.core.iqn import greedy_actions, iqn_target, quantile_huber_loss, select_taken
-from sfda_ros.core.model import build_model, Planes, SfdaNet
+from sfda_ros.core.model import build_model, EncodedPlanes, Planes, SfdaNet
 
 
 def to_members(array: torch.Tensor, n_members: int) -> torch.Tensor:
@@ -106,6 +106,7 @@ class Learner:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(int(config.train.seed) + 1)
         self.updates = 0
+        self._target_planes = None   # target's DC / ADC stream outputs, valid until a sync
 
     @property
     def n_members(self) -> int:
@@ -114,6 +115,19 @@ class Learner:
     def sync_target(self) -> None:
         """Hard copy online -> target."""
         self.target.load_state_dict(self.online.state_dict())
+        self._target_planes = None
+
+    def _encoded_target_planes(self, dc_table, adc_table):
+        """The target network's DC / ADC encodings of every table plane (cached: exact, the
+        target's weights only change at a sync)."""
+        key = (dc_table.data_ptr(), len(dc_table), adc_table.data_ptr(), len(adc_table))
+        if self._target_planes is None or self._target_planes[0] != key:
+            with torch.no_grad():
+                dc = self.target.encode_planes('dc', dc_table)
+                adc = self.target.encode_planes('adc', adc_table) \
+                    if self.target.kind == 'sfda7' and len(adc_table) else None
+            self._target_planes = (key, dc, adc)
+        return self._target_planes[1:]
 
     def _taus(self, g: int, b: int, t: int) -> torch.Tensor:
         return torch.rand(g, b, t, generator=self.generator, device=self.device)
@@ -132,8 +146,13 @@ class Learner:
         adc = Planes(adc_table, batch['adc_id']) if online.kind == 'sfda7' else None
         with torch.no_grad():
             next_inputs = (batch['next_local_view'], batch['next_positions'], dc, adc)
+            dc_vectors, adc_vectors = self._encoded_target_planes(dc_table, adc_table)
+            target_inputs = (batch['next_local_view'], batch['next_positions'],
+                             EncodedPlanes(dc_vectors, batch['dc_id']),
+                             None if adc is None else EncodedPlanes(adc_vectors,
+                                                                    batch['adc_id']))
             taus_next = self._taus(g, b, lc.n_target_quantiles)
-            next_target = target(*next_inputs, taus_next)                  # (G, b, N', A)
+            next_target = target(*target_inputs, taus_next)                # (G, b, N', A)
             if lc.double_dqn:
                 taus_select = self._taus(g, b, lc.n_action_quantiles)
                 next_actions = greedy_actions(online(*next_inputs, taus_select))
@@ -167,6 +186,7 @@ class Learner:
         self.optimizer.load_state_dict(state['optimizer'])
         self.generator.set_state(state['generator'])
         self.updates = int(state['updates'])
+        self._target_planes = None
 
 
 def clip_grad_norm_per_member(net: SfdaNet, max_norm: float) -> torch.Tensor:

@@ -20,8 +20,9 @@ n_heads (baseline 64 / 2 = 32 for sfDA6; 64 / 3 = 21 -> 20 for sfDA7, since 21 i
 by 4 heads).
 
 Conditional planes may be given densely, (G, B, X, Y), or as `Planes(table, index)`: a table of
-distinct planes (U, X, Y) and each sample's row in it (G, B). Each distinct plane is then
-encoded once and gathered, which is exact (a batch holds few distinct DC / ADC planes). The
+distinct planes (U, X, Y) and each sample's row in it (G, B). Each member's distinct planes are
+then encoded once and gathered, which is exact (a batch holds few distinct DC / ADC planes), or
+as `EncodedPlanes(vectors, index)` already encoded (for a network whose weights are frozen). The
 positional matrix is built inside the model from integer positions; its patch embedding is
 computed directly (one non-zero patch), which equals embedding the one-hot plane.
 """
@@ -48,6 +49,15 @@ class Planes(NamedTuple):
     """(U, X, Y) float planes."""
     index: torch.Tensor
     """(G, B) int64 rows of `table`."""
+
+
+class EncodedPlanes(NamedTuple):
+    """Conditional planes already encoded by their stream: vectors per table row + index."""
+
+    vectors: torch.Tensor
+    """(G, U, C_m) stream outputs of every table row (see SfdaNet.encode_planes)."""
+    index: torch.Tensor
+    """(G, B) int64 rows."""
 
 
 def stream_names(kind: str) -> tuple[str, ...]:
@@ -142,11 +152,13 @@ class Encoder(nn.Module):
     """Saliency (CLS) token + positional embedding + L blocks + final LayerNorm."""
 
     def __init__(self, n_members: int, n_tokens: int, dim: int, n_layers: int, n_heads: int,
-                 mlp_ratio: int, learned_cls: bool = True):
+                 mlp_ratio: int, learned_cls: bool = True, init_std: float = 1.0):
+        """init_std: std of the saliency token and positional embedding (randn, std 1, as in
+        lucidrains' vit-pytorch, which keeps positions distinguishable from the start)."""
         super().__init__()
         if learned_cls:
-            self.cls = nn.Parameter(torch.randn(n_members, 1, dim) * 0.02)
-        self.pos = nn.Parameter(torch.randn(n_members, n_tokens + 1, dim) * 0.02)
+            self.cls = nn.Parameter(torch.randn(n_members, 1, dim) * init_std)
+        self.pos = nn.Parameter(torch.randn(n_members, n_tokens + 1, dim) * init_std)
         self.blocks = nn.ModuleList(Block(n_members, dim, n_heads, mlp_ratio)
                                     for _ in range(n_layers))
         self.norm = BLayerNorm(n_members, dim)
@@ -259,11 +271,17 @@ class SfdaNet(nn.Module):
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
         stream = self.streams[name]
+        if isinstance(planes, EncodedPlanes):
+            vectors = planes.vectors
+            return torch.gather(vectors, 1, planes.index.unsqueeze(-1).expand(
+                -1, -1, vectors.shape[-1])), None
         if isinstance(planes, Planes):
-            ids, inverse = torch.unique(planes.index, return_inverse=True)      # (U,), (G, B)
-            g = planes.index.shape[0]
-            table = planes.table[ids].unsqueeze(0).expand(g, -1, -1, -1)
-            vectors, sal = stream(table, want_saliency)                         # (G, U, C)
+            # Encode each member's distinct planes once (padded to the largest count).
+            uniques = [torch.unique(row, return_inverse=True) for row in planes.index]
+            width = max(len(u) for u, _ in uniques)
+            ids = torch.stack([torch.cat([u, u[:1].expand(width - len(u))]) for u, _ in uniques])
+            inverse = torch.stack([inv for _, inv in uniques])                 # (G, B)
+            vectors, sal = stream(planes.table[ids], want_saliency)            # (G, U, C)
             gathered = torch.gather(vectors, 1, inverse.unsqueeze(-1).expand(
                 -1, -1, vectors.shape[-1]))
             if sal is not None:
@@ -271,6 +289,18 @@ class SfdaNet(nn.Module):
                     -1, -1, sal.shape[2], sal.shape[3]))
             return gathered, sal
         return stream(planes, want_saliency)
+
+    def encode_planes(self, name: str, table: torch.Tensor) -> torch.Tensor:
+        """Stream `name` ('dc' or 'adc') applied to every plane of a table (U, X, Y).
+
+        Returns (G, U, C_m), to pass as EncodedPlanes(vectors, index) while the weights do
+        not change (the learner does this for the target network between syncs).
+        """
+        if name == 'adc':
+            table = table / self.adc_scale
+        g = self.n_members
+        vectors, _ = self.streams[name](table.unsqueeze(0).expand(g, -1, -1, -1))
+        return vectors
 
     def conditional(self, positions: torch.Tensor, dc, adc=None, want_saliency: bool = False):
         """The conditional module: v^sal (G, B, sum C_m) and per-stream saliency."""
@@ -286,7 +316,7 @@ class SfdaNet(nn.Module):
                 raise ValueError('an sfda7 model needs the ADC planes')
             if isinstance(adc, Planes):
                 adc = Planes(adc.table / self.adc_scale, adc.index)
-            else:
+            elif not isinstance(adc, EncodedPlanes):
                 adc = adc / self.adc_scale
             v, saliency['adc'] = self._stream('adc', adc, want_saliency)
             vectors.append(v)

@@ -9,8 +9,10 @@ vector step adds B * N transitions to the replay; learner.updates_per_step gradi
 follow it once learner.warmup_steps environment steps have been played.
 
 Run directory: config.yaml (resolved), progress.csv (one row per episode), tb/ (TensorBoard),
-checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), best.pt (the highest mean
-objects per episode between two checkpoints), last.pt, and replay.pt (the replay buffer of
+checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), best.pt (weights only: the
+highest mean team reward per episode between two checkpoints; reward rather than objects so
+that the random early episodes, which collect some objects but collide a lot, never win),
+last.pt, and replay.pt (the replay buffer of
 last.pt, for an exact resume).
 """
 
@@ -75,8 +77,8 @@ class Trainer:
         self.epsilon = config.learner.eps_start
         self.update_credit = 0.0
         self.last_sync = 0
-        self.best_objects = -math.inf
-        self.window_objects: list[float] = []
+        self.best_reward = -math.inf
+        self.window_rewards: list[float] = []
         self.wall_before = 0.0
         self.losses: list[float] = []
         os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
@@ -167,7 +169,7 @@ class Trainer:
                 wall = self.wall_before + time.time() - start
                 sps = (self.env_steps - start_steps) / max(1e-9, time.time() - start)
                 self._log(last_round, episodes_before, sps, wall)
-                self.window_objects.extend(last_round['objects'].tolist())
+                self.window_rewards.extend(last_round['reward'].tolist())
                 if bar is not None:
                     bar.update(self.n_envs)
                     bar.set_postfix(objects=f"{last_round['objects'].mean():.1f}",
@@ -213,7 +215,7 @@ class Trainer:
             'counters': {'round': self.round, 'episodes': self.episodes,
                          'env_steps': self.env_steps, 'epsilon': self.epsilon,
                          'update_credit': self.update_credit, 'last_sync': self.last_sync,
-                         'best_objects': self.best_objects, 'wall_s': wall},
+                         'best_reward': self.best_reward, 'wall_s': wall},
             'rng': self.rng.bit_generator.state,
             'game_rngs': [r.bit_generator.state for r in self.game.rngs],
             'game_episode': self.game.episode,
@@ -225,16 +227,16 @@ class Trainer:
     def save(self, wall: float) -> str:
         """Write ckpt_<episode>.pt, last.pt, maybe best.pt, and replay.pt; prune old ones."""
         t = self.config.train
-        window = self.window_objects
+        window = self.window_rewards
         score = float(np.mean(window)) if window else -math.inf
-        self.window_objects = []
-        if score > self.best_objects:
-            self.best_objects = score
+        self.window_rewards = []
+        if score > self.best_reward:
+            self.best_reward = score
             save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config,
                             self.learner.online,
                             {'counters': {'episodes': self.episodes,
                                           'env_steps': self.env_steps,
-                                          'objects_mean': score}})
+                                          'reward_mean': score}})
         state = self.training_state(wall)
         path = os.path.join(self.run_dir, 'checkpoints', f'ckpt_{self.episodes:07d}.pt')
         save_checkpoint(path, self.config, self.learner.online, state)
@@ -257,7 +259,8 @@ class Trainer:
         c = state['counters']
         self.round, self.episodes, self.env_steps = c['round'], c['episodes'], c['env_steps']
         self.epsilon, self.update_credit = c['epsilon'], c['update_credit']
-        self.last_sync, self.best_objects = c['last_sync'], c['best_objects']
+        self.last_sync = c['last_sync']
+        self.best_reward = c.get('best_reward', -math.inf)
         self.wall_before = c['wall_s']
         self.rng.bit_generator.state = state['rng']
         if len(state['game_rngs']) != len(self.game.rngs):

@@ -154,3 +154,20 @@ def test_bfloat16_matmul_is_close():
     assert torch.allclose(exact, approx, atol=0.05)
     with pytest.raises(ValueError):
         net.set_matmul_precision('int8')
+
+
+def test_encoded_planes_equal_planes():
+    from sfda_ros.core.model import EncodedPlanes
+    net = make()
+    local_view, positions, _, _, taus = inputs()
+    table = (torch.rand(5, *GRID) < 0.5).float()
+    adc_table = torch.randint(0, 4, (7, *GRID)).float()
+    index = torch.tensor([[0, 4, 4], [2, 0, 1]])
+    adc_index = torch.tensor([[6, 6, 0], [3, 1, 6]])
+    with torch.no_grad():
+        planes = net(local_view, positions, Planes(table, index), Planes(adc_table, adc_index),
+                     taus)
+        encoded = net(local_view, positions,
+                      EncodedPlanes(net.encode_planes('dc', table), index),
+                      EncodedPlanes(net.encode_planes('adc', adc_table), adc_index), taus)
+    assert torch.allclose(planes, encoded, atol=1e-5)
