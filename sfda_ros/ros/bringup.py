@@ -44,21 +44,24 @@ def default_checkpoint() -> str:
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
-    parser.add_argument('--scenario', default='pattern1', help='config/scenarios/<name>')
-    parser.add_argument('--case', default='0', help='case index or name of the scenario')
+    parser.add_argument('--params-file', default='',
+                        help='ROS parameter file for every node (e.g. config/ros/sfda.yaml); '
+                             'the options below override it')
+    parser.add_argument('--scenario', default=None, help='config/scenarios/<name>')
+    parser.add_argument('--case', default=None, help='case index or name of the scenario')
     parser.add_argument('--episodes', type=int, default=3)
-    parser.add_argument('--episode-steps', type=int, default=200, help='H (paper: 200)')
+    parser.add_argument('--episode-steps', type=int, default=None, help='H (paper: 200)')
     parser.add_argument('--n-agents', type=int, default=4)
     parser.add_argument('--map', default='central_room')
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seed', type=int, default=None)
     parser.add_argument('--policy', default='auto',
-                        help="auto (shipped checkpoint, else greedy), checkpoint, greedy, "
-                             "adc_greedy, random, untrained_sfda7, untrained_sfda6")
+                        help='auto (shipped checkpoint, else greedy), checkpoint, greedy, '
+                             'adc_greedy, random, untrained_sfda7, untrained_sfda6')
     parser.add_argument('--checkpoint', default='', help='checkpoint for --policy checkpoint')
     parser.add_argument('--compose', action='store_true',
                         help='run the N policy nodes in one process (one executor)')
-    parser.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
-    parser.add_argument('--action-timeout', type=float, default=0.5)
+    parser.add_argument('--mode', default=None, choices=('lockstep', 'realtime'))
+    parser.add_argument('--action-timeout', type=float, default=None)
     parser.add_argument('--out', default='runs/demo', help='folder for logs, JSON and PNGs')
     parser.add_argument('--timeout', type=float, default=120.0,
                         help='seconds allowed per episode before giving up')
@@ -70,8 +73,11 @@ def parse_args(argv):
 
 
 def ros_params(params: dict) -> list[str]:
+    """-p arguments of the values that are set (None: the parameter file / node default)."""
     out = []
     for key, value in params.items():
+        if value is None:
+            continue
         if isinstance(value, bool):
             value = 'true' if value else 'false'
         elif isinstance(value, str):
@@ -83,22 +89,24 @@ def ros_params(params: dict) -> list[str]:
 def node_commands(args) -> list[tuple[str, list[str]]]:
     """(label, argv) of every process, as the launch file describes them."""
     py = sys.executable
+    head = ['--ros-args'] + (['--params-file', args.params_file] if args.params_file else [])
     sim = {'map': args.map, 'n_agents': args.n_agents, 'seed': args.seed,
            'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
            'action_timeout': args.action_timeout}
-    manager = {'scenario': args.scenario, 'case': str(args.case), 'n_agents': args.n_agents}
-    policy = {'policy': args.policy, 'checkpoint': args.checkpoint, 'seed': args.seed,
+    manager = {'scenario': args.scenario,
+               'case': None if args.case is None else str(args.case),
+               'n_agents': args.n_agents}
+    policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
               'n_agents': args.n_agents}
-    cmds = [('sim', [py, '-m', NODE_MODULES['sim'], '--ros-args', *ros_params(sim)]),
-            ('manager', [py, '-m', NODE_MODULES['manager'], '--ros-args',
-                         *ros_params(manager)])]
+    cmds = [('sim', [py, '-m', NODE_MODULES['sim'], *head, *ros_params(sim)]),
+            ('manager', [py, '-m', NODE_MODULES['manager'], *head, *ros_params(manager)])]
     if args.compose:
         agents = ','.join(str(i) for i in range(args.n_agents))
         cmds.append(('policies', [py, '-m', NODE_MODULES['policy'], '--agents', agents,
-                                  '--ros-args', *ros_params(policy)]))
+                                  *head, *ros_params(policy)]))
     else:
         for i in range(args.n_agents):
-            cmds.append((f'agent_{i}', [py, '-m', NODE_MODULES['policy'], '--ros-args',
+            cmds.append((f'agent_{i}', [py, '-m', NODE_MODULES['policy'], *head,
                                         '-r', f'__ns:=/agent_{i}', *ros_params(policy)]))
     return cmds
 
@@ -237,9 +245,10 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     log_dir = os.path.join(args.out, 'logs')
     os.makedirs(log_dir, exist_ok=True)
-    print(f'bringup: {args.n_agents} agents, scenario {args.scenario} case {args.case}, policy '
-          f'{args.policy}{" " + args.checkpoint if args.checkpoint else ""}, {args.episodes} '
-          f'episodes of {args.episode_steps} steps; logs in {log_dir}', flush=True)
+    print(f'bringup: {args.n_agents} agents, scenario {args.scenario or "(default)"} case '
+          f'{args.case or 0}, policy {args.policy}'
+          f'{" " + args.checkpoint if args.checkpoint else ""}, {args.episodes} episodes; '
+          f'logs in {log_dir}', flush=True)
     children = Children(log_dir)
     interrupted = False
     episodes = []

@@ -81,8 +81,8 @@ def make_info(shape: tuple[int, int], resolution: float = 1.0,
 def copy_info(info: MapMetaData) -> MapMetaData:
     """An independent copy (messages share no MapMetaData, so editing one edits no other)."""
     out = MapMetaData()
-    out.map_load_time.sec, out.map_load_time.nanosec = (info.map_load_time.sec,
-                                                         info.map_load_time.nanosec)
+    out.map_load_time.sec = info.map_load_time.sec
+    out.map_load_time.nanosec = info.map_load_time.nanosec
     out.resolution, out.width, out.height = info.resolution, info.width, info.height
     src, dst = info.origin, out.origin
     dst.position.x, dst.position.y, dst.position.z = (src.position.x, src.position.y,
@@ -101,17 +101,17 @@ def check_info(info: MapMetaData, expected: MapMetaData, what: str = 'grid') -> 
     """Raise ConversionError unless `info` has the expected size, resolution and origin."""
     if (info.width, info.height) != (expected.width, expected.height):
         raise ConversionError(
-            f'{what} is {info.width} x {info.height} cells: expected the map\'s '
+            f"{what} is {info.width} x {info.height} cells: expected the map's "
             f'{expected.width} x {expected.height}')
     if not math.isclose(info.resolution, expected.resolution, rel_tol=1e-4, abs_tol=1e-6):
-        raise ConversionError(f'{what} resolution {info.resolution!r}: expected the map\'s '
+        raise ConversionError(f"{what} resolution {info.resolution!r}: expected the map's "
                               f'{expected.resolution!r} m/cell')
     got = (info.origin.position.x, info.origin.position.y, info.origin.position.z)
     want = (expected.origin.position.x, expected.origin.position.y,
             expected.origin.position.z)
     tol = 1e-3 * max(expected.resolution, 1e-6)
     if any(abs(a - b) > tol for a, b in zip(got, want)):
-        raise ConversionError(f'{what} origin {got!r}: expected the map\'s origin {want!r}')
+        raise ConversionError(f"{what} origin {got!r}: expected the map's origin {want!r}")
     q, e = info.origin.orientation, expected.origin.orientation
     # A zero quaternion (message default) is read as identity, as many tools publish it.
     qv = (q.x, q.y, q.z, q.w) if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0) else (0, 0, 0, 1)

@@ -17,11 +17,11 @@ import re
 import sys
 import time
 
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import OccupancyGrid
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from nav_msgs.msg import OccupancyGrid
-from geometry_msgs.msg import PoseArray
 
 from sfda_ros.core.dc import DC_NAMES, DCError, image_dc, named_dc, rect_dc
 from sfda_ros.ros import conversions as cv

@@ -18,18 +18,19 @@ from __future__ import annotations
 import collections
 import sys
 
+from nav_msgs.msg import OccupancyGrid
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
+import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, ParameterError
+from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, make_executor
+from sfda_ros.ros.params import ParameterError
 
 PARAMETERS = {
     'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '
@@ -228,7 +229,9 @@ def main(args=None):
     node = None
     try:
         node = ManagerNode()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
     except ParameterError as exc:
         print(f'[manager] error: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()

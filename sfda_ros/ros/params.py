@@ -48,3 +48,11 @@ def run_checked(build: Callable[[], Any], logger_name: str):
     except ParameterError as exc:
         print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
         raise SystemExit(2) from exc
+
+
+def make_executor(context=None):
+    """The executor of every node main (one place to change it). rclpy's experimental
+    EventsExecutor delivered no state at all in this setup (Kilted wheels), so it is not used.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)

@@ -23,21 +23,23 @@ import argparse
 import collections
 import os
 import sys
+import time
 
-import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from sfda_ros.core.baselines import make_scripted_policy, SCRIPTED_POLICIES
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import agent_id_from_namespace, check, declare, ParameterError
+from sfda_ros.ros.params import agent_id_from_namespace, check, declare, make_executor
+from sfda_ros.ros.params import ParameterError
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -212,7 +214,7 @@ class PolicyNode(Node):
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.pending = None        # a state waiting for the DC (stamp_ns, objects, positions)
         self.said = set()
-        self.started = self.get_clock().now()
+        self.started = time.monotonic()   # wall time: dc_wait holds with use_sim_time too
 
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
@@ -245,7 +247,8 @@ class PolicyNode(Node):
             self.count('bad_map', f'rejected /map: {exc}', every=True)
             return
         if self.info is not None and cv.info_shape(msg.info) != cv.info_shape(self.info):
-            self.count('bad_map', 'a /map of another size arrived; keeping the first one', every=True)
+            self.count('bad_map', 'a /map of another size arrived; keeping the first one',
+                       every=True)
             return
         self.info, self.walls = msg.info, walls
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
@@ -348,13 +351,13 @@ class PolicyNode(Node):
         missing = self.dc is None or (self.brain.needs_adc and self.adc is None)
         if not missing:
             return False
-        waited = (self.get_clock().now() - self.started).nanoseconds * 1e-9
+        waited = time.monotonic() - self.started
         return waited < self.p['dc_wait']
 
     def on_wait_timer(self) -> None:
         if self.pending is not None:
             self.flush_pending()
-        waited = (self.get_clock().now() - self.started).nanoseconds * 1e-9
+        waited = time.monotonic() - self.started
         if waited > self.p['dc_wait'] and self.pending is None:
             self.wait_timer.cancel()
 
@@ -383,7 +386,7 @@ class PolicyNode(Node):
 # ------------------------------------------------------------------------------ mains
 
 def _spin(nodes, executor=None) -> None:
-    executor = executor or SingleThreadedExecutor()
+    executor = executor or make_executor()
     for node in nodes:
         executor.add_node(node)
     executor.spin()

@@ -22,13 +22,13 @@ import collections
 import sys
 import time
 
+from geometry_msgs.msg import PoseArray, PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from nav_msgs.msg import OccupancyGrid, Odometry
-from geometry_msgs.msg import PoseArray, PoseStamped
 from std_msgs.msg import String
 
 from sfda_ros.core import game as core_game
@@ -36,7 +36,7 @@ from sfda_ros.core.config import GameConfig
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import agent_ns, check, declare, ParameterError
+from sfda_ros.ros.params import agent_ns, check, declare, make_executor, ParameterError
 
 _DEFAULT_GAME = GameConfig()
 
@@ -53,12 +53,13 @@ PARAMETERS = {
     'startup_timeout': (10.0, 'wall seconds to wait for every policy and DC before state 0'),
     'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
     'rate_hz': (10.0, 'realtime: steps per wall second'),
+    'max_rate_hz': (0.0, 'lockstep: at most this many steps per wall second (0: no limit)'),
     'resolution': (1.0, 'metres per cell of /map'),
     'origin_x': (0.0, 'map frame x of the corner of cell (0, 0)'),
     'origin_y': (0.0, 'map frame y of the corner of cell (0, 0)'),
     'frame_id': (cv.MAP_FRAME, 'frame of every grid and pose'),
     'publish_odom': (True, 'publish /agent_i/odom every step'),
-    'record_trajectory': (False, 'add every step\'s positions and actions to /sim/episode'),
+    'record_trajectory': (False, "add every step's positions and actions to /sim/episode"),
 }
 
 
@@ -80,6 +81,7 @@ class SimNode(Node):
               "'lockstep' or 'realtime'")
         check(0 < p['resend_period'], 'resend_period', p['resend_period'], '> 0')
         check(p['rate_hz'] > 0, 'rate_hz', p['rate_hz'], '> 0')
+        check(p['max_rate_hz'] >= 0, 'max_rate_hz', p['max_rate_hz'], '>= 0')
         check(p['episodes'] >= 0, 'episodes', p['episodes'], '>= 0')
         self.p = p
         try:
@@ -127,11 +129,12 @@ class SimNode(Node):
         self.started_at = self.get_clock().now()
         self.startup_timer = self.create_timer(0.05, self.check_startup)
         self.timeout_timer = None
+        self.pace_timer = None
         self.deadline = 0.0           # lockstep: monotonic time when late agents hold
         self.state_published_at = 0.0
         self.tick_timer = None
         self.get_logger().info(
-            f"map {self.world.name!r} {self.world.width} x {self.world.height}, "
+            f'map {self.world.name!r} {self.world.width} x {self.world.height}, '
             f"{self.n} agents, seed {p['seed']}, {p['mode']}, waiting for policies and DCs")
 
     # -- start-up --------------------------------------------------------------------------
@@ -162,6 +165,8 @@ class SimNode(Node):
         if self.p['mode'] == 'lockstep':
             period = min(self.p['resend_period'], self.p['action_timeout'])
             self.timeout_timer = self.create_timer(period, self.on_timeout)
+            if self.p['max_rate_hz'] > 0:
+                self.pace_timer = self.create_timer(1.0 / self.p['max_rate_hz'], self.on_pace)
         else:
             self.tick_timer = self.create_timer(1.0 / self.p['rate_hz'], self.on_tick)
         self.publish_state()
@@ -268,7 +273,7 @@ class SimNode(Node):
             return 'hold'
         action = core_game.action_between(here, cell)
         if action is None:
-            self.reject(i, 'not_adjacent', f'cell {tuple(cell)} is not adjacent to the agent\'s '
+            self.reject(i, 'not_adjacent', f"cell {tuple(cell)} is not adjacent to the agent's "
                         f'cell {tuple(int(v) for v in here)}')
         return action
 
@@ -298,12 +303,19 @@ class SimNode(Node):
         action = self.goal_to_action(i, msg)
         self.goals[i] = 'hold' if action is None else action
         self.answered[i] = stamp
-        if all(g is not None for g in self.goals):
+        if self.pace_timer is None and all(g is not None for g in self.goals):
+            self.advance()
+
+    def on_pace(self) -> None:
+        """max_rate_hz: step at most once per tick, once every goal is in."""
+        if self.running and all(g is not None for g in self.goals):
             self.advance()
 
     def on_timeout(self) -> None:
         if not self.running or self.p['mode'] != 'lockstep':
             return
+        if all(g is not None for g in self.goals):
+            return                     # every goal is in; max_rate_hz pacing steps
         if time.monotonic() < self.deadline:
             self.counters['state_resent'] += 1
             self.publish_state(resend=True)
@@ -383,7 +395,9 @@ def main(args=None):
     node = None
     try:
         node = SimNode()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
     except ParameterError as exc:
         print(f'[sim] error: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()

@@ -5,8 +5,9 @@ import array
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
-from sfda_ros.ros import conversions as cv
 from std_msgs.msg import String
+
+from sfda_ros.ros import conversions as cv
 
 SHAPE = (49, 25)
 

@@ -3,13 +3,14 @@
 import json
 
 import numpy as np
+from std_msgs.msg import String
+
 from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import load_scenario
 from sfda_ros.core.game import Game
 from sfda_ros.core.world import load_world
 from sfda_ros.ros import qos
-from std_msgs.msg import String
 
 STEPS = 60
 EPISODES = 2

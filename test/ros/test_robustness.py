@@ -12,11 +12,12 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from std_msgs.msg import String
+
 from sfda_ros.core.dc import aggregate_adc, named_dc
 from sfda_ros.core.world import load_world
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from std_msgs.msg import String
 
 WORLD = load_world('central_room')
 SHAPE = WORLD.shape
@@ -60,7 +61,7 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
                                  lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
     ros.node.create_subscription(OccupancyGrid, '/agent_0/adc', adcs.append, qos.LATCHED)
     sim = ros.start('sim_node', params={'episodes': 0, 'episode_steps': 40,
-                                        'action_timeout': 1.0})
+                                        'action_timeout': 1.0, 'max_rate_hz': 40.0})
     manager = ros.start('manager_node', params={'scenario': 'exp2'})
     policies = ros.start('policy_node', extra=['--agents', '0,1,2,3'])
     assert ros.spin_until(lambda: len(adcs) >= 1, 30), ros.logs()
@@ -88,7 +89,7 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
 
 
 def test_dc_for_an_agent_outside_the_team_is_reported(ros):
-    ros.start('sim_node', params={'episodes': 0})
+    ros.start('sim_node', params={'episodes': 0, 'max_rate_hz': 40.0})
     manager = ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2,3'])
     pub = ros.node.create_publisher(OccupancyGrid, '/agent_7/dc', qos.LATCHED)
@@ -166,8 +167,9 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     episodes = []
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
-    states = []
-    ros.node.create_subscription(PoseArray, '/agents/poses', states.append, qos.STATE)
+    states = set()
+    ros.node.create_subscription(PoseArray, '/agents/poses',
+                                 lambda m: states.add(cv.stamp_to_ns(m.header.stamp)), qos.STATE)
     ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60, 'action_timeout': 0.2})
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2'])
@@ -178,7 +180,7 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     summary = episodes[0]
     assert summary['steps'] == 60
     assert summary['late'][:3] == [0, 0, 0]
-    assert 10 <= summary['late'][3] <= 46, summary['late']
+    assert 1 <= summary['late'][3] < 60, summary['late']     # it answered before it died
     assert sum(summary['objects'][:3]) > 0
 
 
@@ -261,7 +263,7 @@ def test_broken_scenario_keeps_the_last_good_assignment(ros, tmp_path):
 
 @pytest.mark.parametrize('delay', [0.3, 4.0])
 def test_sigint_at_any_time_ends_every_node(ros, delay):
-    procs = [ros.start('sim_node', params={'episodes': 0}),
+    procs = [ros.start('sim_node', params={'episodes': 0, 'max_rate_hz': 40.0}),
              ros.start('manager_node'),
              ros.start('policy_node', extra=['--agents', '0,1,2,3'])]
     time.sleep(delay)

@@ -1,0 +1,41 @@
+# ROS parameters of the sfda_ros nodes (every value here is the node's own default; edit a copy
+# and pass it with `--ros-args --params-file <file>` or `params_file:=<file>` to the launch file).
+# Parameters given on the command line (-p name:=value) after the file override it.
+sim:
+  ros__parameters:
+    map: central_room        # config/maps/<name>.yaml or a path
+    n_agents: 4              # N: namespaces agent_0 .. agent_{N-1}
+    n_objects: 80
+    episode_steps: 200       # H
+    seed: 0                  # same seed + same policy -> the same trajectory (lockstep)
+    episodes: 0              # 0: play forever
+    step_period: 0.1         # sim seconds per step on /clock
+    mode: lockstep           # lockstep | realtime
+    action_timeout: 0.5      # lockstep: wall s before a late agent holds still
+    resend_period: 0.1       # lockstep: re-publish an unanswered state this often
+    startup_timeout: 10.0    # wall s to wait for every policy and DC before state 0
+    rate_hz: 10.0            # realtime: steps per wall second
+    max_rate_hz: 0.0         # lockstep: at most this many steps per wall second (0: no limit)
+    resolution: 1.0          # m per cell
+    origin_x: 0.0
+    origin_y: 0.0
+    frame_id: map
+    publish_odom: true
+    record_trajectory: false
+manager:
+  ros__parameters:
+    scenario: exp2           # paper_biased | pattern1 | pattern2 | exp2 | random | a path
+    case: '0'                # index or name (paper_biased: k1_entire0 .. k4_entire3)
+    n_agents: 4
+    seed: 0                  # random scenario draws
+    cycle_cases: false       # next case after every episode
+/**/policy:
+  ros__parameters:
+    agent_id: -1             # -1: from the namespace agent_<i>
+    policy: greedy           # greedy | adc_greedy | random | checkpoint | untrained_sfda7 | untrained_sfda6
+    checkpoint: ''           # for policy: checkpoint
+    n_agents: 0              # untrained models: N (0: 4)
+    seed: 0
+    device: cpu
+    threads: 1
+    dc_wait: 2.0             # s to wait for the latched DC / ADC before using entire / zeros

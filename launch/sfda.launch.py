@@ -1,0 +1,62 @@
+"""sim + manager + N policy nodes (namespaces agent_0..agent_{N-1}) on a ROS 2 distro.
+
+    ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 policy:=checkpoint \
+        checkpoint:=/path/sfda7.pt episodes:=3
+
+Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+ARGUMENTS = {
+    'n_agents': ('4', 'N, number of agents and policy nodes'),
+    'scenario': ('pattern1', 'DC scenario in config/scenarios/'),
+    'case': ('0', 'case of the scenario (index or name)'),
+    'policy': ('greedy', 'greedy | adc_greedy | random | checkpoint | untrained_sfda7'),
+    'checkpoint': ('', 'checkpoint file for policy:=checkpoint'),
+    'episodes': ('0', 'episodes to play (0: forever)'),
+    'episode_steps': ('200', 'H, steps per episode'),
+    'seed': ('0', 'game seed'),
+    'mode': ('lockstep', 'lockstep | realtime'),
+    'use_sim_time': ('false', 'policy and manager nodes follow /clock'),
+    'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
+}
+
+
+def _nodes(context):
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    params_file = value['params_file'] or os.path.join(
+        get_package_share_directory('sfda_ros'), 'config', 'ros', 'sfda.yaml')
+    n_agents = int(value['n_agents'])
+    sim_time = value['use_sim_time'].lower() in ('1', 'true', 'yes')
+    nodes = [
+        Node(package='sfda_ros', executable='sim', name='sim', output='screen',
+             parameters=[params_file, {
+                 'n_agents': n_agents, 'episodes': int(value['episodes']),
+                 'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
+                 'mode': value['mode']}]),
+        Node(package='sfda_ros', executable='manager', name='manager', output='screen',
+             parameters=[params_file, {
+                 'n_agents': n_agents, 'scenario': value['scenario'], 'case': value['case'],
+                 'use_sim_time': sim_time}]),
+    ]
+    for i in range(n_agents):
+        nodes.append(Node(
+            package='sfda_ros', executable='policy', name='policy', namespace=f'agent_{i}',
+            output='screen', parameters=[params_file, {
+                'agent_id': i, 'policy': value['policy'], 'checkpoint': value['checkpoint'],
+                'n_agents': n_agents, 'seed': int(value['seed']), 'use_sim_time': sim_time}]))
+    return nodes
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=_nodes)])

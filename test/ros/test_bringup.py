@@ -1,0 +1,128 @@
+"""The Python bring-up (what `make demo` runs), the launch file and the ROS parameter file."""
+
+import ast
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from sfda_ros.ros import manager_node, policy_node, sim_node
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+PARAMS_FILE = os.path.join(REPO, 'config', 'ros', 'sfda.yaml')
+LAUNCH_FILE = os.path.join(REPO, 'launch', 'sfda.launch.py')
+
+
+def alive_with(marker: str) -> list[int]:
+    """PIDs of live processes whose command line contains `marker`."""
+    pids = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f'/proc/{entry}/cmdline', 'rb') as stream:
+                cmdline = stream.read().decode(errors='replace')
+            with open(f'/proc/{entry}/stat') as stream:
+                state = stream.read().rsplit(')', 1)[1].split()[0]
+        except OSError:
+            continue
+        if marker in cmdline and state != 'Z':
+            pids.append(int(entry))
+    return pids
+
+
+def bringup_cmd(out, params, *extra):
+    return [sys.executable, '-m', 'sfda_ros.ros.bringup', '--out', str(out), '--params-file',
+            str(params), '--compose', *extra]
+
+
+def test_bringup_plays_episodes_writes_heatmaps_and_leaves_nothing_behind(ros, tmp_path):
+    params = tmp_path / 'marker_params.yaml'
+    shutil.copy(PARAMS_FILE, params)
+    out = tmp_path / 'demo'
+    done = subprocess.run(bringup_cmd(out, params, '--scenario', 'pattern1', '--episodes', '2',
+                                      '--episode-steps', '30', '--policy', 'greedy'),
+                          cwd=REPO, env=ros.env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'episode 0: objects' in done.stdout and 'episode 1: objects' in done.stdout
+    assert 'objects per episode' in done.stdout
+    for i in range(4):
+        assert (out / f'heatmap_agent_{i}.png').stat().st_size > 1000
+    assert (out / 'heatmaps.png').exists()
+    episodes = json.loads((out / 'episodes.json').read_text())
+    assert [e['steps'] for e in episodes] == [30, 30]
+    assert alive_with(str(params)) == []
+
+
+def test_bringup_sigint_stops_everything(ros, tmp_path):
+    params = tmp_path / 'marker_sigint.yaml'
+    shutil.copy(PARAMS_FILE, params)
+    proc = subprocess.Popen(bringup_cmd(tmp_path / 'demo', params, '--episodes', '100',
+                                        '--episode-steps', '50'),
+                            cwd=REPO, env=ros.env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        line = ''
+        deadline = time.monotonic() + 60
+        while 'episode 0' not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+        assert 'episode 0' in line
+        assert len(alive_with(str(params))) >= 3
+        os.killpg(proc.pid, signal.SIGINT)
+        rest, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 130, rest
+        assert 'interrupted' in rest
+        time.sleep(0.5)
+        assert alive_with(str(params)) == []
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_params_file_matches_the_declared_parameters():
+    data = yaml.safe_load(open(PARAMS_FILE))
+    for key, module in (('sim', sim_node), ('manager', manager_node),
+                        ('/**/policy', policy_node)):
+        values = data[key]['ros__parameters']
+        assert set(values) == set(module.PARAMETERS), key
+        for name, value in values.items():
+            default = module.PARAMETERS[name][0]
+            assert type(value) is type(default), (key, name, value, default)
+            assert value == default, (key, name)
+
+
+def test_launch_file_compiles_and_starts_the_same_nodes():
+    source = open(LAUNCH_FILE).read()
+    tree = ast.parse(source)
+    compile(tree, LAUNCH_FILE, 'exec')
+    calls = [node for node in ast.walk(tree) if isinstance(node, ast.Call)
+             and getattr(node.func, 'id', '') == 'Node']
+    executables = {kw.value.value for call in calls for kw in call.keywords
+                   if kw.arg == 'executable'}
+    assert executables == {'sim', 'manager', 'policy'}
+    names = {kw.value.value for call in calls for kw in call.keywords if kw.arg == 'name'}
+    assert names == {'sim', 'manager', 'policy'}
+    assert "namespace=f'agent_{i}'" in source
+    assert 'generate_launch_description' in source
+    setup = open(os.path.join(REPO, 'setup.py')).read()
+    for exe, module in (('sim', 'sim_node'), ('manager', 'manager_node'),
+                        ('policy', 'policy_node'), ('dc', 'dc_cli'), ('bringup', 'bringup')):
+        assert f"'{exe} = sfda_ros.ros.{module}:main'" in setup
+
+
+@pytest.mark.parametrize('module', ['sim_node', 'manager_node', 'policy_node'])
+def test_nodes_start_with_the_params_file(ros, module):
+    extra = {'policy_node': ['-r', '__ns:=/agent_1']}.get(module, [])
+    node = ros.start(module, extra=['--ros-args', '--params-file', PARAMS_FILE, *extra])
+    text = {'sim_node': "map 'central_room' 49 x 25, 4 agents, seed 0, lockstep",
+            'manager_node': "scenario 'exp2' case '0' for 4 agents",
+            'policy_node': 'agent_1: policy greedy'}[module]
+    assert node.wait_for_output(text, 20), node.output()
+    assert node.stop() == 0, node.output()
