@@ -107,7 +107,8 @@ def main(argv=None) -> int:
     env_steps = trainer.env_steps - steps0
     updates = trainer.learner.updates - updates0
     print(f'training loop: {env_steps} env steps, {updates} updates in {seconds:.1f} s '
-          f'(B = {b}, H shortened to {horizon}, batch {lc.batch_size}, {lc.updates_per_step} updates per vector step)')
+          f'(B = {b}, H shortened to {horizon}, batch {lc.batch_size}, '
+          f'{lc.updates_per_step} updates per vector step)')
     rate = env_steps / seconds
     hours = 20_000 * g.episode_steps / rate / 3600
     print(f'paper-scale run (20,000 episodes x {g.episode_steps} steps) at this rate: '

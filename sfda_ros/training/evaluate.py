@@ -108,15 +108,17 @@ def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
     }
 
 
+def _fmt(value) -> str:
+    return '-' if value is None else f'{value:.3f}'
+
+
 def markdown_table(policy: str, records: list[dict]) -> str:
     n = len(records[0]['agents']) if records else 0
     head = ('| policy | scenario | episodes | objects / episode | reward / episode | '
             + ' | '.join(f'agent {i} objects (compliance)' for i in range(n)) + ' |')
     lines = [head, '|' + '---|' * (5 + n)]
     for r in records:
-        agents = ' | '.join(
-            f"{a['objects']:.1f} ({'-' if a['compliance'] is None else format(a['compliance'], '.3f')})"
-            for a in r['agents'])
+        agents = ' | '.join(f"{a['objects']:.1f} ({_fmt(a['compliance'])})" for a in r['agents'])
         lines.append(f"| {policy} | {r['scenario']} | {r['episodes']} | "
                      f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
                      f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | {agents} |")
@@ -232,7 +234,7 @@ def main(argv=None) -> int:
     parser.add_argument('--seed', type=int, default=0, help='evaluation seed')
     parser.add_argument('--config', help='a training YAML whose game section the scripted '
                         'policies play (default: the paper game)')
-    parser.add_argument('--map', help='map (default: the checkpoint\'s or config\'s, else '
+    parser.add_argument('--map', help="map (default: the checkpoint's or config's, else "
                         'central_room)')
     parser.add_argument('--n-envs', type=int, default=None, help='episodes played together')
     parser.add_argument('--json', help='write the results as JSON here')

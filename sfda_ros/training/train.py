@@ -305,7 +305,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--resume', metavar='CKPT', help='resume from a checkpoint (its config '
                         'is used; --set may change e.g. train.episodes)')
     parser.add_argument('--run-dir', help='run directory (default: <train.run_dir>/<name>, or '
-                        'the resumed checkpoint\'s run directory)')
+                        "the resumed checkpoint's run directory)")
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(argv)
     if not args.config and not args.resume:

@@ -68,7 +68,8 @@ def test_greedy_act_uses_each_agents_own_network():
         taus = torch.rand(4, 1, 4, generator=gen_i)[i:i + 1]      # the same tau draws
         q = net(torch.as_tensor(view[:, i:i + 1]).float().transpose(0, 1),
                 torch.as_tensor(positions[:, i:i + 1]).transpose(0, 1),
-                Planes(dc.table, dc.index[:, i:i + 1].T), Planes(adc.table, adc.index[:, i:i + 1].T),
+                Planes(dc.table, dc.index[:, i:i + 1].T),
+                Planes(adc.table, adc.index[:, i:i + 1].T),
                 taus)
         assert int(q.mean(2).argmax(-1)) == joint[0, i]
 

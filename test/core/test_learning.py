@@ -11,12 +11,12 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
+from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.core.config import load_config
 from sfda_ros.core.dc import named_dc
 from sfda_ros.core.model import Planes
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.rollout import run_episodes
-from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.training.train import Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

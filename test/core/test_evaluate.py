@@ -1,0 +1,96 @@
+"""Evaluator: checkpoint and scripted rollouts on tiny, JSON / markdown / heatmaps, curves."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from sfda_ros.core.agent import Learner
+from sfda_ros.core.checkpoint import save_checkpoint
+from sfda_ros.core.config import load_config
+from sfda_ros.training.evaluate import ema, main, read_curve
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TINY = os.path.join(ROOT, 'config', 'train', 'tiny.yaml')
+
+
+@pytest.fixture
+def tiny_checkpoint(tmp_path):
+    config = load_config(TINY)
+    learner = Learner(config, (9, 7), 6)
+    path = tmp_path / 'tiny.pt'
+    save_checkpoint(path, config, learner.online)
+    return path
+
+
+def test_checkpoint_evaluation_writes_json_table_and_heatmaps(tmp_path, tiny_checkpoint, capsys):
+    out = tmp_path / 'out.json'
+    rc = main(['--checkpoint', str(tiny_checkpoint), '--scenario', 'exp2', '--scenario',
+               'paper_biased', '--episodes', '2', '--seed', '3', '--json', str(out),
+               '--heatmaps', str(tmp_path / 'maps')])
+    assert rc == 0
+    table = capsys.readouterr().out
+    assert '| sfda7-IQN | exp2 | 2 |' in table and 'paper_biased | 32 |' in table
+    data = json.loads(out.read_text())
+    exp2, biased = data['results']
+    assert exp2['scenario'] == 'exp2' and exp2['episodes'] == 2
+    assert biased['episodes'] == 16 * 2 and len(biased['cases']) == 16
+    for record in data['results']:
+        assert {'objects_mean', 'objects_std', 'reward_mean'} <= set(record)
+        assert len(record['agents']) == 4
+        assert sum(a['objects'] for a in record['agents']) == pytest.approx(
+            record['objects_mean'])
+        for agent in record['agents']:
+            assert agent['compliance'] is None or 0.0 <= agent['compliance'] <= 1.0
+    assert (tmp_path / 'maps' / 'exp2.png').stat().st_size > 1000
+    assert (tmp_path / 'maps' / 'paper_biased.png').exists()
+    # one seed, one result
+    again = tmp_path / 'again.json'
+    main(['--checkpoint', str(tiny_checkpoint), '--scenario', 'exp2', '--episodes', '2',
+          '--seed', '3', '--json', str(again)])
+    assert json.loads(again.read_text())['results'][0] == exp2
+
+
+def test_scripted_policies_greedy_beats_random(tmp_path):
+    figures = {}
+    for policy in ('random', 'greedy'):
+        out = tmp_path / f'{policy}.json'
+        assert main(['--policy', policy, '--config', TINY, '--scenario', 'exp2', '--episodes',
+                     '4', '--json', str(out)]) == 0
+        figures[policy] = json.loads(out.read_text())['results'][0]
+    assert figures['greedy']['objects_mean'] > 2 * figures['random']['objects_mean']
+    compliance = [a['compliance'] for a in figures['greedy']['agents']]
+    assert min(compliance) > 0.8
+
+
+def test_errors_are_reported(tmp_path, tiny_checkpoint, capsys):
+    assert main(['--checkpoint', str(tmp_path / 'missing.pt')]) == 2
+    assert 'does not exist' in capsys.readouterr().err
+    assert main(['--checkpoint', str(tiny_checkpoint), '--scenario', 'nope']) == 2
+    assert 'nope' in capsys.readouterr().err
+    assert main(['--checkpoint', str(tiny_checkpoint), '--map', 'central_room']) == 2
+    with pytest.raises(SystemExit):
+        main(['--scenario', 'exp2'])                        # neither checkpoint nor policy
+
+
+def test_ema_and_plot_curves(tmp_path):
+    assert np.allclose(ema([5.0] * 10), 5.0)
+    smoothed = ema([0.0] * 50 + [10.0] * 50, 0.9)
+    assert smoothed[49] == 0.0 and 0 < smoothed[60] < 10 and smoothed[-1] > 9.9
+    runs = []
+    for kind in ('sfda6', 'sfda7'):
+        run = tmp_path / kind
+        run.mkdir()
+        (run / 'config.yaml').write_text(yaml.safe_dump(
+            {'model': {'kind': kind}, 'game': {'episode_steps': 200}}))
+        rows = ['episode,objects'] + [f'{e},{e % 7 + (kind == "sfda7")}' for e in range(1, 30)]
+        (run / 'progress.csv').write_text('\n'.join(rows) + '\n')
+        runs.append(str(run))
+    steps, objects, label = read_curve(runs[1])
+    assert steps[0] == 200 and label.startswith('sfda7-IQN') and len(objects) == 29
+    out = tmp_path / 'curves.png'
+    assert main(['plot-curves', *runs, '--out', str(out)]) == 0
+    assert out.stat().st_size > 1000
+    assert main(['plot-curves', str(tmp_path / 'none')]) == 2
