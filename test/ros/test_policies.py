@@ -1,0 +1,130 @@
+"""Checkpoint-driven policy nodes, sfDA6 vs sfDA7 inputs, realtime mode, runtime scenarios."""
+
+import json
+
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import pytest
+from std_msgs.msg import String
+
+from sfda_ros.core.checkpoint import save_checkpoint
+from sfda_ros.core.config import Config
+from sfda_ros.core.dc import named_dc
+from sfda_ros.core.model import build_model
+from sfda_ros.core.world import load_world
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+from sfda_ros.ros.policy_node import checkpoint_brain, untrained_brain
+
+WORLD = load_world('central_room')
+SHAPE = WORLD.shape
+
+
+def write_checkpoint(path, kind='sfda7', n_agents=4, map_name='central_room', shape=SHAPE,
+                     n_objects=80):
+    config = Config.from_dict({'game': {'n_agents': n_agents, 'map': map_name,
+                                        'n_objects': n_objects},
+                               'model': {'kind': kind}})
+    net = build_model(config, shape, n_agents + 2)
+    save_checkpoint(path, config, net)
+    return path
+
+
+def episodes_of(ros):
+    out = []
+    ros.node.create_subscription(String, '/sim/episode', lambda m: out.append(json.loads(m.data)),
+                                 qos.EPISODE)
+    return out
+
+
+def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
+    objects = np.zeros(SHAPE, bool)
+    objects[30:40, 3:20] = True
+    positions = WORLD.start_cells[:4].copy()
+    dc = named_dc('entire', SHAPE)
+    adcs = [np.zeros(SHAPE, np.float32), np.full(SHAPE, 3, np.float32)]
+    adcs[1][:, :12] = 0
+    for kind in ('sfda6', 'sfda7'):
+        brain = checkpoint_brain(str(write_checkpoint(tmp_path / f'{kind}.pt', kind)), 0, SHAPE,
+                                 0, 'cpu')
+        assert brain.needs_adc == (kind == 'sfda7')
+        calls = []
+        original = brain.net.forward
+
+        def spy(local_view, positions_, dc_, adc_, taus, **kw):
+            calls.append(adc_)
+            return original(local_view, positions_, dc_, adc_, taus, **kw)
+        brain.net.forward = spy
+        for adc in adcs:
+            brain.act(0, WORLD.walls, objects, positions, dc, adc)
+        if kind == 'sfda6':
+            assert calls == [None, None]
+        else:
+            assert all(c is not None for c in calls)
+            assert not np.array_equal(calls[0].numpy(), calls[1].numpy())
+
+
+def test_untrained_brain_acts_for_16_agents():
+    positions = np.array([[x, y] for y in (13, 11) for x in range(21, 29)])
+    brain = untrained_brain('sfda7', 16, SHAPE, 5, 0, 'cpu')
+    action = brain.act(5, WORLD.walls, np.zeros(SHAPE, bool), positions,
+                       np.ones(SHAPE, bool), np.full(SHAPE, 15, np.float32))
+    assert action in range(4)
+
+
+def test_checkpoint_drives_an_episode(ros, tmp_path):
+    path = write_checkpoint(tmp_path / 'sfda7.pt')
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 40, 'action_timeout': 2.0})
+    ros.start('manager_node', params={'scenario': 'exp2'})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'],
+              params={'policy': 'checkpoint', 'checkpoint': str(path)})
+    assert ros.spin_until(lambda: episodes, 90), ros.logs()
+    summary = episodes[0]
+    assert summary['steps'] == 40
+    assert summary['late'] == [0] * 4 and summary['rejected'] == [0] * 4, summary
+
+
+def test_checkpoint_for_another_map_exits_after_map(ros, tmp_path):
+    path = write_checkpoint(tmp_path / 'tiny.pt', n_agents=4, map_name='tiny', shape=(9, 7),
+                            n_objects=4)
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, cv.make_info(SHAPE)))
+    proc = ros.start('policy_node', ns='/agent_0',
+                     params={'policy': 'checkpoint', 'checkpoint': str(path)})
+    assert ros.spin_until(lambda: proc.popen.poll() is not None, 40), proc.output()
+    assert proc.popen.returncode == 3
+    out = proc.output()
+    assert str(path) in out and '(9, 7) map' in out and '(49, 25)' in out, out
+
+
+def test_realtime_mode_steps_at_rate_hz(ros):
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 30, 'mode': 'realtime',
+                                  'rate_hz': 20.0})
+    ros.start('manager_node', params={'scenario': 'exp2'})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: episodes, 60), ros.logs()
+    summary = episodes[0]
+    assert summary['steps'] == 30 and summary['rejected'] == [0] * 4, summary
+    # A goal answers the state before the tick; the first tick may find none.
+    assert sum(summary['late']) <= 8, summary
+    assert sum(summary['objects']) > 0
+
+
+@pytest.mark.parametrize('scenario,extra,expect', [
+    ('random', {}, ["case 'random'"] * 6),
+    ('paper_biased', {'cycle_cases': True},
+     [f"case '{c}'" for c in ('k1_entire0', 'k1_entire1', 'k1_entire2', 'k1_entire3',
+                              'k2_entire0', 'k2_entire1')]),
+])
+def test_manager_redraws_or_cycles_cases_every_episode(ros, scenario, extra, expect):
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 6, 'episode_steps': 10})
+    manager = ros.start('manager_node', params={'scenario': scenario, 'seed': 3, **extra})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: len(episodes) >= 6, 60), ros.logs()
+    assert manager.wait_for_output(expect[-1], 5), manager.output()
+    out = manager.output()
+    positions = [out.index(text, out.index(expect[0])) for text in expect[1:]]
+    assert positions == sorted(positions), out
