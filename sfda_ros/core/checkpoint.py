@@ -138,3 +138,18 @@ def load_policy(path: str | os.PathLike, device='cpu') -> tuple[Config, list[Sfd
         raise CheckpointError(f'checkpoint {os.fspath(path)!r}: {net.n_members} networks for '
                               f'{n_agents} agents')
     return config, [net.member(i).to(device).eval() for i in range(n_agents)]
+
+
+def export_policy(source: str | os.PathLike, destination: str | os.PathLike,
+                  note: dict | None = None) -> dict:
+    """Copy a checkpoint's policy (config + online weights + counters) without the resume
+    state (target, optimizer, RNGs): a small file for models/ and the ROS nodes."""
+    data = load_checkpoint(source)
+    training = data.get('training') or {}
+    counters = dict(training.get('counters', {}))
+    if note:
+        counters.update(note)
+    exported = {k: v for k, v in data.items() if k != 'config_object'}
+    exported['training'] = {'counters': counters}
+    atomic_torch_save(exported, destination)
+    return counters

@@ -89,3 +89,19 @@ def test_errors_name_the_path_and_the_problem(tmp_path):
     torch.save(data, tmp_path / 'badcfg.pt')
     with pytest.raises(CheckpointError, match='invalid config'):
         load_checkpoint(tmp_path / 'badcfg.pt')
+
+
+def test_export_policy_is_small_and_loadable(tmp_path):
+    from sfda_ros.core.checkpoint import export_policy
+    cfg = config()
+    learner = Learner(cfg, GRID, 6)
+    full = tmp_path / 'full.pt'
+    save_checkpoint(full, cfg, learner.online, {'learner': learner.state_dict(),
+                                                'counters': {'episodes': 7}})
+    small = tmp_path / 'small.pt'
+    counters = export_policy(full, small, {'note': 'test'})
+    assert counters == {'episodes': 7, 'note': 'test'}
+    assert os.path.getsize(small) < os.path.getsize(full) / 2
+    _, nets = load_policy(small)
+    assert torch.equal(nets[2].state_dict()['phi.weight'][0],
+                       learner.online.state_dict()['phi.weight'][2])
