@@ -340,9 +340,9 @@ class PolicyNode(Node):
             return
         model_n = getattr(self.brain, 'n_agents', None)
         if model_n is not None and model_n != n:
-            self.count('incompatible', f'the model was built for {model_n} agents; the team '
-                       f'has {n}: no goal sent')
-            return
+            raise CheckpointError(
+                f"{self.p['checkpoint'] or self.p['policy']}: the model was built for "
+                f'{model_n} agents (per-agent local channels); /agents/poses has {n}')
         self.pending = (stamp, self.objects[1], positions)
         self.flush_pending()
 

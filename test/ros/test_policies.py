@@ -128,3 +128,13 @@ def test_manager_redraws_or_cycles_cases_every_episode(ros, scenario, extra, exp
     out = manager.output()
     positions = [out.index(text, out.index(expect[0])) for text in expect[1:]]
     assert positions == sorted(positions), out
+
+
+def test_checkpoint_for_another_team_size_exits(ros, tmp_path):
+    path = write_checkpoint(tmp_path / 'two.pt', n_agents=2)
+    ros.start('sim_node', params={'episodes': 0, 'n_agents': 4, 'startup_timeout': 0.5})
+    proc = ros.start('policy_node', ns='/agent_0',
+                     params={'policy': 'checkpoint', 'checkpoint': str(path)})
+    assert ros.spin_until(lambda: proc.popen.poll() is not None, 40), proc.output()
+    assert proc.popen.returncode == 3
+    assert str(path) in proc.output() and 'built for 2 agents' in proc.output()
