@@ -31,12 +31,14 @@ from sfda_ros.core.world import load_world  # noqa: E402
 from sfda_ros.training.train import Trainer  # noqa: E402
 
 
-def timed(fn, repeat: int) -> float:
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per call. With one thread the CPU time is what an idle core would
+    take; the wall time also counts waiting for a core shared with other processes."""
     fn()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(repeat):
         fn()
-    return (time.perf_counter() - start) / repeat
+    return (time.perf_counter() - start) / repeat, (time.process_time() - cpu) / repeat
 
 
 def fake_inputs(rng, b, n, c, r, shape, n_dc=5, n_adc=35):
@@ -72,10 +74,11 @@ def main(argv=None) -> int:
           f'matmul {config.train.matmul_precision}')
     for b in (1, 64):
         view, positions, dc, adc = fake_inputs(rng, b, g.n_agents, c, g.view_size, world.shape)
-        seconds = timed(lambda: act(learner.online, view, positions, dc, adc, 0.0,
-                                    lc.n_action_quantiles, rng, learner.generator), 20)
+        seconds, cpu = timed(lambda: act(learner.online, view, positions, dc, adc, 0.0,
+                                         lc.n_action_quantiles, rng, learner.generator), 20)
         print(f'inference B*N = {b * g.n_agents:4d}: {b * g.n_agents / seconds:9.0f} '
-              f'agent decisions/s ({seconds * 1e3:.1f} ms per call)')
+              f'agent decisions/s wall, {b * g.n_agents / cpu:9.0f} per CPU-s '
+              f'({seconds * 1e3:.1f} ms per call)')
     replay = ReplayBuffer(2048, g.n_agents, c, g.view_size)
     for _ in range(32):
         view, positions, dc, adc = fake_inputs(rng, 64, g.n_agents, c, g.view_size,
@@ -87,11 +90,12 @@ def main(argv=None) -> int:
         def update():
             batch = replay.sample(batch_size, learner.n_members, rng)
             learner.update(batch, dc.table, adc.table)
-        seconds = timed(update, 10)
+        seconds, cpu = timed(update, 10)
         samples = batch_size * learner.n_members
         tag = ' (config default)' if batch_size == lc.batch_size else ''
-        print(f'update batch {batch_size:4d} per network{tag}: {1 / seconds:7.2f} updates/s, '
-              f'{samples / seconds:7.0f} samples/s ({seconds * 1e3:.0f} ms per update)')
+        print(f'update batch {batch_size:4d} per network{tag}: {1 / seconds:7.2f} updates/s wall '
+              f'({1 / cpu:.2f} per CPU-s), {samples / cpu:7.0f} samples per CPU-s '
+              f'({seconds * 1e3:.0f} ms wall per update)')
     # The whole loop: episodes shortened to --steps vector steps (the per-step cost does not
     # depend on H); the first round fills the warm-up and is not timed.
     b = config.train.n_envs
@@ -101,18 +105,21 @@ def main(argv=None) -> int:
         trainer = Trainer(loop_config, run_dir, progress=False)
         trainer._round()
         steps0, updates0 = trainer.env_steps, trainer.learner.updates
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         trainer._round()
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     env_steps = trainer.env_steps - steps0
     updates = trainer.learner.updates - updates0
     print(f'training loop: {env_steps} env steps, {updates} updates in {seconds:.1f} s '
           f'(B = {b}, H shortened to {horizon}, batch {lc.batch_size}, '
           f'{lc.updates_per_step} updates per vector step)')
-    rate = env_steps / seconds
-    hours = 20_000 * g.episode_steps / rate / 3600
-    print(f'paper-scale run (20,000 episodes x {g.episode_steps} steps) at this rate: '
-          f'{hours:.1f} h')
+    rate, cpu_rate = env_steps / seconds, env_steps / cpu
+    print(f'training loop: {rate:.1f} env-steps/s wall, {cpu_rate:.1f} per CPU-s (the CPU '
+          f'figure is what an unshared core gives; the wall figure counts waiting for a core)')
+    for name, value in (('wall', rate), ('CPU', cpu_rate)):
+        hours = 20_000 * g.episode_steps / value / 3600
+        print(f'paper-scale run (20,000 episodes x {g.episode_steps} steps) at the {name} '
+              f'rate: {hours:.1f} h')
     print(f'train_env_steps_per_s: {rate:.1f}')
     return 0
 

@@ -46,10 +46,12 @@ def network_policy(net, config, seed: int, device='cpu'):
 
     def act_fn(game):
         obs = game.observe()
-        dc = Planes(None, dc_table.ids(game.dcs))
-        adc = Planes(None, adc_table.ids(game.adcs)) if net.kind == 'sfda7' else None
-        dc = Planes(dc_table.tensor(device), dc.index)
-        adc = Planes(adc_table.tensor(device), adc.index) if adc is not None else None
+        dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
+        dc = Planes(dc_table.tensor(device), dc_ids)
+        adc = None
+        if net.kind == 'sfda7':
+            adc_ids = adc_table.ids(game.adcs)
+            adc = Planes(adc_table.tensor(device), adc_ids)
         return act(net, obs.local_view, obs.positions, dc, adc, 0.0, k, rng, generator, device)
     return act_fn
 
