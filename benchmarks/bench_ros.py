@@ -1,7 +1,7 @@
 """Lockstep throughput and decision latency of the ROS node system (real processes, loopback DDS).
 
 Configurations (sfDA7 networks with untrained weights, `policy:=untrained_sfda7`):
-  4 agents, 4 policy processes   | 4 agents, composed in one process
+  4 agents, 4 policy processes   | 4 agents, composed in one process (one batched forward pass)
   16 agents, composed            | 16 agents, 16 processes (--with-16-processes)
 Each runs sim + manager (+ policies) on its own ROS_DOMAIN_ID; this script is a probe node that
 records when each state (/agents/poses) and each goal (/agent_i/goal_pose) arrives.
@@ -65,6 +65,7 @@ def run_config(label, n_agents, compose, states, domain, map_path, log_dir):
     import rclpy
     from geometry_msgs.msg import PoseArray, PoseStamped
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
     from sfda_ros.ros import conversions as cv
     from sfda_ros.ros import qos
 
@@ -98,10 +99,14 @@ def run_config(label, n_agents, compose, states, domain, map_path, log_dir):
     def on_goal(i, msg):
         goal_at.setdefault((i, cv.stamp_to_ns(msg.header.stamp)), time.perf_counter())
 
-    node.create_subscription(PoseArray, '/agents/poses', on_state, qos.STATE)
+    # A deeper reader history than the nodes' (qos.STATE, depth 5): the probe reads 1 + N
+    # topics in Python and must not drop samples when it falls behind for a moment.
+    probe_qos = QoSProfile(depth=200, reliability=qos.STATE.reliability,
+                           durability=qos.STATE.durability)
+    node.create_subscription(PoseArray, '/agents/poses', on_state, probe_qos)
     for i in range(n_agents):
         node.create_subscription(PoseStamped, f'/agent_{i}/goal_pose',
-                                 lambda m, i=i: on_goal(i, m), qos.STATE)
+                                 lambda m, i=i: on_goal(i, m), probe_qos)
     procs = []
     for k, cmd in enumerate(cmds):
         log = open(os.path.join(log_dir, f'{label.replace(" ", "_")}_{k}.log'), 'w')

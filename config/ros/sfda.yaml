@@ -38,4 +38,5 @@ manager:
     seed: 0
     device: cpu
     threads: 1
-    dc_wait: 2.0             # s to wait for the latched DC / ADC before using entire / zeros
+    dc_wait: 5.0             # s after /map to wait for the latched DC / ADC (DDS discovery of
+                             # a late joiner can take ~3 s) before using entire / zeros

@@ -6,7 +6,9 @@
 
 It waits for the latched /map (size, resolution, origin), builds the DC with the core's DC
 library, publishes it latched on /agent_i/dc (100 in the DC, 0 outside) and exits 0 once the
-subscribers (manager, policy, sim) acknowledged it. Exit 1: no /map, no subscriber or no
+subscribers (manager, policy, sim) acknowledged it and the manager re-latched it (or, with no
+manager, after --timeout). It waits until every subscription the graph knows is matched (stable
+for 0.5 s), and stays --linger s more for late subscribers. Exit 1: no /map, no subscriber or no
 acknowledgement within --timeout (the message says which); exit 2: bad arguments or DC.
 """
 
@@ -38,6 +40,8 @@ def parse_args(argv):
     parser.add_argument('--image', help='PGM image the size of the map; dark pixels are in')
     parser.add_argument('--timeout', type=float, default=10.0,
                         help='seconds to wait for /map and for delivery (default 10)')
+    parser.add_argument('--linger', type=float, default=1.0,
+                        help='seconds to stay after delivery for late subscribers (default 1)')
     args = parser.parse_args(argv)
     given = [args.name is not None, args.rect is not None, args.image is not None]
     if sum(given) != 1:
@@ -63,6 +67,18 @@ def describe(args) -> str:
     if args.rect is not None:
         return 'rect ' + ' '.join(map(str, args.rect))
     return f'image {args.image}'
+
+
+def all_matched(node, pub, topic: str, settle: float = 0.5, _seen={}) -> bool:
+    """True once every subscription the graph knows on `topic` is matched to `pub`, and that
+    has held for `settle` s (discovery of the other participants goes on meanwhile)."""
+    matched = pub.get_subscription_count()
+    ok = matched > 0 and matched >= node.count_subscribers(topic)
+    now = time.monotonic()
+    if not ok:
+        _seen.pop(topic, None)
+        return False
+    return now - _seen.setdefault(topic, now) >= settle
 
 
 def spin_until(node, predicate, timeout: float) -> bool:
@@ -97,7 +113,7 @@ def run(args) -> int:
         if not dc.any():
             log.warning(f'the DC for agent_{args.agent_id} holds no cell: it earns nothing')
         pub = node.create_publisher(OccupancyGrid, topic, qos.LATCHED)
-        if not spin_until(node, lambda: pub.get_subscription_count() > 0, args.timeout):
+        if not spin_until(node, lambda: all_matched(node, pub, topic), args.timeout):
             print(f'dc: nobody subscribes to {topic} within {args.timeout:.0f} s: agent_'
                   f'{args.agent_id} is not part of the team (no manager, policy or sim for it)',
                   file=sys.stderr)
@@ -107,14 +123,30 @@ def run(args) -> int:
             print(f'dc: agent_{args.agent_id} is not in the team of {len(got["poses"].poses)} '
                   f'(agents 0..{len(got["poses"].poses) - 1})', file=sys.stderr)
             return 1
-        pub.publish(cv.dc_to_msg(dc, info))
+        # Our message carries the wall time; the manager re-latches the DC with another stamp:
+        # seeing that is proof that the assignment was adopted.
+        msg = cv.dc_to_msg(dc, info, node.get_clock().now().to_msg())
+        ours = (bytes(msg.data), cv.stamp_to_ns(msg.header.stamp))
+        adopted = []
+
+        def on_dc(echo):
+            if bytes(echo.data) == ours[0] and cv.stamp_to_ns(echo.header.stamp) != ours[1]:
+                adopted.append(True)
+        node.create_subscription(OccupancyGrid, topic, on_dc, qos.LATCHED)
+        pub.publish(msg)
         # Latched: subscribers that match late still get it while this process lives.
         if not pub.wait_for_all_acked(Duration(seconds=args.timeout)):
             print(f'dc: {topic} was not acknowledged within {args.timeout:.0f} s',
                   file=sys.stderr)
             return 1
-        print(f'dc: {topic} <- {describe(args)} ({int(dc.sum())} of {dc.size} cells) delivered to '
-              f'{pub.get_subscription_count()} subscriber(s)')
+        what = f'dc: {topic} <- {describe(args)} ({int(dc.sum())} of {dc.size} cells)'
+        if spin_until(node, lambda: bool(adopted), args.timeout):
+            spin_until(node, lambda: False, args.linger)   # late subscribers get it too
+            print(f'{what}: adopted (re-latched by the manager), '
+                  f'{pub.get_subscription_count()} subscriber(s)')
+            return 0
+        print(f'{what}: delivered to {pub.get_subscription_count()} subscriber(s); no manager '
+              f're-latched it within {args.timeout:.0f} s (is one running?)')
         return 0
     finally:
         node.destroy_node()

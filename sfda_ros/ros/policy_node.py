@@ -5,8 +5,8 @@ Inputs: latched /map, /objects + /agents/poses (the state, paired by stamp), lat
 with the state's stamp. The observation is built with the core's functions
 (sfda_ros.core.observation); the node holds no game rule.
 
-- No DC yet when a state arrives: the node waits up to `dc_wait` seconds after its start for the
-  latched DC (and the ADC when its policy reads it), then uses `entire` (ADC zeros) and says so
+- No DC yet when a state arrives: the node waits up to `dc_wait` seconds after /map arrived for
+  the latched DC (and the ADC when its policy reads it), then uses `entire` (ADC zeros) and says so
   once.
 - The agent id comes from parameter `agent_id` or the namespace (`agent_3` -> 3); neither ->
   exit 2 with a message. An id outside the team (poses carry N) -> an error log + counter per
@@ -51,7 +51,7 @@ PARAMETERS = {
     'seed': (0, 'seed of scripted tie-breaks / IQN tau samples / untrained weights'),
     'device': ('cpu', 'torch device of the model'),
     'threads': (1, 'torch.set_num_threads for the model (1 suits one process per agent)'),
-    'dc_wait': (2.0, 'seconds after start to wait for the latched DC/ADC before using entire'),
+    'dc_wait': (5.0, 'seconds after /map to wait for the latched DC/ADC before using entire'),
 }
 
 
@@ -101,8 +101,8 @@ class ModelBrain:
         self.name = net.kind
         self._dc_key = self._adc_key = self._dc_t = self._adc_t = None
 
-    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
-        from sfda_ros.core.agent import greedy_policy_actions
+    def inputs(self, agent: int, walls, objects, positions, dc, adc):
+        """(local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
         from sfda_ros.core.observation import local_views
         torch = self.torch
         game = self.config.game
@@ -115,11 +115,108 @@ class ModelBrain:
         if self.needs_adc and self._adc_key is not adc:
             self._adc_key, self._adc_t = adc, torch.from_numpy(
                 adc[None, None].astype(np.float32)).to(dev)
-        actions = greedy_policy_actions(
-            self.net, torch.from_numpy(view).to(dev),
-            torch.from_numpy(positions[agent][None, None].copy()).to(dev), self._dc_t,
-            self._adc_t if self.needs_adc else None, self.n_taus, self.generator)
-        return int(actions[0, 0])
+        return (torch.from_numpy(view).to(dev),
+                torch.from_numpy(positions[agent][None, None].copy()).to(dev), self._dc_t,
+                self._adc_t if self.needs_adc else None)
+
+    def taus(self):
+        """(1, 1, K) quantile fractions from this agent's own generator."""
+        return self.torch.rand((1, 1, self.n_taus), generator=self.generator,
+                               device=self.device)
+
+    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        from sfda_ros.core.iqn import greedy_actions
+        view, position, dc_t, adc_t = self.inputs(agent, walls, objects, positions, dc, adc)
+        with self.torch.inference_mode():
+            quantiles = self.net(view, position, dc_t, adc_t, self.taus())  # (1, 1, T, A)
+        return int(greedy_actions(quantiles)[0, 0])
+
+
+class TeamBatch:
+    """Composition with one forward pass: the model brains of the nodes in this process become
+    the members of one ensemble network (the core's G axis), run once per state.
+
+    Each agent keeps its own tau generator, so the actions are those of the separate nodes.
+    A node that has not answered within `flush_after` s of the first one of a state (waiting for
+    its DC, say) is left out of that batch and acts on its own later.
+    """
+
+    def __init__(self, nodes, flush_after: float = 0.02):
+        self.nodes = nodes
+        self.flush_after = flush_after
+        self.net = None
+        self.members = None         # agent ids, member order
+        self.pending = {}           # agent -> (node, stamp, inputs, positions)
+        self.stamp = None
+        self.timer = None
+
+    def ready(self) -> bool:
+        """Build the ensemble once every node has a model brain of the same kind."""
+        if self.net is not None:
+            return True
+        brains = [n.brain for n in self.nodes]
+        if not all(isinstance(b, ModelBrain) for b in brains):
+            return False
+        if len({(b.net.kind, b.net.n_local_channels, b.net.grid_shape) for b in brains}) != 1:
+            return False
+        import torch
+        from sfda_ros.core.model import SfdaNet
+        first = brains[0].net
+        net = SfdaNet(first.config, first.n_local_channels, first.view_size, first.grid_shape,
+                      len(brains), first.adc_scale, first.n_actions)
+        states = [b.net.state_dict() for b in brains]
+        net.load_state_dict({k: torch.cat([s[k] for s in states], dim=0) for k in states[0]})
+        self.net = net.to(brains[0].device).eval()
+        self.members = [n.agent for n in self.nodes]
+        return True
+
+    def submit(self, node, stamp, objects, positions, dc, adc) -> bool:
+        """Queue one node's decision; False: the node must act on its own."""
+        if not self.ready():
+            return False
+        if self.stamp is not None and stamp != self.stamp:
+            self.run()                          # a new state: finish the previous batch
+        self.stamp = stamp
+        inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
+        self.pending[node.agent] = (node, stamp, inputs, positions)
+        if len(self.pending) == len(self.nodes):
+            self.run()
+        elif self.timer is None:
+            self.timer_node = node
+            self.timer = node.create_timer(self.flush_after, self.run)
+        return True
+
+    def run(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer_node.destroy_timer(self.timer)
+            self.timer = None
+        if not self.pending:
+            return
+        import torch
+        from sfda_ros.core.iqn import greedy_actions
+        pending, self.pending, self.stamp = self.pending, {}, None
+        template = next(iter(pending.values()))[2]
+        views, positions, dcs, adcs, taus = [], [], [], [], []
+        for node in self.nodes:
+            entry = pending.get(node.agent)
+            inputs = entry[2] if entry else tuple(
+                None if t is None else torch.zeros_like(t) for t in template)
+            views.append(inputs[0])
+            positions.append(inputs[1])
+            dcs.append(inputs[2])
+            adcs.append(inputs[3])
+            taus.append(node.brain.taus() if entry else torch.zeros_like(
+                node.brain.taus()))
+        with torch.inference_mode():
+            quantiles = self.net(torch.cat(views), torch.cat(positions), torch.cat(dcs),
+                                 torch.cat(adcs) if adcs[0] is not None else None,
+                                 torch.cat(taus))                          # (G, 1, T, A)
+        actions = greedy_actions(quantiles)[:, 0].tolist()
+        for g, node in enumerate(self.nodes):
+            entry = pending.get(node.agent)
+            if entry:
+                node.publish_action(entry[1], entry[3], actions[g])
 
 
 def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int, device: str):
@@ -212,9 +309,10 @@ class PolicyNode(Node):
         self.poses = None          # (stamp_ns, PoseArray)
         self.last_answered = -1
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
+        self.batch = None          # TeamBatch when composed with --batch
         self.pending = None        # a state waiting for the DC (stamp_ns, objects, positions)
         self.said = set()
-        self.started = time.monotonic()   # wall time: dc_wait holds with use_sim_time too
+        self.started = time.monotonic()   # reset when /map arrives (the graph is reachable)
 
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
@@ -251,6 +349,7 @@ class PolicyNode(Node):
                        every=True)
             return
         self.info, self.walls = msg.info, walls
+        self.started = time.monotonic()       # dc_wait counts from here (wall time)
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
             self.brain = self.make_model_brain()
@@ -376,7 +475,14 @@ class PolicyNode(Node):
             if self.brain.needs_adc:
                 self.say_once('no_adc', f'no ADC on /{self.ns}/adc yet: using zeros')
             adc = np.zeros(shape, dtype=np.float32)
+        if self.batch is not None and self.batch.submit(self, stamp, objects, positions, dc,
+                                                        adc):
+            return
         action = self.brain.act(self.agent, self.walls, objects, positions, dc, adc)
+        self.publish_action(stamp, positions, action)
+
+    def publish_action(self, stamp: int, positions, action: int) -> None:
+        """The goal of `action`: the centre of the next cell, stamped like the state."""
         cell = positions[self.agent] + ACTION_DELTAS[action]
         goal = cv.goal_to_msg(cell, self.info, cv.ns_to_stamp(stamp))
         self.last_goal = (stamp, goal)
@@ -398,6 +504,9 @@ def main(args=None):
     parser = argparse.ArgumentParser(prog='policy', add_help=True)
     parser.add_argument('--agents', default='',
                         help='comma-separated agent ids to run in this process (composition)')
+    parser.add_argument('--no-batch', action='store_true',
+                        help='composed model policies: one forward pass per node instead of '
+                             'one batched pass per state')
     ours, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
     rclpy.init(args=argv)
     nodes = []
@@ -408,6 +517,11 @@ def main(args=None):
             for agent in ids:
                 nodes.append(PolicyNode(namespace=f'agent_{agent}', parameter_overrides=[
                     Parameter('agent_id', value=agent)]))
+            if len(nodes) > 1 and not ours.no_batch and \
+                    nodes[0].p['policy'] in MODEL_POLICIES:
+                batch = TeamBatch(nodes)
+                for node in nodes:
+                    node.batch = batch
         else:
             nodes.append(PolicyNode())
         _spin(nodes)

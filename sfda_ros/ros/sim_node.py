@@ -63,7 +63,7 @@ PARAMETERS = {
 }
 
 
-FIRST_STATE_TIMEOUT = 3.0
+FIRST_STATE_TIMEOUT = 6.0
 """Wall seconds the very first state waits for goals (at least action_timeout)."""
 
 

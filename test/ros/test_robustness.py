@@ -167,20 +167,19 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     episodes = []
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
-    states = set()
-    ros.node.create_subscription(PoseArray, '/agents/poses',
-                                 lambda m: states.add(cv.stamp_to_ns(m.header.stamp)), qos.STATE)
-    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60, 'action_timeout': 0.2})
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 100, 'action_timeout': 0.2,
+                                  'max_rate_hz': 40.0})
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2'])
     victim = ros.start('policy_node', ns='/agent_3')
-    assert ros.spin_until(lambda: len(states) >= 15, 40), ros.logs()
+    assert victim.wait_for_output('first state', 40), ros.logs()
+    time.sleep(0.3)
     victim.stop(signal.SIGKILL, 5)
     assert ros.spin_until(lambda: episodes, 60), ros.logs()
     summary = episodes[0]
-    assert summary['steps'] == 60
+    assert summary['steps'] == 100
     assert summary['late'][:3] == [0, 0, 0]
-    assert 1 <= summary['late'][3] < 60, summary['late']     # it answered before it died
+    assert 1 <= summary['late'][3] < 100, summary['late']     # it answered before it died
     assert sum(summary['objects'][:3]) > 0
 
 

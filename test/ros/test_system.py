@@ -101,9 +101,10 @@ def test_dc_command_delivers_and_exits_zero(ros):
     assert ros.spin_until(lambda: '/agent_1/adc' in seen.msgs, 30), ros.logs()
     code, out = ros.run('dc_cli', ['agent_2', 'lower'], timeout=40)
     assert code == 0, out
-    assert 'delivered' in out
+    assert 'adopted (re-latched by the manager)' in out
     want = expected_adcs(['entire', 'half0', 'lower', 'half2'])[1]
-    assert ros.spin_until(lambda: np.array_equal(seen.grid('/agent_1/adc'), want), 10)
+    assert ros.spin_until(lambda: np.array_equal(seen.grid('/agent_1/adc'), want), 10), (
+        out, seen.counts, np.unique(seen.grid('/agent_1/adc'), return_counts=True), ros.logs())
     code, out = ros.run('dc_cli', ['agent_3', '--rect', '0', '0', '10', '5'], timeout=40)
     assert code == 0, out
     want = aggregate_adc(np.stack([named_dc('entire', SHAPE), named_dc('half0', SHAPE),
