@@ -3,6 +3,7 @@
     evaluate --checkpoint PATH | --policy random|greedy|adc_greedy
              --scenario paper_biased|pattern1|pattern2|exp2|FILE.yaml [--scenario ...]
              [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
+             [--epsilon E]
     evaluate plot-curves RUN_DIR [RUN_DIR ...] [--out PNG] [--smoothing 0.99]
 
 Prints a markdown table: per scenario the team objects and reward per episode (mean +- std),
@@ -35,8 +36,9 @@ from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world, WorldError
 
 
-def network_policy(net, config, seed: int, device='cpu'):
-    """A rollout act function: greedy (epsilon 0) over the mean of K quantile samples."""
+def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0):
+    """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
+    as DQN evaluations with a small eps_test, when epsilon > 0)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -52,7 +54,8 @@ def network_policy(net, config, seed: int, device='cpu'):
         if net.kind == 'sfda7':
             adc_ids = adc_table.ids(game.adcs)
             adc = Planes(adc_table.tensor(device), adc_ids)
-        return act(net, obs.local_view, obs.positions, dc, adc, 0.0, k, rng, generator, device)
+        return act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
+                   device)
     return act_fn
 
 
@@ -241,6 +244,8 @@ def main(argv=None) -> int:
     parser.add_argument('--n-envs', type=int, default=None, help='episodes played together')
     parser.add_argument('--json', help='write the results as JSON here')
     parser.add_argument('--heatmaps', metavar='DIR', help='write per-agent heatmap PNGs here')
+    parser.add_argument('--epsilon', type=float, default=0.0,
+                        help='random-action probability of the network policy (default 0: greedy)')
     parser.add_argument('--device', default='cpu')
     args = parser.parse_args(argv)
     scenarios = args.scenario or ['paper_biased']
@@ -256,8 +261,8 @@ def main(argv=None) -> int:
             if tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
                                       f'{tuple(net.grid_shape)} map, not {world.shape}')
-            act_fn = network_policy(net, config, args.seed, args.device)
-            policy = f'{net.kind}-IQN'
+            act_fn = network_policy(net, config, args.seed, args.device, args.epsilon)
+            policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '')
         else:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:

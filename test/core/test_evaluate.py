@@ -94,3 +94,11 @@ def test_ema_and_plot_curves(tmp_path):
     assert main(['plot-curves', *runs, '--out', str(out)]) == 0
     assert out.stat().st_size > 1000
     assert main(['plot-curves', str(tmp_path / 'none')]) == 2
+
+
+def test_epsilon_option(tmp_path, tiny_checkpoint, capsys):
+    out = tmp_path / 'eps.json'
+    assert main(['--checkpoint', str(tiny_checkpoint), '--scenario', 'exp2', '--episodes', '2',
+                 '--epsilon', '1.0', '--json', str(out)]) == 0
+    assert 'sfda7-IQN (eps 1)' in capsys.readouterr().out
+    assert json.loads(out.read_text())['results'][0]['episodes'] == 2
