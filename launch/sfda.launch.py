@@ -25,6 +25,7 @@ ARGUMENTS = {
     'seed': ('0', 'game seed'),
     'mode': ('lockstep', 'lockstep | realtime'),
     'use_sim_time': ('false', 'policy and manager nodes follow /clock'),
+    'compose': ('false', 'true: the N policy nodes in one process (one batched forward pass)'),
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
 }
 
@@ -46,6 +47,14 @@ def _nodes(context):
                  'n_agents': n_agents, 'scenario': value['scenario'], 'case': value['case'],
                  'use_sim_time': sim_time}]),
     ]
+    policy = {'policy': value['policy'], 'checkpoint': value['checkpoint'], 'n_agents': n_agents,
+              'seed': int(value['seed']), 'use_sim_time': sim_time}
+    if value['compose'].lower() in ('1', 'true', 'yes'):
+        # One process, namespaces agent_0..: the executable sets each node's agent_id itself.
+        nodes.append(Node(package='sfda_ros', executable='policy', output='screen',
+                          arguments=['--agents', ','.join(map(str, range(n_agents)))],
+                          parameters=[params_file, policy]))
+        return nodes
     for i in range(n_agents):
         nodes.append(Node(
             package='sfda_ros', executable='policy', name='policy', namespace=f'agent_{i}',
