@@ -60,6 +60,7 @@ class ManagerNode(Node):
         self.scenario = None
         self.case_index = 0
         self.pending_echo = [collections.deque(maxlen=16) for _ in range(self.n)]
+        self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
 
         self.pub_dc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/dc', qos.LATCHED)
@@ -68,8 +69,8 @@ class ManagerNode(Node):
                         for i in range(self.n)]
         self.create_subscription(OccupancyGrid, 'map', self.on_map, qos.LATCHED)
         for i in range(self.n):
-            self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/dc',
-                                     lambda msg, i=i: self.on_dc(i, msg), qos.LATCHED)
+            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                         lambda msg, gid, i=i: self.on_dc(i, msg, gid))
         self.create_subscription(String, 'sim/episode', self.on_episode, qos.EPISODE)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0, self.scan_unknown_agents)
@@ -176,14 +177,29 @@ class ManagerNode(Node):
         self.shape = cv.info_shape(msg.info)
         self.use_scenario(self.p['scenario'], self.p['case'])
 
-    def on_dc(self, i: int, msg: OccupancyGrid) -> None:
-        if self.info is None:
-            return
-        data = bytes(msg.data)
+    def is_own(self, i: int, gid: bytes | None, data: bytes) -> bool:
+        """True for this node's own publication coming back (by publisher GID; by content
+        when the middleware gives no GID)."""
         echoes = self.pending_echo[i]
-        if data in echoes:          # our own publication coming back
+        if gid is not None:
+            if not self.own_gids[i]:
+                self.own_gids[i] = qos.own_publisher_gids(self, f'{agent_ns(i)}/dc')
+            if gid in self.own_gids[i]:
+                if data in echoes:
+                    while echoes and echoes.popleft() != data:
+                        pass
+                return True
+            return False
+        if data in echoes:
             while echoes and echoes.popleft() != data:
                 pass
+            return True
+        return False
+
+    def on_dc(self, i: int, msg: OccupancyGrid, gid: bytes | None = None) -> None:
+        if self.info is None:
+            return
+        if self.is_own(i, gid, bytes(msg.data)):
             return
         try:
             dc = cv.msg_to_dc(msg, self.info, f'DC on /{agent_ns(i)}/dc')

@@ -316,7 +316,8 @@ class PolicyNode(Node):
 
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
-        self.create_subscription(OccupancyGrid, f'/{self.ns}/dc', self.on_dc, qos.LATCHED)
+        qos.subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
+                                     lambda msg, _gid: self.on_dc(msg))
         self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
         self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
         self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)

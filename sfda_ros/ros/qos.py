@@ -36,3 +36,54 @@ CLOCK = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+# /agent_i/dc from a publisher that does not latch (a plain `ros2 topic pub`, volatile by
+# default, cannot match a transient-local reader).
+LIVE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def subscribe_any_durability(node, msg_type, topic: str, callback):
+    """Subscribe `callback(msg, publisher_gid: bytes | None)` to `topic` for latched *and*
+    volatile publishers, each message once.
+
+    A transient-local reader gets the latched sample of a late-joined publisher but cannot match
+    a volatile writer; a volatile reader matches both. Two readers, then: the volatile one drops
+    what a transient-local writer sent (the latched reader has it).
+    """
+    topic = node.resolve_topic_name(topic)
+
+    def gid_of(info):
+        gid = (info or {}).get('publisher_gid') or {}
+        return bytes(gid.get('data', b'')) or None
+
+    def latched(msg, info):
+        callback(msg, gid_of(info))
+
+    def live(msg, info):
+        gid = gid_of(info)
+        if gid is not None:
+            for endpoint in node.get_publishers_info_by_topic(topic):
+                if bytes(endpoint.endpoint_gid) == gid:
+                    if endpoint.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                        return
+                    break
+        callback(msg, gid)
+
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    # A volatile writer is "incompatible" with the latched reader by design (the live reader
+    # takes it): no warning for that.
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+    return (node.create_subscription(msg_type, topic, latched, LATCHED, event_callbacks=quiet),
+            node.create_subscription(msg_type, topic, live, LIVE))
+
+
+def own_publisher_gids(node, topic: str) -> set:
+    """GIDs (bytes) of this node's publishers on `topic` (to ignore its own messages)."""
+    topic = node.resolve_topic_name(topic)
+    return {bytes(e.endpoint_gid) for e in node.get_publishers_info_by_topic(topic)
+            if e.node_name == node.get_name() and e.node_namespace == node.get_namespace()}

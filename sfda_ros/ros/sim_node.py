@@ -115,8 +115,8 @@ class SimNode(Node):
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
             for i in range(self.n)]
         for i in range(self.n):
-            self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/dc',
-                                     lambda msg, i=i: self.on_dc(i, msg), qos.LATCHED)
+            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                         lambda msg, _gid, i=i: self.on_dc(i, msg))
         self.pub_map.publish(cv.walls_to_msg(self.world.walls, self.info, frame_id=self.frame))
 
         self.global_step = 0          # k of the state on the graph

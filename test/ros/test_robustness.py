@@ -76,6 +76,8 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
     for text in ('48 x 25 cells', '49 x 26 cells', 'resolution 0.5', 'origin (2.0',
                  'empty data', '1224 cells', 'value -1', 'value 127'):
         assert text in out, (text, out)
+    for proc in (manager, sim, policies):    # each message counted once (two readers per DC)
+        assert f'bad_dc #{len(cases) + 1})' not in proc.output()
     # Nothing changed: the ADC of agent 0 was never re-published, the game went on.
     assert len(adcs) == 1
     before = len(episodes)

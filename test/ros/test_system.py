@@ -94,6 +94,29 @@ def test_external_dc_redirects_agent_and_updates_every_adc_within_one_step(ros):
     assert 're-directed by an external DC' in ros.procs[1].output()
 
 
+def test_volatile_dc_publisher_works_like_ros2_topic_pub(ros):
+    """`ros2 topic pub` publishes volatile by default: a transient-local reader alone would
+    never match it."""
+    seen = Latest(ros)
+    seen.watch('/agent_0/adc', OccupancyGrid, qos.LATCHED)
+    seen.watch('/agent_1/dc', OccupancyGrid, qos.LATCHED)
+    start_team(ros)
+    assert ros.spin_until(lambda: '/agent_0/adc' in seen.msgs, 30), ros.logs()
+    pub = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LIVE)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 3, 20)  # mgr, sim, policy
+    raw = np.where(named_dc('upper', SHAPE), 7, 0).astype(np.int8)
+    pub.publish(cv.grid_to_msg(raw, INFO))
+    want = expected_adcs(['entire', 'upper', 'half1', 'half2'])[0]
+    assert ros.spin_until(lambda: np.array_equal(seen.grid('/agent_0/adc'), want), 10), \
+        ros.logs()
+    # The manager re-latched it, canonical, for late joiners.
+    late = Latest(ros)
+    late.watch('/agent_1/dc', OccupancyGrid, qos.LATCHED)
+    assert ros.spin_until(lambda: late.grid('/agent_1/dc') is not None and np.array_equal(
+        late.grid('/agent_1/dc'), np.where(named_dc('upper', SHAPE), 100, 0)), 10)
+    assert ros.procs[1].output().count('re-directed by an external DC') == 1
+
+
 def test_dc_command_delivers_and_exits_zero(ros):
     seen = Latest(ros)
     start_team(ros)
