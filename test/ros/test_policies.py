@@ -182,3 +182,31 @@ def test_team_batch_gives_the_actions_of_separate_nodes(kind):
         want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
         assert [node.action for node in batched] == want
         game.step(np.array([want]))
+
+
+def test_policy_inputs_equal_the_core_observation(tmp_path):
+    """What a policy node feeds its network is exactly the core's observation of that agent."""
+    from sfda_ros.core.config import GameConfig
+    from sfda_ros.core.dc import load_scenario
+    from sfda_ros.core.game import Game
+    path = str(write_checkpoint(tmp_path / 'sfda7.pt'))
+    game = Game(WORLD, GameConfig(), 1, 4)
+    game.reset(load_scenario('exp2', SHAPE, 4).cases[0].dcs[None])
+    for _ in range(15):
+        game.step(np.random.default_rng(0).integers(4, size=(1, 4)))
+    obs = game.observe()
+    info = cv.make_info(SHAPE)
+    # Through the messages, as the node gets them.
+    walls = cv.msg_to_walls(cv.walls_to_msg(WORLD.walls, info))
+    objects = cv.msg_to_objects(cv.objects_to_msg(game.objects[0], info), info)
+    positions = cv.pose_array_to_positions(cv.positions_to_pose_array(game.positions[0], info),
+                                           info)
+    for i in range(4):
+        brain = checkpoint_brain(path, i, SHAPE, 0, 'cpu')
+        dc_in = cv.msg_to_dc(cv.dc_to_msg(game.dcs[0, i], info), info)
+        adc_in = cv.msg_to_adc(cv.adc_to_msg(game.adcs[0, i], info), info)
+        view, position, dc, adc = brain.inputs(i, walls, objects, positions, dc_in, adc_in)
+        np.testing.assert_array_equal(view[0, 0].numpy(), obs.local_view[0, i])
+        np.testing.assert_array_equal(position[0, 0].numpy(), obs.positions[0, i])
+        np.testing.assert_array_equal(dc[0, 0].numpy(), obs.dc[0, i])
+        np.testing.assert_array_equal(adc[0, 0].numpy(), obs.adc[0, i])
