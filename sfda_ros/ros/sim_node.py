@@ -33,6 +33,7 @@ from std_msgs.msg import String
 
 from sfda_ros.core import game as core_game
 from sfda_ros.core.config import GameConfig
+from sfda_ros.core.dc import aggregate_adc
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
@@ -50,6 +51,8 @@ PARAMETERS = {
     'step_period': (0.1, 'sim seconds per step (/clock advances by this each step)'),
     'action_timeout': (0.5, 'lockstep: wall seconds to wait for goals before late agents hold'),
     'resend_period': (0.1, 'lockstep: re-publish an unanswered state every this many seconds'),
+    'adc_settle': (0.1, 'lockstep: after a DC change, hold the next state up to this many '
+                        "seconds until the manager's ADCs match"),
     'startup_timeout': (10.0, 'wall seconds to wait for every policy and DC before state 0'),
     'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
     'rate_hz': (10.0, 'realtime: steps per wall second'),
@@ -117,6 +120,8 @@ class SimNode(Node):
         for i in range(self.n):
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
                                          lambda msg, _gid, i=i: self.on_dc(i, msg))
+            self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/adc',
+                                     lambda msg, i=i: self.on_adc(i, msg), qos.LATCHED)
         self.pub_map.publish(cv.walls_to_msg(self.world.walls, self.info, frame_id=self.frame))
 
         self.global_step = 0          # k of the state on the graph
@@ -130,6 +135,10 @@ class SimNode(Node):
         self.startup_timer = self.create_timer(0.05, self.check_startup)
         self.timeout_timer = None
         self.pace_timer = None
+        self.adc_seen = [None] * self.n     # the manager's ADCs, (X, Y) float32
+        self.adc_expected = None            # ADCs of the sim's DCs while they are awaited
+        self.dc_changed_at = 0.0
+        self.held_since = None              # a computed state waiting for the ADCs
         self.deadline = 0.0           # lockstep: monotonic time when late agents hold
         self.state_published_at = 0.0
         self.tick_timer = None
@@ -308,11 +317,17 @@ class SimNode(Node):
 
     def on_pace(self) -> None:
         """max_rate_hz: step at most once per tick, once every goal is in."""
+        if self.held_since is not None:
+            self.release_held_state()
+            return
         if self.running and all(g is not None for g in self.goals):
             self.advance()
 
     def on_timeout(self) -> None:
         if not self.running or self.p['mode'] != 'lockstep':
+            return
+        if self.held_since is not None:
+            self.release_held_state()  # adc_settle may have passed
             return
         if all(g is not None for g in self.goals):
             return                     # every goal is in; max_rate_hz pacing steps
@@ -354,6 +369,7 @@ class SimNode(Node):
         actions = np.array([core_game.HOLD if g == 'hold' else g for g in self.goals],
                            dtype=np.int64)
         self.stats['holds'] += hold
+        self.goals = [None] * self.n
         result = self.game.step(actions[None])
         s = self.stats
         s['reward'] += result.rewards[0]
@@ -373,9 +389,45 @@ class SimNode(Node):
                 self.goals = [None] * self.n
                 self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(self.state_stamp_ns())))
                 return
+        if self.adcs_behind():
+            self.held_since = time.monotonic()   # on_adc / on_timeout publish it
+            return
         self.publish_state()
 
-    # -- DCs in ----------------------------------------------------------------------------
+    # -- DCs and ADCs in -------------------------------------------------------------------
+
+    def adcs_behind(self) -> bool:
+        """Lockstep: after a DC change, True until the manager's ADCs match it (every agent
+        then sees the new ADC with the next state), for at most `adc_settle` s."""
+        if self.adc_expected is None or self.p['mode'] != 'lockstep':
+            return False
+        if self.count_publishers(f'/{agent_ns(0)}/adc') == 0:
+            self.adc_expected = None           # no manager: nothing to wait for
+            return False
+        if all(seen is not None and np.array_equal(seen, want)
+               for seen, want in zip(self.adc_seen, self.adc_expected)):
+            self.adc_expected = None
+            return False
+        if time.monotonic() - self.dc_changed_at > self.p['adc_settle']:
+            self.counters['adc_settle_timeout'] += 1
+            self.get_logger().warning(
+                f"the ADCs did not follow a DC change within {self.p['adc_settle']} s; going on "
+                f"(adc_settle_timeout #{self.counters['adc_settle_timeout']})")
+            self.adc_expected = None
+            return False
+        return True
+
+    def release_held_state(self) -> None:
+        if self.held_since is not None and not self.adcs_behind():
+            self.held_since = None
+            self.publish_state()
+
+    def on_adc(self, i: int, msg: OccupancyGrid) -> None:
+        try:
+            self.adc_seen[i] = cv.msg_to_adc(msg, self.info, f'ADC on /{agent_ns(i)}/adc')
+        except cv.ConversionError:
+            return                       # the policies report bad ADCs
+        self.release_held_state()
 
     def on_dc(self, i: int, msg: OccupancyGrid) -> None:
         try:
@@ -385,9 +437,13 @@ class SimNode(Node):
             self.get_logger().error(f'rejected {exc} (bad_dc #{self.counters["bad_dc"]}); '
                                     f'{agent_ns(i)} keeps its last good DC')
             return
+        changed = not np.array_equal(self.dcs[i], dc)
         self.dcs[i] = dc
         self.dc_received[i] = True
         self.game.set_dcs(self.dcs[None])
+        if changed and self.running:
+            self.adc_expected = aggregate_adc(self.dcs)
+            self.dc_changed_at = time.monotonic()
 
 
 def main(args=None):

@@ -81,11 +81,12 @@ def test_external_dc_redirects_agent_and_updates_every_adc_within_one_step(ros):
     # The manager re-latched agent_2's DC in canonical form.
     assert ros.spin_until(lambda: set(np.unique(seen.grid('/agent_2/dc'))) == {0, 100}
                           and np.array_equal(seen.grid('/agent_2/dc') > 0, upper), 5)
-    # Every ADC is updated within one step of the default step period (0.1 s; a robot fleet
-    # at rate_hz 10). The unpaced lockstep sim does not wait for the manager: on 2 busy cores
-    # a few states (~25 ms each here) may pass.
-    print(f'DC -> all ADCs: {latency * 1e3:.1f} ms, {states_between} states')
-    assert latency < 0.1, (latency, states_between)
+    # Every ADC is updated within one step: in lockstep the sim holds the next state until the
+    # manager's ADCs match the new DC (adc_settle = 0.1 s), so the step after the change is
+    # taken with them. (This probe, a busy Python process, may itself read them late.)
+    print(f'DC -> all ADCs: {latency * 1e3:.1f} ms, {states_between} states at the probe')
+    assert latency < 0.5, (latency, states_between)
+    assert 'did not follow a DC change' not in ros.procs[0].output()
     # The re-directed agent (greedy) moves into its new area and stays there.
     mark = len(poses)
     assert ros.spin_until(lambda: len(poses) >= mark + 80, 60), ros.logs()
