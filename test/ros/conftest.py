@@ -24,8 +24,28 @@ _DOMAINS = [d for d in range(1, 101) if d not in (0, 1, 2, 7, 10, 42, 100)]
 _counter = itertools.count()
 
 
-def _domain_for_test() -> int:
-    return _DOMAINS[(os.getpid() * 13 + next(_counter)) % len(_DOMAINS)]
+_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'sfda_ros_test_domains')
+
+
+def _domain_for_test():
+    """(domain, lock file): a domain no other test run on this machine holds right now.
+
+    Runs of this suite (a CI job next to a developer's run, say) take an flock per domain for
+    the length of a test, so two of them never share a domain.
+    """
+    import fcntl
+    os.makedirs(_LOCK_DIR, exist_ok=True)
+    start = (os.getpid() * 13 + next(_counter)) % len(_DOMAINS)
+    for k in range(len(_DOMAINS)):
+        domain = _DOMAINS[(start + k) % len(_DOMAINS)]
+        handle = open(os.path.join(_LOCK_DIR, f'{domain}.lock'), 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return domain, handle
+    raise RuntimeError(f'every ROS_DOMAIN_ID in {_DOMAINS[0]}..{_DOMAINS[-1]} is in use')
 
 
 def ros_env(domain: int) -> dict:
@@ -92,7 +112,7 @@ class Proc:
 
 class RosHarness:
     def __init__(self, tmp_path):
-        self.domain = _domain_for_test()
+        self.domain, self._domain_lock = _domain_for_test()
         self.env = ros_env(self.domain)
         self.tmp = tmp_path
         self.procs = []
@@ -156,6 +176,7 @@ class RosHarness:
             self._executor.shutdown()
             self._node.destroy_node()
             rclpy.try_shutdown(context=self._context)
+        self._domain_lock.close()             # releases the domain's flock
 
     def logs(self) -> str:
         return '\n'.join(f'----- {p.label} (rc {p.popen.poll()})\n{p.output()[-4000:]}'
