@@ -349,3 +349,20 @@ def resolve_data_path(name_or_path: str, folder: str, suffix: str = '.yaml') -> 
         raise FileNotFoundError(f'no {folder} named {name_or_path!r} (looked for {candidate}); '
                                 f'available: {available}')
     return candidate
+
+
+def load_data_yaml(name_or_path: str, folder: str, error_type: type[Exception],
+                   what: str) -> tuple[str, Any]:
+    """Resolve config/<folder>/<name>.yaml (or a path) and parse it.
+
+    Returns (path, data); a missing file or invalid YAML raises `error_type` naming the file.
+    """
+    try:
+        path = resolve_data_path(name_or_path, folder)
+    except FileNotFoundError as exc:
+        raise error_type(str(exc)) from exc
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return path, yaml.safe_load(stream)
+    except yaml.YAMLError as exc:
+        raise error_type(f'{what} file {path!r} is not valid YAML: {exc}') from exc

@@ -20,9 +20,8 @@ from dataclasses import dataclass
 import os
 
 import numpy as np
-import yaml
 
-from sfda_ros.core.config import resolve_data_path
+from sfda_ros.core.config import load_data_yaml
 
 TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')
 DC_ALIASES = {'left': 'half0', 'right': 'half1', 'lower': 'half2', 'upper': 'half3',
@@ -197,15 +196,7 @@ class Scenario:
 
 def load_scenario(name_or_path: str, shape: tuple[int, int], n_agents: int) -> Scenario:
     """Load config/scenarios/<name>.yaml (or a path) for a (X, Y) map and N agents."""
-    try:
-        path = resolve_data_path(name_or_path, 'scenarios')
-    except FileNotFoundError as exc:
-        raise DCError(str(exc)) from exc
-    try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except yaml.YAMLError as exc:
-        raise DCError(f'scenario file {path!r} is not valid YAML: {exc}') from exc
+    path, data = load_data_yaml(name_or_path, 'scenarios', DCError, 'scenario')
     if not isinstance(data, dict):
         raise DCError(f'scenario file {path!r} must be a mapping with cases and/or random_dcs')
     unknown = set(data) - {'name', 'description', 'cases', 'random_dcs'}

@@ -18,9 +18,8 @@ from dataclasses import dataclass
 import os
 
 import numpy as np
-import yaml
 
-from sfda_ros.core.config import resolve_data_path
+from sfda_ros.core.config import load_data_yaml
 
 WALL, OBJECT_CELL, FREE_CELL = '#', '.', '_'
 
@@ -96,15 +95,7 @@ class World:
 
 def load_world(name_or_path: str = 'central_room') -> World:
     """Load config/maps/<name>.yaml (or a map file path) into a validated World."""
-    try:
-        path = resolve_data_path(name_or_path, 'maps')
-    except FileNotFoundError as exc:
-        raise WorldError(str(exc)) from exc
-    try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except yaml.YAMLError as exc:
-        raise WorldError(f'map file {path!r} is not valid YAML: {exc}') from exc
+    path, data = load_data_yaml(name_or_path, 'maps', WorldError, 'map')
     if not isinstance(data, dict) or 'rows' not in data or 'start_cells' not in data:
         raise WorldError(f"map file {path!r} must be a mapping with 'rows' and 'start_cells'")
     name = str(data.get('name', os.path.splitext(os.path.basename(path))[0]))
