@@ -5,15 +5,17 @@ consumes /agent_i/goal_pose and /agent_i/dc (the DC decides the reward). All gam
 sfda_ros.core.game; this node only moves messages in and out.
 
 Lockstep (default, reproducible): state k (stamped k * step_period, k counted over episodes) is
-published; the node steps as soon as every agent's goal stamped k has arrived, or after
-`action_timeout` seconds, when every agent without a goal holds still (counted, logged).
-Realtime: the node steps at `rate_hz` with the latest goal of each agent.
+published (and re-published every `resend_period` while unanswered); the node steps as soon as
+every agent's goal stamped k has arrived, or after `action_timeout` seconds, when every agent
+without a goal holds still (core HOLD; counted, logged). After a DC change the next state waits
+(at most `adc_settle`) for the manager's matching ADCs. Realtime: the node steps at `rate_hz`
+with the latest goal of each agent.
 
-A goal must be the centre (any point) of a cell adjacent to the agent's cell: that is the move.
-A goal on the agent's own cell is an explicit hold (the paper has no "stay" action; policies
-never send one, a robot navigator may). Anything else - not adjacent, outside the map, another
-frame, a stamp from the past or the future, a second goal for the same state - is rejected with
-a log line and a counter, and the agent holds still.
+A goal must be a point in a cell adjacent to the agent's cell: that is the move. A goal on the
+agent's own cell is an explicit hold (the paper has no "stay" action; policies never send one, a
+robot navigator may). Anything else - not adjacent, outside the map, another frame, a stamp from
+the past or the future - is rejected with a log line and a counter, and the agent holds still.
+A repeated goal for a state already answered (the answer to a re-published state) is dropped.
 """
 
 from __future__ import annotations
