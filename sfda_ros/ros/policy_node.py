@@ -14,7 +14,8 @@ with the state's stamp. The observation is built with the core's functions
 - `policy:=checkpoint checkpoint:=file.pt`: a missing or incompatible file -> exit 3 naming the
   file and the problem. sfDA6 checkpoints ignore the ADC.
 - Composition: `python -m sfda_ros.ros.policy_node --agents 0,1,2,3 [--ros-args ...]` runs
-  several policy nodes (namespaces agent_0..) in one process on one executor.
+  several policy nodes (namespaces agent_0..) in one process on one executor; with a model
+  policy they share one batched forward pass per state (TeamBatch; `--no-batch` to turn off).
 """
 
 from __future__ import annotations
