@@ -104,9 +104,11 @@ class ScriptedPolicy:
         cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
         cost[~inside] = _UNREACHED
         cost += self.rng.random(cost.shape) * 0.5                            # random ties
-        best = cost.argmin(axis=1)
+        # The fallback is drawn for every agent every step, so one agent's draws never depend
+        # on how many others are stuck (per-agent policy nodes then agree with the core).
+        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
         stuck = cost.min(axis=1) >= _UNREACHED
-        best[stuck] = self.rng.integers(len(ACTION_DELTAS), size=int(stuck.sum()))
+        best = np.where(stuck, fallback, cost.argmin(axis=1))
         return best.reshape(n_envs, n_agents)
 
 
