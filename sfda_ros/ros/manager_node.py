@@ -16,21 +16,17 @@
 from __future__ import annotations
 
 import collections
-import sys
 
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, make_executor
-from sfda_ros.ros.params import ParameterError
+from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, spin_single_node
 
 PARAMETERS = {
     'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '
@@ -241,23 +237,7 @@ class ManagerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ManagerNode()
-        executor = make_executor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as exc:
-        print(f'[manager] error: {exc}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_single_node(ManagerNode, 'manager', args)
 
 
 if __name__ == '__main__':

@@ -56,3 +56,33 @@ def make_executor(context=None):
     """
     from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor(context=context)
+
+
+def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) -> None:
+    """The main() of a one-node executable (STYLE.md form).
+
+    rclpy.init, build the node, spin; Ctrl-C or an external shutdown end it cleanly (exit 0),
+    a ParameterError prints its message and exits with status 2.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as exc:
+        print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -21,14 +21,11 @@ A repeated goal for a state already answered (the answer to a re-published state
 from __future__ import annotations
 
 import collections
-import sys
 import time
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -39,7 +36,7 @@ from sfda_ros.core.dc import aggregate_adc
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import agent_ns, check, declare, make_executor, ParameterError
+from sfda_ros.ros.params import agent_ns, check, declare, ParameterError, spin_single_node
 
 _DEFAULT_GAME = GameConfig()
 
@@ -449,23 +446,7 @@ class SimNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        executor = make_executor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as exc:
-        print(f'[sim] error: {exc}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_single_node(SimNode, 'sim', args)
 
 
 if __name__ == '__main__':

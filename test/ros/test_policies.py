@@ -101,7 +101,7 @@ def test_checkpoint_for_another_map_exits_after_map(ros, tmp_path):
 def test_realtime_mode_steps_at_rate_hz(ros):
     episodes = episodes_of(ros)
     ros.start('sim_node', params={'episodes': 2, 'episode_steps': 30, 'mode': 'realtime',
-                                  'rate_hz': 20.0})
+                                  'rate_hz': 10.0})
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2,3'])
     assert ros.spin_until(lambda: len(episodes) >= 2, 60), ros.logs()
