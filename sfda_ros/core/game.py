@@ -240,11 +240,25 @@ class Game:
                           positions=new_positions.copy(), done=self.done)
 
     def _respawn(self, collected: np.ndarray) -> None:
-        """Put one new object per collection on a free object cell of the same environment."""
+        """Put one new object per collection on a free object cell of the same environment.
+
+        A free cell is drawn uniformly: by rejection (draw an object-area cell, retry while it
+        holds an object or an agent) when most cells are free, else from the list of free cells.
+        """
         counts = collected.sum(axis=1)
         flat_objects = self.objects.reshape(self.n_envs, -1)
         occupied = self._flat(self.positions)
+        cells = self._object_cells
+        sparse = self.config.n_objects + self.n_agents <= len(cells) // 2
         for env in np.flatnonzero(counts):
-            free = self._object_cells[~flat_objects[env, self._object_cells]]
-            free = np.setdiff1d(free, occupied[env], assume_unique=True)
-            flat_objects[env, self.rngs[env].choice(free, counts[env], replace=False)] = True
+            rng, objects_here, agents_here = self.rngs[env], flat_objects[env], occupied[env]
+            if sparse:
+                need = int(counts[env])
+                while need:
+                    cell = cells[rng.integers(len(cells))]
+                    if not objects_here[cell] and cell not in agents_here:
+                        objects_here[cell] = True
+                        need -= 1
+            else:
+                free = np.setdiff1d(cells[~objects_here[cells]], agents_here, assume_unique=True)
+                objects_here[rng.choice(free, counts[env], replace=False)] = True

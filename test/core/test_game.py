@@ -201,3 +201,22 @@ def test_hold_stays_without_collision_and_blocks_others():
     assert game.positions[0].tolist() == [[1, 2], [2, 2]]
     assert result.collided[0].tolist() == [True, False]
     assert result.rewards[0].tolist() == [-1.0, 0.0]
+
+
+@pytest.mark.parametrize('n_objects', [3, 30])     # rejection sampling / free-cell list
+def test_respawn_keeps_the_count_on_free_object_cells(n_objects):
+    world = load_world('tiny')
+    game = Game(world, GameConfig(map='tiny', n_agents=2, n_objects=n_objects), n_envs=4,
+                seed=0)
+    rng = np.random.default_rng(0)
+    collected = 0
+    for _ in range(150):
+        result = game.step(rng.integers(4, size=(4, 2)))
+        collected += result.collected.sum()
+        assert (game.objects.sum(axis=(1, 2)) == n_objects).all()
+        assert not (game.objects & ~world.object_area).any()
+        env = np.arange(4)[:, None]
+        assert not game.objects[env, game.positions[..., 0], game.positions[..., 1]].any()
+        if game.done:
+            game.reset()
+    assert collected > 10
