@@ -247,7 +247,12 @@ def main(argv=None) -> int:
     parser.add_argument('--epsilon', type=float, default=0.0,
                         help='random-action probability of the network policy (default 0: greedy)')
     parser.add_argument('--device', default='cpu')
+    parser.add_argument('--threads', type=int, default=1,
+                        help='torch threads (default 1: small batches gain nothing from more, '
+                        'and spinning threads crawl on a busy core; 0 = torch default)')
     args = parser.parse_args(argv)
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
     scenarios = args.scenario or ['paper_biased']
     try:
         if args.checkpoint:
