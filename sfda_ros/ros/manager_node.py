@@ -26,7 +26,8 @@ from std_msgs.msg import String
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import AGENT_NAMESPACE, agent_ns, check, declare, spin_single_node
+from sfda_ros.ros.params import accept_dc, AGENT_NAMESPACE, agent_ns, check, declare
+from sfda_ros.ros.params import spin_single_node
 
 PARAMETERS = {
     'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '
@@ -197,12 +198,8 @@ class ManagerNode(Node):
             return
         if self.is_own(i, gid, bytes(msg.data)):
             return
-        try:
-            dc = cv.msg_to_dc(msg, self.info, f'DC on /{agent_ns(i)}/dc')
-        except cv.ConversionError as exc:
-            self.counters['bad_dc'] += 1
-            self.get_logger().error(f'rejected {exc} (bad_dc #{self.counters["bad_dc"]}); '
-                                    f'{agent_ns(i)} keeps its last good DC')
+        dc = accept_dc(self, i, msg, self.info)
+        if dc is None:
             return
         if self.dcs is not None and np.array_equal(dc, self.dcs[i]):
             return

@@ -1,4 +1,4 @@
-"""Parameter helpers shared by the nodes: declare with descriptors, read once, validate."""
+"""Helpers shared by the nodes: parameters (declare, read once, validate), DC intake, main()."""
 
 from __future__ import annotations
 
@@ -86,3 +86,19 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def accept_dc(node, agent: int, msg, info):
+    """The DC grid (X, Y) bool of a message on /agent_<agent>/dc, or None when it is bad.
+
+    A bad DC is counted in `node.counters['bad_dc']` and logged; the caller keeps the agent's
+    last good DC.
+    """
+    from sfda_ros.ros import conversions as cv
+    try:
+        return cv.msg_to_dc(msg, info, f'DC on /{agent_ns(agent)}/dc')
+    except cv.ConversionError as exc:
+        node.counters['bad_dc'] += 1
+        node.get_logger().error(f'rejected {exc} (bad_dc #{node.counters["bad_dc"]}); '
+                                f'{agent_ns(agent)} keeps its last good DC')
+        return None

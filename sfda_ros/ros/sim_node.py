@@ -36,7 +36,8 @@ from sfda_ros.core.dc import aggregate_adc
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import agent_ns, check, declare, ParameterError, spin_single_node
+from sfda_ros.ros.params import accept_dc, agent_ns, check, declare, ParameterError
+from sfda_ros.ros.params import spin_single_node
 
 _DEFAULT_GAME = GameConfig()
 
@@ -429,12 +430,8 @@ class SimNode(Node):
         self.release_held_state()
 
     def on_dc(self, i: int, msg: OccupancyGrid) -> None:
-        try:
-            dc = cv.msg_to_dc(msg, self.info, f'DC on /{agent_ns(i)}/dc')
-        except cv.ConversionError as exc:
-            self.counters['bad_dc'] += 1
-            self.get_logger().error(f'rejected {exc} (bad_dc #{self.counters["bad_dc"]}); '
-                                    f'{agent_ns(i)} keeps its last good DC')
+        dc = accept_dc(self, i, msg, self.info)
+        if dc is None:
             return
         changed = not np.array_equal(self.dcs[i], dc)
         self.dcs[i] = dc
