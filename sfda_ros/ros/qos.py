@@ -38,13 +38,8 @@ CLOCK = QoSProfile(
 )
 
 # /agent_i/dc from a publisher that does not latch (a plain `ros2 topic pub`, volatile by
-# default, cannot match a transient-local reader).
-LIVE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+# default, cannot match a transient-local reader): the same profile as STATE.
+LIVE = STATE
 
 
 def subscribe_any_durability(node, msg_type, topic: str, callback):

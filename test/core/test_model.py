@@ -84,13 +84,19 @@ def test_positional_fast_path_equals_one_hot_plane():
     assert torch.allclose(fast, dense, atol=1e-5)
 
 
-def test_planes_table_equals_dense():
-    net = make()
-    local_view, positions, _, _, taus = inputs()
+def plane_tables():
+    """DC / ADC plane tables (5 and 7 distinct planes) and each sample's row, (G=2, B=3)."""
     table = (torch.rand(5, *GRID) < 0.5).float()
     adc_table = torch.randint(0, 4, (7, *GRID)).float()
     index = torch.tensor([[0, 4, 4], [2, 0, 1]])
     adc_index = torch.tensor([[6, 6, 0], [3, 1, 6]])
+    return table, adc_table, index, adc_index
+
+
+def test_planes_table_equals_dense():
+    net = make()
+    local_view, positions, _, _, taus = inputs()
+    table, adc_table, index, adc_index = plane_tables()
     dense = net(local_view, positions, table[index], adc_table[adc_index], taus)
     compact = net(local_view, positions, Planes(table, index), Planes(adc_table, adc_index),
                   taus)
@@ -160,10 +166,7 @@ def test_encoded_planes_equal_planes():
     from sfda_ros.core.model import EncodedPlanes
     net = make()
     local_view, positions, _, _, taus = inputs()
-    table = (torch.rand(5, *GRID) < 0.5).float()
-    adc_table = torch.randint(0, 4, (7, *GRID)).float()
-    index = torch.tensor([[0, 4, 4], [2, 0, 1]])
-    adc_index = torch.tensor([[6, 6, 0], [3, 1, 6]])
+    table, adc_table, index, adc_index = plane_tables()
     with torch.no_grad():
         planes = net(local_view, positions, Planes(table, index), Planes(adc_table, adc_index),
                      taus)
