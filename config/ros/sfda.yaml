@@ -24,6 +24,7 @@ sim:
     frame_id: map
     publish_odom: true
     record_trajectory: false
+    record_latency: false    # lockstep: every decision latency (ms) in /sim/episode
 manager:
   ros__parameters:
     scenario: exp2           # paper_biased | pattern1 | pattern2 | exp2 | random | a path

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import nn
 import torch.nn.functional as F
@@ -340,13 +341,23 @@ class SfdaNet(nn.Module):
                                         self.view_size), local_view.shape
         assert positions.shape == (g, b, 2), positions.shape
         v_sal, saliency = self.conditional(positions, dc, adc, want_saliency)
+        h, saliency['local'] = self.embed_local(local_view, v_sal, want_saliency)
+        return h, saliency
+
+    def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,
+                    want_saliency: bool = False):
+        """phi(v^sal) prepended to the embedded local view, through the local encoder.
+
+        local_view (G, B, C, R, R) float, v_sal (G, B, sum C_m) -> h (G, B, d) and the local
+        saliency (G, B, heads, I_L + 1) or None.
+        """
+        g, b = local_view.shape[:2]
         cls = self.phi(v_sal)                                                  # (G, B, d)
         p = self.config.local_patch
         r = self.view_size
         patches = local_view.reshape(g, b, self.n_local_channels, r // p, p, r // p, p)
         patches = patches.permute(0, 1, 3, 5, 2, 4, 6).reshape(g, b, (r // p) ** 2, -1)
-        h, saliency['local'] = self.local(self.local_embed(patches), cls, want_saliency)
-        return h, saliency
+        return self.local(self.local_embed(patches), cls, want_saliency)
 
     def head(self, h: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
         """IQN dueling head: h (G, B, d), taus (G, B, T) -> quantiles (G, B, T, A)."""
@@ -382,6 +393,71 @@ class SfdaNet(nn.Module):
         state = {k: v[index:index + 1].clone() for k, v in self.state_dict().items()}
         net.load_state_dict(state)
         return net
+
+
+class ConditionalCache:
+    """Acting with a network whose weights no longer change: v^sal from tables.
+
+    A sample's v^sal depends only on its member, the agent's cell, its DC plane and (sfDA7)
+    its ADC plane. So the position stream runs once for every cell of the map, each distinct
+    (member, DC) and (member, ADC) plane is encoded once when first seen, and a step runs only
+    phi, the local encoder and the IQN head. Equal to the network's forward up to float
+    rounding (tested). For policy nodes and evaluation, never for a network being trained: build
+    a new cache after the weights change.
+    """
+
+    def __init__(self, net: SfdaNet, max_planes: int = 512):
+        self.net = net
+        self.max_planes = max_planes
+        self.device = next(net.parameters()).device
+        x, y = net.grid_shape
+        cells = torch.cartesian_prod(torch.arange(x), torch.arange(y)).to(self.device)
+        with torch.inference_mode():
+            table, _ = net.streams['position'].forward_positions(
+                cells.unsqueeze(0).expand(net.n_members, -1, -1))
+        self.position_table = table                                       # (G, X * Y, C_m)
+        self.plane_vectors = {}     # (stream, member, plane bytes) -> (C_m,)
+
+    def _plane_vector(self, name: str, member: int, plane) -> torch.Tensor:
+        plane = np.ascontiguousarray(plane, dtype=np.float32)
+        key = (name, member, plane.tobytes())
+        vector = self.plane_vectors.get(key)
+        if vector is None:
+            if len(self.plane_vectors) >= self.max_planes:
+                self.plane_vectors.clear()      # a scenario that keeps drawing new planes
+            with torch.inference_mode():
+                vectors = self.net.encode_planes(
+                    name, torch.tensor(plane, device=self.device).unsqueeze(0))  # (G, 1, C_m)
+            vector = self.plane_vectors[key] = vectors[member, 0]
+        return vector
+
+    def v_sal(self, positions, dc, adc=None) -> torch.Tensor:
+        """positions (G, B, 2) int, dc (G, B, X, Y), adc like dc or None (numpy) -> v^sal
+        (G, B, sum C_m), as SfdaNet.conditional computes it."""
+        positions = np.asarray(positions, dtype=np.int64)
+        g, b, _ = positions.shape
+        assert g == self.net.n_members, (g, self.net.n_members)
+        cells = torch.from_numpy(positions[..., 0] * self.net.grid_shape[1]
+                                 + positions[..., 1]).to(self.device)              # (G, B)
+        parts = [torch.gather(self.position_table, 1, cells.unsqueeze(-1).expand(
+            -1, -1, self.position_table.shape[-1]))]
+        names = [('dc', dc)]
+        if self.net.kind == 'sfda7':
+            if adc is None:
+                raise ValueError('an sfda7 model needs the ADC planes')
+            names.append(('adc', adc))
+        for name, planes in names:
+            parts.append(torch.stack([torch.stack([self._plane_vector(name, m, planes[m, k])
+                                                   for k in range(b)]) for m in range(g)]))
+        return torch.cat(parts, dim=-1)
+
+    def __call__(self, local_view, positions, dc, adc, taus: torch.Tensor) -> torch.Tensor:
+        """Quantiles (G, B, T, A) of SfdaNet.forward; local_view (G, B, C, R, R) numpy or
+        tensor, positions / dc / adc as in v_sal, taus (G, B, T)."""
+        with torch.inference_mode():
+            view = torch.as_tensor(local_view, dtype=torch.float32, device=self.device)
+            h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc))
+            return self.net.head(h, taus)
 
 
 def build_model(config: Config, grid_shape: tuple[int, int], n_local_channels: int,

@@ -86,12 +86,19 @@ class ScriptedBrain:
 
 
 class ModelBrain:
-    """A single-agent sfDA6-X / sfDA7-X network (G = 1), greedy over the IQN quantile means."""
+    """A single-agent sfDA6-X / sfDA7-X network (G = 1), greedy over the IQN quantile means.
+
+    It acts through the core's ConditionalCache: the conditional module of a frozen network is
+    a table lookup (every cell, each DC / ADC plane once), so a decision runs only phi, the
+    local encoder and the IQN head.
+    """
 
     def __init__(self, net, config, seed: int, device: str):
         import torch
+        from sfda_ros.core.model import ConditionalCache
         self.torch = torch
         self.net = net.to(device).eval()
+        self.cache = ConditionalCache(self.net)
         self.config = config
         self.device = device
         self.needs_adc = net.kind == 'sfda7'
@@ -100,25 +107,15 @@ class ModelBrain:
         self.n_taus = config.learner.n_action_quantiles
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
-        self._dc_key = self._adc_key = self._dc_t = self._adc_t = None
 
     def inputs(self, agent: int, walls, objects, positions, dc, adc):
-        """(local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
+        """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
         from sfda_ros.core.observation import local_views
-        torch = self.torch
         game = self.config.game
         view = local_views(walls, objects[None], positions[None], game.view_size,
                            game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
-        dev = self.device
-        if self._dc_key is not dc:        # planes change rarely: convert once
-            self._dc_key, self._dc_t = dc, torch.from_numpy(
-                dc[None, None].astype(np.float32)).to(dev)
-        if self.needs_adc and self._adc_key is not adc:
-            self._adc_key, self._adc_t = adc, torch.from_numpy(
-                adc[None, None].astype(np.float32)).to(dev)
-        return (torch.from_numpy(view).to(dev),
-                torch.from_numpy(positions[agent][None, None].copy()).to(dev), self._dc_t,
-                self._adc_t if self.needs_adc else None)
+        return (view, positions[agent][None, None], dc[None, None],
+                adc[None, None] if self.needs_adc else None)
 
     def taus(self):
         """(1, 1, K) quantile fractions from this agent's own generator."""
@@ -127,9 +124,8 @@ class ModelBrain:
 
     def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
         from sfda_ros.core.iqn import greedy_actions
-        view, position, dc_t, adc_t = self.inputs(agent, walls, objects, positions, dc, adc)
-        with self.torch.inference_mode():
-            quantiles = self.net(view, position, dc_t, adc_t, self.taus())  # (1, 1, T, A)
+        quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
+                               self.taus())                                # (1, 1, T, A)
         return int(greedy_actions(quantiles)[0, 0])
 
 
@@ -145,7 +141,7 @@ class TeamBatch:
     def __init__(self, nodes, flush_after: float = 0.02):
         self.nodes = nodes
         self.flush_after = flush_after
-        self.net = None
+        self.cache = None
         self.members = None         # agent ids, member order
         self.pending = {}           # agent -> (node, stamp, inputs, positions)
         self.stamp = None
@@ -153,7 +149,7 @@ class TeamBatch:
 
     def ready(self) -> bool:
         """Build the ensemble once every node has a model brain of the same kind."""
-        if self.net is not None:
+        if self.cache is not None:
             return True
         brains = [n.brain for n in self.nodes]
         if not all(isinstance(b, ModelBrain) for b in brains):
@@ -161,13 +157,13 @@ class TeamBatch:
         if len({(b.net.kind, b.net.n_local_channels, b.net.grid_shape) for b in brains}) != 1:
             return False
         import torch
-        from sfda_ros.core.model import SfdaNet
+        from sfda_ros.core.model import ConditionalCache, SfdaNet
         first = brains[0].net
         net = SfdaNet(first.config, first.n_local_channels, first.view_size, first.grid_shape,
                       len(brains), first.adc_scale, first.n_actions)
         states = [b.net.state_dict() for b in brains]
         net.load_state_dict({k: torch.cat([s[k] for s in states], dim=0) for k in states[0]})
-        self.net = net.to(brains[0].device).eval()
+        self.cache = ConditionalCache(net.to(brains[0].device).eval())
         self.members = [n.agent for n in self.nodes]
         return True
 
@@ -198,21 +194,17 @@ class TeamBatch:
         from sfda_ros.core.iqn import greedy_actions
         pending, self.pending, self.stamp = self.pending, {}, None
         template = next(iter(pending.values()))[2]
-        views, positions, dcs, adcs, taus = [], [], [], [], []
+        stacked = [[] for _ in template]        # view, position, DC, ADC: one row per member
+        taus = []
         for node in self.nodes:
             entry = pending.get(node.agent)
-            inputs = entry[2] if entry else tuple(
-                None if t is None else torch.zeros_like(t) for t in template)
-            views.append(inputs[0])
-            positions.append(inputs[1])
-            dcs.append(inputs[2])
-            adcs.append(inputs[3])
-            taus.append(node.brain.taus() if entry else torch.zeros_like(
-                node.brain.taus()))
-        with torch.inference_mode():
-            quantiles = self.net(torch.cat(views), torch.cat(positions), torch.cat(dcs),
-                                 torch.cat(adcs) if adcs[0] is not None else None,
-                                 torch.cat(taus))                          # (G, 1, T, A)
+            for column, value, like in zip(stacked, entry[2] if entry else template, template):
+                column.append(value if entry or like is None else np.zeros_like(like))
+            node_taus = node.brain.taus()       # drawn for absent members too: one per state
+            taus.append(node_taus if entry else torch.zeros_like(node_taus))
+        view, position, dc, adc = (None if column[0] is None else np.concatenate(column)
+                                   for column in stacked)
+        quantiles = self.cache(view, position, dc, adc, torch.cat(taus))  # (G, 1, T, A)
         actions = greedy_actions(quantiles)[:, 0].tolist()
         for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)

@@ -63,11 +63,22 @@ PARAMETERS = {
     'frame_id': (cv.MAP_FRAME, 'frame of every grid and pose'),
     'publish_odom': (True, 'publish /agent_i/odom every step'),
     'record_trajectory': (False, "add every step's positions and actions to /sim/episode"),
+    'record_latency': (False, 'lockstep: add every decision latency (ms) to /sim/episode'),
 }
 
 
 FIRST_STATE_TIMEOUT = 6.0
 """Wall seconds the very first state waits for goals (at least action_timeout)."""
+
+
+def latency_summary(samples_ms) -> dict:
+    """{'count', 'p50', 'p99', 'max'} (ms, 3 decimals) of decision latencies; zeros if none."""
+    values = np.asarray(samples_ms, dtype=np.float64)
+    if values.size == 0:
+        return {'count': 0, 'p50': 0.0, 'p99': 0.0, 'max': 0.0}
+    p50, p99 = np.percentile(values, [50, 99])
+    return {'count': int(values.size), 'p50': round(float(p50), 3),
+            'p99': round(float(p99), 3), 'max': round(float(values.max()), 3)}
 
 
 class SimNode(Node):
@@ -198,6 +209,8 @@ class SimNode(Node):
             'collections': [],
             'trajectory': [self.game.positions[0].tolist()],
             'actions': [],
+            'latency_ms': [[] for _ in range(self.n)],
+            'started': time.monotonic(),
         }
 
     def end_episode(self) -> None:
@@ -218,10 +231,15 @@ class SimNode(Node):
             'holds': s['holds'],
             'collections': s['collections'],
             'counters': dict(self.counters),
+            'wall_s': round(time.monotonic() - s['started'], 4),
+            'decision_latency_ms': latency_summary(
+                [v for agent in s['latency_ms'] for v in agent]),
         }
         if self.p['record_trajectory']:
             summary['trajectory'] = s['trajectory']
             summary['actions'] = s['actions']
+        if self.p['record_latency']:
+            summary['latency_ms'] = s['latency_ms']
         self.pub_episode.publish(cv.episode_to_msg(summary))
         self.get_logger().info(
             f"episode {self.episodes_done}: objects {summary['objects_total']} "
@@ -246,6 +264,7 @@ class SimNode(Node):
         if not resend:
             self.goals = [None] * self.n
             self.deadline = time.monotonic() + self.p['action_timeout']
+            self.state_published_at = time.perf_counter()
         self.pub_clock.publish(Clock(clock=stamp))
         positions = self.game.positions[0]
         self.pub_objects.publish(cv.objects_to_msg(self.game.objects[0], self.info, stamp,
@@ -309,6 +328,9 @@ class SimNode(Node):
             self.reject(i, 'stale', f'stamp {stamp * 1e-9:.3f} s is before the current state '
                         f'{now * 1e-9:.3f} s')
             return
+        # Decision latency: state k first published -> its goal received (this callback).
+        self.stats['latency_ms'][i].append(
+            round((time.perf_counter() - self.state_published_at) * 1e3, 3))
         action = self.goal_to_action(i, msg)
         self.goals[i] = 'hold' if action is None else action
         self.answered[i] = stamp

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from sfda_ros.core.config import Config, ModelConfig
-from sfda_ros.core.model import (build_model, pad_and_patch, Planes, SfdaNet, stream_names,
-                                 stream_width)
+from sfda_ros.core.model import (build_model, ConditionalCache, pad_and_patch, Planes, SfdaNet,
+                                 stream_names, stream_width)
 
 GRID = (49, 25)
 
@@ -174,3 +174,28 @@ def test_encoded_planes_equal_planes():
                       EncodedPlanes(net.encode_planes('dc', table), index),
                       EncodedPlanes(net.encode_planes('adc', adc_table), adc_index), taus)
     assert torch.allclose(planes, encoded, atol=1e-5)
+
+
+@pytest.mark.parametrize('kind', ['sfda6', 'sfda7'])
+def test_conditional_cache_equals_forward(kind):
+    net = make(kind).eval()
+    local_view, positions, dc, adc, taus = inputs()
+    dc[1, 2] = dc[0, 0]                          # a plane two members share, cached per member
+    cache = ConditionalCache(net)
+    assert cache.position_table.shape == (2, 49 * 25, stream_width(net.config))
+    with torch.inference_mode():
+        want = net(local_view, positions, dc, adc, taus)
+    for _ in range(2):                           # first: encode the planes; then: cache hits
+        got = cache(local_view.numpy(), positions.numpy(), dc.numpy(),
+                    adc.numpy() if kind == 'sfda7' else None, taus)
+        assert torch.allclose(got, want, atol=1e-5), (got - want).abs().max()
+    assert len(cache.plane_vectors) == 6 * (2 if kind == 'sfda7' else 1)
+    # a new DC on one sample changes only that sample's quantiles
+    dc2 = dc.clone()
+    dc2[0, 1] = 1 - dc2[0, 1]
+    got = cache(local_view, positions.numpy(), dc2.numpy(), adc.numpy(), taus)
+    changed = (got - want).abs().amax(dim=(2, 3)) > 1e-6
+    assert changed.tolist() == [[False, True, False], [False, False, False]]
+    if kind == 'sfda7':
+        with pytest.raises(ValueError, match='ADC'):
+            cache(local_view, positions.numpy(), dc.numpy(), None, taus)

@@ -180,3 +180,10 @@ def test_episode_json_round_trip():
 def test_no_rclpy_init_needed():
     import rclpy
     assert not rclpy.ok()
+
+
+def test_decision_latency_summary():
+    from sfda_ros.ros.sim_node import latency_summary
+    assert latency_summary([]) == {'count': 0, 'p50': 0.0, 'p99': 0.0, 'max': 0.0}
+    summary = latency_summary(list(range(1, 101)))          # 1..100 ms
+    assert summary == {'count': 100, 'p50': 50.5, 'p99': 99.01, 'max': 100.0}

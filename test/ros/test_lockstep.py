@@ -57,7 +57,8 @@ def test_lockstep_equals_core_game_separate_processes(ros):
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: collect.append(json.loads(m.data)), qos.EPISODE)
     ros.start('sim_node', params={'seed': SEED, 'episodes': EPISODES, 'episode_steps': STEPS,
-                                  'record_trajectory': True, 'action_timeout': 5.0})
+                                  'record_trajectory': True, 'action_timeout': 5.0,
+                                  'record_latency': True})
     ros.start('manager_node', params={'scenario': 'exp2'})
     for i in range(4):
         ros.start('policy_node', ns=f'/agent_{i}', params={'policy': 'greedy',
@@ -71,6 +72,13 @@ def test_lockstep_equals_core_game_separate_processes(ros):
         assert got['objects'] == want['objects']
         assert got['reward'] == want['reward']
         assert got['steps'] == STEPS
+        # every goal was timed by the sim, state published -> goal received
+        latency = got['latency_ms']
+        assert [len(agent) for agent in latency] == [STEPS] * 4
+        assert all(0 < v < 5000 for agent in latency for v in agent)
+        assert got['decision_latency_ms']['count'] == 4 * STEPS
+        assert got['decision_latency_ms']['max'] == max(max(agent) for agent in latency)
+        assert 0 < got['wall_s']
 
 
 def test_lockstep_equals_core_game_composed_adc_greedy(ros):

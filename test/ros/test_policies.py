@@ -49,19 +49,19 @@ def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
                                  0, 'cpu')
         assert brain.needs_adc == (kind == 'sfda7')
         calls = []
-        original = brain.net.forward
+        original = brain.cache
 
-        def spy(local_view, positions_, dc_, adc_, taus, **kw):
+        def spy(local_view, positions_, dc_, adc_, taus):
             calls.append(adc_)
-            return original(local_view, positions_, dc_, adc_, taus, **kw)
-        brain.net.forward = spy
+            return original(local_view, positions_, dc_, adc_, taus)
+        brain.cache = spy
         for adc in adcs:
             brain.act(0, WORLD.walls, objects, positions, dc, adc)
         if kind == 'sfda6':
             assert calls == [None, None]
         else:
             assert all(c is not None for c in calls)
-            assert not np.array_equal(calls[0].numpy(), calls[1].numpy())
+            assert not np.array_equal(calls[0], calls[1])
 
 
 def test_untrained_brain_acts_for_16_agents():
@@ -206,7 +206,34 @@ def test_policy_inputs_equal_the_core_observation(tmp_path):
         dc_in = cv.msg_to_dc(cv.dc_to_msg(game.dcs[0, i], info), info)
         adc_in = cv.msg_to_adc(cv.adc_to_msg(game.adcs[0, i], info), info)
         view, position, dc, adc = brain.inputs(i, walls, objects, positions, dc_in, adc_in)
-        np.testing.assert_array_equal(view[0, 0].numpy(), obs.local_view[0, i])
-        np.testing.assert_array_equal(position[0, 0].numpy(), obs.positions[0, i])
-        np.testing.assert_array_equal(dc[0, 0].numpy(), obs.dc[0, i])
-        np.testing.assert_array_equal(adc[0, 0].numpy(), obs.adc[0, i])
+        np.testing.assert_array_equal(view[0, 0], obs.local_view[0, i])
+        np.testing.assert_array_equal(position[0, 0], obs.positions[0, i])
+        np.testing.assert_array_equal(dc[0, 0], obs.dc[0, i])
+        np.testing.assert_array_equal(adc[0, 0], obs.adc[0, i])
+
+
+def test_model_brain_acts_as_the_network_forward(tmp_path):
+    """The node's cached conditional module gives the actions of the plain forward pass."""
+    import torch
+    from sfda_ros.core.config import GameConfig
+    from sfda_ros.core.game import Game
+    from sfda_ros.core.iqn import greedy_actions
+    path = str(write_checkpoint(tmp_path / 'sfda7.pt'))
+    game = Game(WORLD, GameConfig(), 1, 2)
+    brains = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]
+    twins = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]   # same tau seeds
+    for _ in range(30):
+        obs = game.observe()
+        objects, positions = game.objects[0], game.positions[0]
+        actions = []
+        for i, (brain, twin) in enumerate(zip(brains, twins)):
+            got = brain.act(i, WORLD.walls, objects, positions, game.dcs[0, i], game.adcs[0, i])
+            with torch.inference_mode():
+                quantiles = twin.net(
+                    torch.from_numpy(obs.local_view[:, i:i + 1]),
+                    torch.from_numpy(obs.positions[:, i:i + 1]),
+                    torch.from_numpy(obs.dc[:, i:i + 1].astype(np.float32)),
+                    torch.from_numpy(obs.adc[:, i:i + 1].astype(np.float32)), twin.taus())
+            assert got == int(greedy_actions(quantiles)[0, 0])
+            actions.append(got)
+        game.step(np.array([actions]))
