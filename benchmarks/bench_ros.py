@@ -65,6 +65,27 @@ def p(**params) -> list[str]:
     return out
 
 
+def scheduling_stalls(seconds: float = 5.0, gap_s: float = 0.003) -> dict:
+    """How often this machine stops a running process: a busy loop's gaps longer than gap_s.
+
+    On a VM the host may deschedule a vCPU; no code on the guest can avoid those stalls, and
+    any decision in flight when one happens takes that much longer. Run it with nothing else
+    busy to read the latency tail below against it.
+    """
+    gaps = []
+    start = last = time.perf_counter()
+    while last - start < seconds:
+        now = time.perf_counter()
+        if now - last > gap_s:
+            gaps.append(now - last)
+        last = now
+    gaps_ms = np.array(gaps) * 1e3
+    return {'count': len(gaps), 'per_s': len(gaps) / seconds,
+            'over_20ms': int((gaps_ms > 20).sum()),
+            'max_ms': float(gaps_ms.max()) if len(gaps) else 0.0,
+            'lost': float(gaps_ms.sum() / 1e3 / seconds)}
+
+
 def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -154,6 +175,10 @@ def main():
     os.environ.setdefault('AMENT_PREFIX_PATH', os.path.dirname(os.path.dirname(sys.executable)))
     base = 20 + os.getpid() % 60
     results = []
+    stalls = scheduling_stalls()
+    print(f"scheduling stalls of a busy loop, 5 s before the runs: {stalls['count']} gaps > 3 ms "
+          f"({stalls['over_20ms']} > 20 ms), longest {stalls['max_ms']:.1f} ms, "
+          f"{100 * stalls['lost']:.1f} % of the time lost", flush=True)
     with tempfile.TemporaryDirectory() as folder:
         map16 = big_map(folder)
         configs = [('4 agents, 4 processes', 4, False, args.episodes, 'central_room'),
@@ -170,7 +195,7 @@ def main():
     if args.json:
         import json
         with open(args.json, 'w') as stream:
-            json.dump(results, stream)
+            json.dump({'scheduling_stalls': stalls, 'configs': results}, stream)
     main4 = results[0]
     print(f"decision_latency_p99_ms: {main4['p99']:.2f}")
     print(f"lockstep_steps_per_s_4agents: {main4['steps_per_s']:.1f}")
