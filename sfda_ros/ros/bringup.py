@@ -161,39 +161,17 @@ class Children:
 
 
 def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int) -> list[str]:
-    """Per-agent collection heatmaps over all episodes: heatmap_agent_<i>.png + heatmaps.png."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    import numpy as np
+    """Per-agent collection heatmaps over all episodes: heatmaps.png + heatmap_agent_<i>.png."""
+    from sfda_ros.core.plots import heatmaps_from_collections, save_heatmaps
     from sfda_ros.core.world import load_world
     world = load_world(map_name)
-    counts = np.zeros((n_agents,) + world.shape)
-    for summary in episodes:
-        for agent, x, y, _in_dc in summary.get('collections', []):
-            counts[agent, x, y] += 1
-    walls = np.ma.masked_where(~world.walls.T, world.walls.T)
-    paths = []
-    fig_all, axes = plt.subplots(1, n_agents, figsize=(4.2 * n_agents, 2.8), squeeze=False)
-    for i in range(n_agents):
-        fig, ax = plt.subplots(figsize=(6, 3.4))
-        for a in (ax, axes[0, i]):
-            image = a.imshow(counts[i].T, origin='lower', cmap='viridis')
-            a.imshow(walls, origin='lower', cmap='gray_r', vmin=0, vmax=1.5)
-            a.set_title(f'agent_{i}: {int(counts[i].sum())} objects')
-            a.set_xticks([])
-            a.set_yticks([])
-            if a is ax:
-                fig.colorbar(image, ax=ax, shrink=0.8)
-        path = os.path.join(out, f'heatmap_agent_{i}.png')
-        fig.savefig(path, dpi=100, bbox_inches='tight')
-        plt.close(fig)
-        paths.append(path)
-    fig_all.suptitle(f'where each agent collected ({len(episodes)} episodes)')
-    path = os.path.join(out, 'heatmaps.png')
-    fig_all.savefig(path, dpi=100, bbox_inches='tight')
-    plt.close(fig_all)
-    return paths + [path]
+    counts = heatmaps_from_collections(
+        [row for summary in episodes for row in summary.get('collections', [])], n_agents,
+        world.shape)
+    return save_heatmaps(counts, os.path.join(out, 'heatmaps.png'),
+                         f'where each agent collected ({len(episodes)} episodes)', world.walls,
+                         agent_paths=[os.path.join(out, f'heatmap_agent_{i}.png')
+                                      for i in range(n_agents)])
 
 
 def collect_episodes(args, children: Children) -> list[dict]:

@@ -31,6 +31,7 @@ from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import DCError, load_scenario
 from sfda_ros.core.game import GameError
 from sfda_ros.core.model import Planes
+from sfda_ros.core.plots import save_heatmaps
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world, WorldError
@@ -128,27 +129,6 @@ def markdown_table(policy: str, records: list[dict]) -> str:
                      f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
                      f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | {agents} |")
     return '\n'.join(lines)
-
-
-def save_heatmaps(stats: RolloutStats, path: str, title: str, dc_names=None) -> None:
-    """One PNG: each agent's collection heatmap (x right, y up, as the paper's figures)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    n = stats.heatmaps.shape[0]
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 2.4), squeeze=False)
-    vmax = max(1, int(stats.heatmaps.max()))
-    for i, ax in enumerate(axes[0]):
-        image = ax.imshow(stats.heatmaps[i].T, origin='lower', cmap='Reds', vmin=0, vmax=vmax)
-        label = f'agent {i}' + (f' ({dc_names[i]})' if dc_names else '')
-        ax.set_title(label, fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label='collections')
-    fig.suptitle(title, fontsize=10)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # ---------------------------------------------------------------- learning curves
@@ -283,9 +263,10 @@ def main(argv=None) -> int:
             records.append(summarize(scenario.name, stats, case_parts))
             if args.heatmaps:
                 dc_names = list(case_parts[0][0].dc_names) if len(case_parts) == 1 else None
-                save_heatmaps(stats, os.path.join(args.heatmaps, f'{scenario.name}.png'),
-                              f'{policy}: {scenario.name}, {len(stats.team_objects)} episodes',
-                              dc_names)
+                save_heatmaps(
+                    stats.heatmaps, os.path.join(args.heatmaps, f'{scenario.name}.png'),
+                    f'{policy}: {scenario.name}, {len(stats.team_objects)} episodes',
+                    world.walls, dc_names)
     except (CheckpointError, ConfigError, DCError, GameError, WorldError,
             FileNotFoundError) as exc:
         print(f'evaluate: {exc}', file=sys.stderr)
