@@ -36,12 +36,14 @@ def _nodes(context):
         get_package_share_directory('sfda_ros'), 'config', 'ros', 'sfda.yaml')
     n_agents = int(value['n_agents'])
     sim_time = value['use_sim_time'].lower() in ('1', 'true', 'yes')
+    sim = {'n_agents': n_agents, 'episodes': int(value['episodes']),
+           'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
+           'mode': value['mode']}
+    if value['scenario'] == 'random':
+        sim['episode_dcs'] = True      # state 0 of each episode waits for the new draw
     nodes = [
         Node(package='sfda_ros', executable='sim', name='sim', output='screen',
-             parameters=[params_file, {
-                 'n_agents': n_agents, 'episodes': int(value['episodes']),
-                 'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
-                 'mode': value['mode']}]),
+             parameters=[params_file, sim]),
         Node(package='sfda_ros', executable='manager', name='manager', output='screen',
              parameters=[params_file, {
                  'n_agents': n_agents, 'scenario': value['scenario'], 'case': value['case'],

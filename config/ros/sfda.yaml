@@ -15,6 +15,9 @@ sim:
     resend_period: 0.1       # lockstep: re-publish an unanswered state this often
     adc_settle: 0.1          # lockstep: after a DC change, hold the next state (<= this long)
                              # until the manager's ADCs match, so every agent steps with them
+    episode_dcs: false       # lockstep: a manager re-assigns DCs after every episode
+                             # (scenario random, cycle_cases): state 0 waits for them
+    episode_dc_timeout: 1.0  # lockstep: at most this many wall s (episode_dcs)
     startup_timeout: 10.0    # wall s to wait for every policy and DC before state 0
     rate_hz: 10.0            # realtime: steps per wall second
     max_rate_hz: 0.0         # lockstep: at most this many steps per wall second (0: no limit)

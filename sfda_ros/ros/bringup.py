@@ -92,7 +92,9 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
     head = ['--ros-args'] + (['--params-file', args.params_file] if args.params_file else [])
     sim = {'map': args.map, 'n_agents': args.n_agents, 'seed': args.seed,
            'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
-           'action_timeout': args.action_timeout}
+           'action_timeout': args.action_timeout,
+           # a manager drawing DCs per episode: state 0 waits for the new draw
+           'episode_dcs': True if args.scenario == 'random' else None}
     manager = {'scenario': args.scenario,
                'case': None if args.case is None else str(args.case),
                'n_agents': args.n_agents}

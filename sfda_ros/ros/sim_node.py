@@ -9,7 +9,10 @@ published (and re-published every `resend_period` while unanswered); the node st
 every agent's goal stamped k has arrived, or after `action_timeout` seconds, when every agent
 without a goal holds still (core HOLD; counted, logged). After a DC change the next state waits
 (at most `adc_settle`) for the manager's matching ADCs. Realtime: the node steps at `rate_hz`
-with the latest goal of each agent.
+with the latest goal of each agent. With `episode_dcs` (a manager that draws new DCs per
+episode), state 0 of each episode also waits (at most `episode_dc_timeout`) until every agent's
+DC has arrived again, so no step is scored with the previous episode's DCs; `dc_changes` in
+/sim/episode counts the DC changes that took effect during an episode's steps.
 
 A goal must be a point in a cell adjacent to the agent's cell: that is the move. A goal on the
 agent's own cell is an explicit hold (the paper has no "stay" action; policies never send one, a
@@ -53,6 +56,10 @@ PARAMETERS = {
     'resend_period': (0.1, 'lockstep: re-publish an unanswered state every this many seconds'),
     'adc_settle': (0.1, 'lockstep: after a DC change, hold the next state up to this many '
                         "seconds until the manager's ADCs match"),
+    'episode_dcs': (False, 'lockstep: DCs are re-assigned after every episode (manager scenario '
+                           'random, or cycle_cases): state 0 of each episode waits for every '
+                           "agent's new DC and the matching ADCs"),
+    'episode_dc_timeout': (1.0, 'lockstep: at most this many wall seconds for episode_dcs'),
     'startup_timeout': (10.0, 'wall seconds to wait for every policy and DC before state 0'),
     'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
     'rate_hz': (10.0, 'realtime: steps per wall second'),
@@ -97,6 +104,8 @@ class SimNode(Node):
         check(p['rate_hz'] > 0, 'rate_hz', p['rate_hz'], '> 0')
         check(p['max_rate_hz'] >= 0, 'max_rate_hz', p['max_rate_hz'], '>= 0')
         check(p['episodes'] >= 0, 'episodes', p['episodes'], '>= 0')
+        check(p['episode_dc_timeout'] >= 0, 'episode_dc_timeout', p['episode_dc_timeout'],
+              '>= 0')
         self.p = p
         try:
             self.world = load_world(p['map'])
@@ -149,7 +158,10 @@ class SimNode(Node):
         self.adc_seen = [None] * self.n     # the manager's ADCs, (X, Y) float32
         self.adc_expected = None            # ADCs of the sim's DCs while they are awaited
         self.dc_changed_at = 0.0
-        self.held_since = None              # a computed state waiting for the ADCs
+        self.held_since = None              # a computed state waiting for the ADCs / DCs
+        self.awaiting_dcs = set()           # episode_dcs: agents whose new DC has not come
+        self.episode_started_at = 0.0
+        self.episode_stepping = False       # state 0 of the episode is on the graph
         self.deadline = 0.0           # lockstep: monotonic time when late agents hold
         self.state_published_at = 0.0
         self.tick_timer = None
@@ -210,8 +222,13 @@ class SimNode(Node):
             'trajectory': [self.game.positions[0].tolist()],
             'actions': [],
             'latency_ms': [[] for _ in range(self.n)],
+            'dc_changes': np.zeros(self.n, np.int64),
             'started': time.monotonic(),
         }
+        self.episode_stepping = False
+        if self.episodes_done > 0 and self.p['episode_dcs'] and self.p['mode'] == 'lockstep':
+            self.awaiting_dcs = set(range(self.n))
+            self.episode_started_at = time.monotonic()
 
     def end_episode(self) -> None:
         s = self.stats
@@ -229,6 +246,7 @@ class SimNode(Node):
             'late': s['late'],
             'rejected': s['rejected'],
             'holds': s['holds'],
+            'dc_changes': s['dc_changes'],
             'collections': s['collections'],
             'counters': dict(self.counters),
             'wall_s': round(time.monotonic() - s['started'], 4),
@@ -261,6 +279,7 @@ class SimNode(Node):
     def publish_state(self, resend: bool = False) -> None:
         """Publish state k; a resend (same stamp) recovers a sample lost in discovery."""
         stamp = cv.ns_to_stamp(self.state_stamp_ns())
+        self.episode_stepping = True
         if not resend:
             self.goals = [None] * self.n
             self.deadline = time.monotonic() + self.p['action_timeout']
@@ -411,12 +430,31 @@ class SimNode(Node):
                 self.goals = [None] * self.n
                 self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(self.state_stamp_ns())))
                 return
-        if self.adcs_behind():
-            self.held_since = time.monotonic()   # on_adc / on_timeout publish it
+        if self.dcs_behind() or self.adcs_behind():
+            self.held_since = time.monotonic()   # on_dc / on_adc / on_timeout publish it
             return
         self.publish_state()
 
     # -- DCs and ADCs in -------------------------------------------------------------------
+
+    def dcs_behind(self) -> bool:
+        """episode_dcs: True until every agent's DC for the new episode has arrived, for at most
+        `episode_dc_timeout` s (and never without a DC publisher)."""
+        if not self.awaiting_dcs:
+            return False
+        if self.count_publishers(f'/{agent_ns(0)}/dc') == 0:
+            self.awaiting_dcs = set()          # nobody assigns DCs: nothing to wait for
+            return False
+        if time.monotonic() - self.episode_started_at > self.p['episode_dc_timeout']:
+            self.counters['episode_dc_timeout'] += 1
+            missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
+            self.get_logger().warning(
+                f"no new DC for {missing} within {self.p['episode_dc_timeout']} s of the "
+                f"episode's start; going on with the last ones (episode_dc_timeout "
+                f"#{self.counters['episode_dc_timeout']})")
+            self.awaiting_dcs = set()
+            return False
+        return True
 
     def adcs_behind(self) -> bool:
         """Lockstep: after a DC change, True until the manager's ADCs match it (every agent
@@ -440,7 +478,7 @@ class SimNode(Node):
         return True
 
     def release_held_state(self) -> None:
-        if self.held_since is not None and not self.adcs_behind():
+        if self.held_since is not None and not self.dcs_behind() and not self.adcs_behind():
             self.held_since = None
             self.publish_state()
 
@@ -462,6 +500,11 @@ class SimNode(Node):
         if changed and self.running:
             self.adc_expected = aggregate_adc(self.dcs)
             self.dc_changed_at = time.monotonic()
+            if self.episode_stepping:
+                self.stats['dc_changes'][i] += 1
+        if self.awaiting_dcs:
+            self.awaiting_dcs.discard(i)
+            self.release_held_state()
 
 
 def main(args=None):

@@ -20,8 +20,8 @@ def test_save_heatmaps_writes_team_and_agent_pngs(tmp_path):
     walls[0] = True
     paths = save_heatmaps(counts, str(tmp_path / 'team.png'), 'title', walls, ['lower', 'upper'],
                           [str(tmp_path / 'a' / f'{i}.png') for i in range(2)])
-    assert paths == [str(tmp_path / 'team.png')] + [str(tmp_path / 'a' / f'{i}.png')
-                                                     for i in range(2)]
+    agent_pngs = [str(tmp_path / 'a' / f'{i}.png') for i in range(2)]
+    assert paths == [str(tmp_path / 'team.png')] + agent_pngs
     for path in paths:
         with open(path, 'rb') as stream:
             assert stream.read(8) == b'\x89PNG\r\n\x1a\n'

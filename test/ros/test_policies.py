@@ -132,6 +132,24 @@ def test_manager_redraws_or_cycles_cases_every_episode(ros, scenario, extra, exp
     assert positions == sorted(positions), out
 
 
+@pytest.mark.parametrize('episode_dcs', [True, False])
+def test_new_episode_waits_for_the_new_random_draw(ros, episode_dcs):
+    """episode_dcs: state 0 of every episode waits for the manager's new DCs, so no DC changes
+    while an episode steps; without it the draw lands in the first steps (counted)."""
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 5, 'episode_steps': 10,
+                                  'episode_dcs': episode_dcs})
+    ros.start('manager_node', params={'scenario': 'random', 'seed': 3})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: len(episodes) >= 5, 60), ros.logs()
+    changes = [e['dc_changes'] for e in episodes]
+    if episode_dcs:
+        assert all(c == [0] * 4 for c in changes), changes
+        assert 'episode_dc_timeout' not in episodes[-1]['counters'], episodes[-1]
+    else:
+        assert sum(map(sum, changes[1:])) > 0, changes
+
+
 def test_checkpoint_for_another_team_size_exits(ros, tmp_path):
     path = write_checkpoint(tmp_path / 'two.pt', n_agents=2)
     ros.start('sim_node', params={'episodes': 0, 'n_agents': 4, 'startup_timeout': 0.5})
