@@ -14,6 +14,10 @@ highest mean team reward per episode between two checkpoints; reward rather than
 that the random early episodes, which collect some objects but collide a lot, never win),
 last.pt, and replay.pt (the replay buffer of
 last.pt, for an exact resume).
+
+Ctrl-C (SIGINT) or SIGTERM: the current round of n_envs episodes finishes, a checkpoint is
+written and train exits 0, so `--resume RUN_DIR/last.pt` goes on exactly; a second signal stops
+at once (nothing after the last checkpoint is kept).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import csv
 import glob
 import math
 import os
+import signal
 import sys
 import time
 
@@ -53,6 +58,7 @@ class Trainer:
         self.run_dir = run_dir
         self.device = torch.device(device or config.train.device)
         self.progress = progress
+        self.stop_requested = False       # set by a signal: save after this round and stop
         t = config.train
         if t.threads > 0:
             torch.set_num_threads(t.threads)
@@ -175,8 +181,10 @@ class Trainer:
                     bar.set_postfix(objects=f"{last_round['objects'].mean():.1f}",
                                     eps=f"{last_round['epsilon']:.3f}", sps=f'{sps:.0f}')
                 crossed = self.episodes // ckpt_every > episodes_before // ckpt_every
-                if crossed or self.round == self.rounds_total:
+                if crossed or self.round == self.rounds_total or self.stop_requested:
                     self.save(wall)
+                if self.stop_requested:
+                    break
         finally:
             if bar is not None:
                 bar.close()
@@ -339,7 +347,26 @@ def main(argv=None) -> int:
     os.makedirs(run_dir, exist_ok=True)
     trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
     print(f'train: run directory {run_dir}', file=sys.stderr)
-    summary = trainer.run()
+
+    def on_signal(signum, _frame):
+        if trainer.stop_requested:
+            raise KeyboardInterrupt
+        trainer.stop_requested = True
+        print(f'train: {signal.Signals(signum).name}: finishing this round of '
+              f'{config.train.n_envs} episodes, then a checkpoint (again: stop now)',
+              file=sys.stderr, flush=True)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        summary = trainer.run()
+    except KeyboardInterrupt:
+        print('train: stopped; the last checkpoint is the one to resume from', file=sys.stderr)
+        return 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if trainer.stop_requested:
+        print(f"train: stopped after episode {summary['episodes']}; resume with --resume "
+              f"{os.path.join(run_dir, 'last.pt')}", file=sys.stderr)
     print(f"train: done, {summary['episodes']} episodes, {summary['env_steps']} env steps, "
           f"{summary['updates']} updates in {summary['wall_s']:.0f} s; last objects/episode "
           f"{summary['last_objects_mean']}", file=sys.stderr)

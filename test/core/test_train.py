@@ -98,3 +98,29 @@ def test_module_entry_point_help():
                          capture_output=True, text=True, cwd=ROOT, timeout=120,
                          env={**os.environ, 'PYTHONPATH': ROOT})
     assert out.returncode == 0 and '--resume' in out.stdout
+
+
+def test_sigint_finishes_the_round_and_saves(tmp_path):
+    """Ctrl-C: the round ends, a checkpoint is written at that episode, exit 0 (resumable)."""
+    import signal
+    import time
+    run_dir = tmp_path / 'run'
+    overrides = QUICK + ['train.episodes=4000', 'train.checkpoint_every=1000']
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'sfda_ros.training.train', '--config', TINY, '--run-dir',
+         str(run_dir), '--no-progress'] + [x for o in overrides for x in ('--set', o)],
+        cwd=ROOT, env={**os.environ, 'PYTHONPATH': ROOT}, stderr=subprocess.PIPE, text=True)
+    csv_path = run_dir / 'progress.csv'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) > 8:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    with open(csv_path, newline='') as stream:
+        episodes = len(list(csv.DictReader(stream)))
+    assert 8 <= episodes < 4000 and episodes % 4 == 0             # whole rounds of n_envs
+    assert f'stopped after episode {episodes}' in err
+    assert load_checkpoint(run_dir / 'last.pt')['training']['counters']['episodes'] == episodes
