@@ -35,14 +35,14 @@ setup(
     license='MIT',
     entry_points={
         'console_scripts': [
-            'sim = sfda_ros.ros.sim_node:main',
-            'manager = sfda_ros.ros.manager_node:main',
-            'policy = sfda_ros.ros.policy_node:main',
-            'dc = sfda_ros.ros.dc_cli:main',
-            'bringup = sfda_ros.ros.bringup:main',
-            'train = sfda_ros.training.train:main',
-            'evaluate = sfda_ros.training.evaluate:main',
-            'baselines = sfda_ros.training.baselines_table:main',
+            'sim = sfda_ros.launcher:sim',
+            'manager = sfda_ros.launcher:manager',
+            'policy = sfda_ros.launcher:policy',
+            'dc = sfda_ros.launcher:dc',
+            'bringup = sfda_ros.launcher:bringup',
+            'train = sfda_ros.launcher:train',
+            'evaluate = sfda_ros.launcher:evaluate',
+            'baselines = sfda_ros.launcher:baselines',
         ],
     },
 )

@@ -25,9 +25,6 @@ import time
 
 from sfda_ros.core.config import package_share_dir
 
-NODE_MODULES = {'sim': 'sfda_ros.ros.sim_node', 'manager': 'sfda_ros.ros.manager_node',
-                'policy': 'sfda_ros.ros.policy_node'}
-
 
 def default_checkpoint() -> str:
     """The shipped sfDA7 checkpoint in models/ (share/sfda_ros/models when installed), or ''."""
@@ -100,15 +97,15 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
                'n_agents': args.n_agents}
     policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
               'n_agents': args.n_agents}
-    cmds = [('sim', [py, '-m', NODE_MODULES['sim'], *head, *ros_params(sim)]),
-            ('manager', [py, '-m', NODE_MODULES['manager'], *head, *ros_params(manager)])]
+    cmds = [('sim', [py, '-m', 'sfda_ros.launcher', 'sim', *head, *ros_params(sim)]),
+            ('manager', [py, '-m', 'sfda_ros.launcher', 'manager', *head, *ros_params(manager)])]
     if args.compose:
         agents = ','.join(str(i) for i in range(args.n_agents))
-        cmds.append(('policies', [py, '-m', NODE_MODULES['policy'], '--agents', agents,
+        cmds.append(('policies', [py, '-m', 'sfda_ros.launcher', 'policy', '--agents', agents,
                                   *head, *ros_params(policy)]))
     else:
         for i in range(args.n_agents):
-            cmds.append((f'agent_{i}', [py, '-m', NODE_MODULES['policy'], *head,
+            cmds.append((f'agent_{i}', [py, '-m', 'sfda_ros.launcher', 'policy', *head,
                                         '-r', f'__ns:=/agent_{i}', *ros_params(policy)]))
     return cmds
 

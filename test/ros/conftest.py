@@ -123,7 +123,7 @@ class RosHarness:
     def start(self, module, name=None, ns=None, params=None, extra=()):
         label = f'{ns or ""}_{name or module}'.strip('_').replace('/', '_')
         log_path = os.path.join(self.tmp, f'{label}_{len(self.procs)}.log')
-        cmd = [sys.executable, '-m', f'sfda_ros.ros.{module}', *extra,
+        cmd = [sys.executable, '-m', 'sfda_ros.launcher', module, *extra,
                *ros_args(name, ns, params)]
         with open(log_path, 'w') as log:
             popen = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=log,

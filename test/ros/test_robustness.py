@@ -271,6 +271,8 @@ def test_sigint_at_any_time_ends_every_node(ros, delay):
     for proc in procs:
         code = proc.stop(signal.SIGINT, 10)
         assert code is not None, f'{proc.label} ignored SIGINT'
-        if delay > 1:
-            assert code == 0, (proc.label, code, proc.output())
-            assert 'Traceback' not in proc.output(), proc.output()
+        # 0.3 s: the interpreter may still be starting (killed by the signal: -2), importing
+        # (sfda_ros.launcher: 130) or already spinning (0); never a traceback
+        early = (0, 130, -signal.SIGINT)
+        assert code in ((0,) if delay > 1 else early), (proc.label, code, proc.output())
+        assert 'Traceback' not in proc.output(), proc.output()
