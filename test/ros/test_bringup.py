@@ -111,10 +111,12 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
     assert names == {'sim', 'manager', 'policy'}
     assert "namespace=f'agent_{i}'" in source
     assert 'generate_launch_description' in source
+    from sfda_ros.launcher import module_of
     setup = open(os.path.join(REPO, 'setup.py')).read()
     for exe, module in (('sim', 'sim_node'), ('manager', 'manager_node'),
                         ('policy', 'policy_node'), ('dc', 'dc_cli'), ('bringup', 'bringup')):
-        assert f"'{exe} = sfda_ros.ros.{module}:main'" in setup
+        assert f"'{exe} = sfda_ros.launcher:{exe}'" in setup
+        assert module_of(exe) == f'sfda_ros.ros.{module}'
 
 
 @pytest.mark.parametrize('module', ['sim_node', 'manager_node', 'policy_node'])
