@@ -13,7 +13,7 @@ sim:
     mode: lockstep           # lockstep | realtime
     action_timeout: 0.5      # lockstep: wall s before a late agent holds still
     resend_period: 0.1       # lockstep: re-publish an unanswered state this often
-    adc_settle: 0.1          # lockstep: after a DC change, hold the next state (<= this long)
+    adc_settle: 1.0          # lockstep: after a DC change, hold the next state (<= this long)
                              # until the manager's ADCs match, so every agent steps with them
     episode_dcs: false       # lockstep: a manager re-assigns DCs after every episode
                              # (scenario random, cycle_cases): state 0 waits for them

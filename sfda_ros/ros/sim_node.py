@@ -54,7 +54,7 @@ PARAMETERS = {
     'step_period': (0.1, 'sim seconds per step (/clock advances by this each step)'),
     'action_timeout': (0.5, 'lockstep: wall seconds to wait for goals before late agents hold'),
     'resend_period': (0.1, 'lockstep: re-publish an unanswered state every this many seconds'),
-    'adc_settle': (0.1, 'lockstep: after a DC change, hold the next state up to this many '
+    'adc_settle': (1.0, 'lockstep: after a DC change, hold the next state up to this many '
                         "seconds until the manager's ADCs match"),
     'episode_dcs': (False, 'lockstep: DCs are re-assigned after every episode (manager scenario '
                            'random, or cycle_cases): state 0 of each episode waits for every '

@@ -82,7 +82,7 @@ def test_external_dc_redirects_agent_and_updates_every_adc_within_one_step(ros):
     assert ros.spin_until(lambda: set(np.unique(seen.grid('/agent_2/dc'))) == {0, 100}
                           and np.array_equal(seen.grid('/agent_2/dc') > 0, upper), 5)
     # Every ADC is updated within one step: in lockstep the sim holds the next state until the
-    # manager's ADCs match the new DC (adc_settle = 0.1 s), so the step after the change is
+    # manager's ADCs match the new DC (at most adc_settle = 1 s), so the step after the change is
     # taken with them. (This probe, a busy Python process, may itself read them late.)
     print(f'DC -> all ADCs: {latency * 1e3:.1f} ms, {states_between} states at the probe')
     assert latency < 0.5, (latency, states_between)
