@@ -28,7 +28,7 @@ import torch
 from sfda_ros.core.agent import act
 from sfda_ros.core.checkpoint import build_net, CheckpointError, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
-from sfda_ros.core.dc import DCError, load_scenario
+from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
 from sfda_ros.core.model import Planes
 from sfda_ros.core.plots import save_heatmaps
@@ -87,6 +87,23 @@ def evaluate_scenario(world, game_config: GameConfig, scenario_name: str, act_fn
     return scenario, RolloutStats.concatenate(parts), list(zip(cases, parts))
 
 
+def uninstructed_outside_share(case_parts) -> float | None:
+    """Share of the uninstructed agents' collections made where no other agent's DC lies.
+
+    An agent whose DC is the entire map is uninstructed; the cells outside every other agent's
+    DC (its ADC is 0 there) are what the others leave open, the area the ADC is meant to send
+    it to (paper Figs. 11-13). Pooled over the cases' heatmaps; None without such an agent.
+    """
+    outside = total = 0
+    for case, part in case_parts:
+        dcs = np.asarray(case.dcs, dtype=bool)
+        adcs = aggregate_adc(dcs)
+        for i in np.flatnonzero(dcs.reshape(len(dcs), -1).all(axis=1)):
+            outside += int(part.heatmaps[i][adcs[i] == 0].sum())
+            total += int(part.heatmaps[i].sum())
+    return outside / total if total else None
+
+
 def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
     """The JSON record of one scenario."""
     episodes = len(stats.team_objects)
@@ -107,6 +124,7 @@ def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
         'reward_mean': float(stats.team_reward.mean()),
         'reward_std': float(stats.team_reward.std()),
         'agents': agents,
+        'uninstructed_outside_share': uninstructed_outside_share(case_parts),
         'cases': [{'name': case.name, 'dcs': list(case.dc_names),
                    'objects_mean': float(part.team_objects.mean()),
                    'reward_mean': float(part.team_reward.mean())}
@@ -128,6 +146,13 @@ def markdown_table(policy: str, records: list[dict]) -> str:
         lines.append(f"| {policy} | {r['scenario']} | {r['episodes']} | "
                      f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
                      f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | {agents} |")
+    shares = [(r['scenario'], r.get('uninstructed_outside_share')) for r in records]
+    if any(share is not None for _, share in shares):
+        lines += ['', 'Uninstructed (entire-DC) agents: share of their collections outside '
+                  "every other agent's DC", '',
+                  '| ' + ' | '.join(name for name, _ in shares) + ' |',
+                  '|' + '---|' * len(shares),
+                  '| ' + ' | '.join(_fmt(share) for _, share in shares) + ' |']
     return '\n'.join(lines)
 
 

@@ -39,6 +39,7 @@ def test_checkpoint_evaluation_writes_json_table_and_heatmaps(tmp_path, tiny_che
     assert biased['episodes'] == 16 * 2 and len(biased['cases']) == 16
     for record in data['results']:
         assert {'objects_mean', 'objects_std', 'reward_mean'} <= set(record)
+        assert 0.0 <= record['uninstructed_outside_share'] <= 1.0     # each has an entire DC
         assert len(record['agents']) == 4
         assert sum(a['objects'] for a in record['agents']) == pytest.approx(
             record['objects_mean'])
@@ -102,3 +103,21 @@ def test_epsilon_option(tmp_path, tiny_checkpoint, capsys):
                  '--epsilon', '1.0', '--json', str(out)]) == 0
     assert 'sfda7-IQN (eps 1)' in capsys.readouterr().out
     assert json.loads(out.read_text())['results'][0]['episodes'] == 2
+
+
+def test_uninstructed_outside_share_counts_the_open_area():
+    """pattern1-like: agent 0 entire, agents 1-2 the lower half; the open area is the upper."""
+    from types import SimpleNamespace
+    from sfda_ros.training.evaluate import uninstructed_outside_share
+    shape = (4, 6)
+    lower = np.zeros(shape, bool)
+    lower[:, :3] = True
+    dcs = np.stack([np.ones(shape, bool), lower, lower])
+    heatmaps = np.zeros((3,) + shape, np.int64)
+    heatmaps[0, 1, 4] = 3                  # entire agent: 3 in the open upper half
+    heatmaps[0, 2, 1] = 1                  # ... and 1 inside the others' DCs
+    heatmaps[1, 0, 0] = 7                  # instructed agents do not count
+    parts = [(SimpleNamespace(dcs=dcs), SimpleNamespace(heatmaps=heatmaps))]
+    assert uninstructed_outside_share(parts) == pytest.approx(0.75)
+    assert uninstructed_outside_share([(SimpleNamespace(dcs=dcs[1:]), SimpleNamespace(
+        heatmaps=heatmaps[1:]))]) is None            # nobody uninstructed
