@@ -92,13 +92,16 @@ def uninstructed_outside_share(case_parts) -> float | None:
 
     An agent whose DC is the entire map is uninstructed; the cells outside every other agent's
     DC (its ADC is 0 there) are what the others leave open, the area the ADC is meant to send
-    it to (paper Figs. 11-13). Pooled over the cases' heatmaps; None without such an agent.
+    it to (paper Figs. 11-13). Pooled over the cases' heatmaps; None without such an agent or
+    without an open area.
     """
     outside = total = 0
     for case, part in case_parts:
         dcs = np.asarray(case.dcs, dtype=bool)
         adcs = aggregate_adc(dcs)
         for i in np.flatnonzero(dcs.reshape(len(dcs), -1).all(axis=1)):
+            if not (adcs[i] == 0).any():
+                continue                   # the others' DCs cover the map (exp2): no open area
             outside += int(part.heatmaps[i][adcs[i] == 0].sum())
             total += int(part.heatmaps[i].sum())
     return outside / total if total else None

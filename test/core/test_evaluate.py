@@ -37,9 +37,10 @@ def test_checkpoint_evaluation_writes_json_table_and_heatmaps(tmp_path, tiny_che
     exp2, biased = data['results']
     assert exp2['scenario'] == 'exp2' and exp2['episodes'] == 2
     assert biased['episodes'] == 16 * 2 and len(biased['cases']) == 16
+    assert exp2['uninstructed_outside_share'] is None               # halves 0-2 cover the map
+    assert 0.0 <= biased['uninstructed_outside_share'] <= 1.0
     for record in data['results']:
         assert {'objects_mean', 'objects_std', 'reward_mean'} <= set(record)
-        assert 0.0 <= record['uninstructed_outside_share'] <= 1.0     # each has an entire DC
         assert len(record['agents']) == 4
         assert sum(a['objects'] for a in record['agents']) == pytest.approx(
             record['objects_mean'])
@@ -121,3 +122,6 @@ def test_uninstructed_outside_share_counts_the_open_area():
     assert uninstructed_outside_share(parts) == pytest.approx(0.75)
     assert uninstructed_outside_share([(SimpleNamespace(dcs=dcs[1:]), SimpleNamespace(
         heatmaps=heatmaps[1:]))]) is None            # nobody uninstructed
+    covered = np.stack([np.ones(shape, bool), lower, ~lower])
+    assert uninstructed_outside_share([(SimpleNamespace(dcs=covered), SimpleNamespace(
+        heatmaps=heatmaps))]) is None                # no open area (exp2)
