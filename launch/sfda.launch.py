@@ -39,8 +39,9 @@ def _nodes(context):
     sim = {'n_agents': n_agents, 'episodes': int(value['episodes']),
            'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
            'mode': value['mode']}
-    if value['scenario'] == 'random':
-        sim['episode_dcs'] = True      # state 0 of each episode waits for the new draw
+    from sfda_ros.core.dc import reassigns_during_play
+    if reassigns_during_play(value['scenario']):
+        sim['episode_dcs'] = True      # random draws, schedules: state 0 waits for the DCs
     nodes = [
         Node(package='sfda_ros', executable='sim', name='sim', output='screen',
              parameters=[params_file, sim]),

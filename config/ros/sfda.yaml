@@ -35,6 +35,7 @@ manager:
     n_agents: 4
     seed: 0                  # random scenario draws
     cycle_cases: false       # next case after every episode
+    step_period: 0.1         # = the sim's step_period (scheduled DCs count steps on /clock)
 /**/policy:
   ros__parameters:
     agent_id: -1             # -1: from the namespace agent_<i>

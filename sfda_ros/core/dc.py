@@ -168,12 +168,34 @@ def aggregate_adc(dcs: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class ScheduledDCs:
+    """From state `step` of an episode on, the assignment is `dcs` (N, X, Y) bool."""
+
+    step: int
+    dcs: np.ndarray
+    dc_names: tuple
+
+
+@dataclass(frozen=True, eq=False)
 class ScenarioCase:
-    """One DC assignment: `dcs` is (N, X, Y) bool; `dc_names` says how each was given."""
+    """One DC assignment: `dcs` is (N, X, Y) bool; `dc_names` says how each was given.
+
+    `schedule`: re-assignments during every episode, ScheduledDCs sorted by step (>= 1).
+    """
 
     name: str
     dcs: np.ndarray
     dc_names: tuple
+    schedule: tuple = ()
+
+    def assignment_at(self, step: int) -> tuple[np.ndarray, tuple]:
+        """(dcs (N, X, Y), dc_names) in force at state `step` of an episode."""
+        dcs, names = self.dcs, self.dc_names
+        for change in self.schedule:
+            if change.step > step:
+                break
+            dcs, names = change.dcs, change.dc_names
+        return dcs, names
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +216,32 @@ class Scenario:
         return ScenarioCase('random', np.stack([named_dc(n, shape) for n in names]), names)
 
 
+def reassigns_during_play(name_or_path: str) -> bool:
+    """True if a scenario changes DCs between or during episodes by itself: a random draw per
+    episode, or a case with a schedule (the sim should then wait for the DCs of each new
+    episode: episode_dcs). False for a file that does not load (its users report why)."""
+    try:
+        _, data = load_data_yaml(name_or_path, 'scenarios', DCError, 'scenario')
+    except DCError:
+        return False
+    if not isinstance(data, dict):
+        return False
+    cases = data.get('cases') or []
+    return not cases or any(isinstance(c, dict) and c.get('schedule') for c in cases)
+
+
+def _assignment(specs, shape, n_agents: int, base_dir: str, where: str):
+    """(dcs (N, X, Y) bool, dc_names) of a list of N DC specs, or DCError naming `where`."""
+    if not isinstance(specs, list) or len(specs) != n_agents:
+        raise DCError(f'{where} gives {len(specs) if isinstance(specs, list) else specs!r} DCs '
+                      f'for {n_agents} agents')
+    try:
+        dcs = np.stack([dc_from_spec(s, shape, base_dir) for s in specs])
+    except DCError as exc:
+        raise DCError(f'{where}: {exc}') from exc
+    return dcs, tuple(s if isinstance(s, str) else 'custom' for s in specs)
+
+
 def load_scenario(name_or_path: str, shape: tuple[int, int], n_agents: int) -> Scenario:
     """Load config/scenarios/<name>.yaml (or a path) for a (X, Y) map and N agents."""
     path, data = load_data_yaml(name_or_path, 'scenarios', DCError, 'scenario')
@@ -208,17 +256,25 @@ def load_scenario(name_or_path: str, shape: tuple[int, int], n_agents: int) -> S
     for k, case in enumerate(data.get('cases') or []):
         if not isinstance(case, dict) or 'dcs' not in case:
             raise DCError(f'scenario {path!r}: case {k} must be a mapping with dcs')
-        specs = case['dcs']
-        if not isinstance(specs, list) or len(specs) != n_agents:
-            raise DCError(f'scenario {path!r}: case {case.get("name", k)!r} gives '
-                          f'{len(specs) if isinstance(specs, list) else specs!r} DCs for '
-                          f'{n_agents} agents')
-        try:
-            dcs = np.stack([dc_from_spec(s, shape, base_dir) for s in specs])
-        except DCError as exc:
-            raise DCError(f'scenario {path!r}, case {case.get("name", k)!r}: {exc}') from exc
-        dc_names = tuple(s if isinstance(s, str) else 'custom' for s in specs)
-        cases.append(ScenarioCase(str(case.get('name', f'case{k}')), dcs, dc_names))
+        where = f'scenario {path!r}, case {case.get("name", k)!r}'
+        unknown = set(case) - {'name', 'dcs', 'schedule'}
+        if unknown:
+            raise DCError(f'{where}: unknown key(s) {sorted(unknown)}')
+        dcs, dc_names = _assignment(case['dcs'], shape, n_agents, base_dir, where)
+        schedule = []
+        for entry in case.get('schedule') or []:
+            if not isinstance(entry, dict) or set(entry) != {'step', 'dcs'}:
+                raise DCError(f'{where}: a schedule entry must be a mapping with step and dcs, '
+                              f'got {entry!r}')
+            step = entry['step']
+            previous = schedule[-1].step if schedule else 0
+            if isinstance(step, bool) or not isinstance(step, int) or step <= previous:
+                raise DCError(f'{where}: schedule steps must be integers >= 1 in increasing '
+                              f'order, got {step!r} after {previous}')
+            schedule.append(ScheduledDCs(step, *_assignment(
+                entry['dcs'], shape, n_agents, base_dir, f'{where}, step {step}')))
+        cases.append(ScenarioCase(str(case.get('name', f'case{k}')), dcs, dc_names,
+                                  tuple(schedule)))
     random_dcs = data.get('random_dcs')
     if random_dcs is not None:
         if not isinstance(random_dcs, list) or not random_dcs:

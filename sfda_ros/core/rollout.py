@@ -51,10 +51,13 @@ class RolloutStats:
 
 
 def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: ActFn,
-                 episodes: int, seed: int = 0, n_envs: int | None = None) -> RolloutStats:
-    """Play `episodes` episodes with the DCs (N, X, Y) fixed, `n_envs` at a time.
+                 episodes: int, seed: int = 0, n_envs: int | None = None,
+                 schedule=()) -> RolloutStats:
+    """Play `episodes` episodes with the DCs (N, X, Y), `n_envs` at a time.
 
-    Environments are seeded with (seed, episode index), so a figure does not depend on n_envs.
+    `schedule`: dc.ScheduledDCs re-assignments; each takes effect at its state (before the
+    agents act on it). Environments are seeded with (seed, episode index), so a figure does not
+    depend on n_envs.
     """
     n_envs = min(episodes, n_envs or episodes)
     n_agents = game_config.n_agents
@@ -68,7 +71,10 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
         reward = np.zeros((len(ids), n_agents))
         in_dc = np.zeros_like(objects)
         collisions = np.zeros_like(objects)
+        changes = {change.step: change.dcs for change in schedule}
         while not game.done:
+            if game.t in changes:
+                game.set_dcs(changes[game.t])
             result = game.step(act(game))
             objects += result.collected
             in_dc += result.collected_in_dc

@@ -24,6 +24,7 @@ import sys
 import time
 
 from sfda_ros.core.config import package_share_dir
+from sfda_ros.core.dc import reassigns_during_play
 
 
 def default_checkpoint() -> str:
@@ -90,8 +91,8 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
     sim = {'map': args.map, 'n_agents': args.n_agents, 'seed': args.seed,
            'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
            'action_timeout': args.action_timeout,
-           # a manager drawing DCs per episode: state 0 waits for the new draw
-           'episode_dcs': True if args.scenario == 'random' else None}
+           # a manager re-assigning DCs by itself: state 0 waits for each episode's DCs
+           'episode_dcs': True if reassigns_during_play(args.scenario or 'exp2') else None}
     manager = {'scenario': args.scenario,
                'case': None if args.case is None else str(args.case),
                'n_agents': args.n_agents}

@@ -10,6 +10,11 @@
   pattern1`); a scenario that does not load is refused with its error and the last good
   assignment stays. A `random` scenario (random_dcs) draws a new assignment after every episode
   reported on /sim/episode; `cycle_cases` walks through the cases one episode at a time.
+- A case with a `schedule` re-assigns DCs during every episode: the change for state k is
+  published when /clock shows state k - 1 (steps counted from the episode's first stamp, which
+  /sim/episode gives as next_episode_stamp_ns; `step_period` must equal the sim's), so the sim,
+  holding state k until the ADCs match, sends state k with it. Each episode starts again with
+  the case's first assignment (give the sim episode_dcs:=true).
 - A /agent_k/dc topic for an agent outside the team (k >= n_agents) is reported (log + counter).
 """
 
@@ -21,6 +26,7 @@ from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
@@ -36,6 +42,7 @@ PARAMETERS = {
     'n_agents': (4, 'N, number of agents'),
     'seed': (0, 'seed of the per-episode draws of a random scenario'),
     'cycle_cases': (False, 'advance to the next case after every episode'),
+    'step_period': (0.1, "sim seconds per step, the sim's step_period (for scheduled DCs)"),
 }
 
 
@@ -46,6 +53,7 @@ class ManagerNode(Node):
         super().__init__('manager', **kwargs)
         p = declare(self, PARAMETERS)
         check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
+        check(p['step_period'] > 0, 'step_period', p['step_period'], '> 0')
         self.n = p['n_agents']
         self.p = p
         self.rng = np.random.default_rng(p['seed'])
@@ -57,6 +65,11 @@ class ManagerNode(Node):
         self.scenario = None
         self.case_index = 0
         self.pending_echo = [collections.deque(maxlen=16) for _ in range(self.n)]
+        self.period_ns = cv.step_to_ns(1, p['step_period'])
+        self.episode_start_ns = 0     # stamp of the current episode's state 0 (a fresh sim: 0)
+        self.start_from_sim = False   # episode_start_ns came from a /sim/episode summary
+        self.schedule_next = 0        # index of the next scheduled change of this episode
+        self.clock_sub = None         # /clock, only while the case has a schedule
         self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
 
@@ -93,20 +106,44 @@ class ManagerNode(Node):
             raise DCError(f'scenario {loaded.name!r} has cases 0..{len(names) - 1}, not {index}')
         return loaded, index
 
+    def current_case(self):
+        sc = self.scenario
+        return sc.cases[self.case_index % len(sc.cases)] if sc and sc.cases else None
+
     def apply_case(self) -> None:
         """Assign the current case (or a random draw) and publish every DC and ADC."""
         sc = self.scenario
-        if sc.cases:
-            case = sc.cases[self.case_index % len(sc.cases)]
-        else:
-            case = sc.draw(self.rng, self.shape, self.n)
-        self.dcs = np.array(case.dcs, dtype=bool)
-        self.dc_names = list(case.dc_names)
+        case = self.current_case() or sc.draw(self.rng, self.shape, self.n)
+        self.schedule_next = 0
+        self.assign(case.dcs, case.dc_names, f'scenario {sc.name!r} case {case.name!r}')
+        if case.schedule and self.clock_sub is None:
+            self.clock_sub = self.create_subscription(Clock, 'clock', self.on_clock, qos.CLOCK)
+        elif not case.schedule and self.clock_sub is not None:
+            self.destroy_subscription(self.clock_sub)
+            self.clock_sub = None
+
+    def assign(self, dcs, dc_names, what: str) -> None:
+        self.dcs = np.array(dcs, dtype=bool)
+        self.dc_names = list(dc_names)
         for i in range(self.n):
             self.publish_dc(i)
         self.publish_adcs()
-        self.get_logger().info(f'scenario {sc.name!r} case {case.name!r}: '
+        self.get_logger().info(f'{what}: '
                                f'{dict(zip(map(agent_ns, range(self.n)), self.dc_names))}')
+
+    def on_clock(self, msg: Clock) -> None:
+        """Scheduled DCs: publish the change for state k once state k - 1 is on /clock."""
+        case = self.current_case()
+        if case is None or self.schedule_next >= len(case.schedule):
+            return
+        step = (cv.stamp_to_ns(msg.clock) - self.episode_start_ns) // self.period_ns
+        while self.schedule_next < len(case.schedule) and \
+                case.schedule[self.schedule_next].step <= step + 1:
+            change = case.schedule[self.schedule_next]
+            self.schedule_next += 1
+            self.counters['scheduled_dcs'] += 1
+            self.assign(change.dcs, change.dc_names,
+                        f'case {case.name!r} from step {change.step}')
 
     def use_scenario(self, scenario: str, case: str) -> str | None:
         """Load and apply; on failure log, count and keep the last good assignment."""
@@ -214,11 +251,30 @@ class ManagerNode(Node):
     def on_episode(self, msg: String) -> None:
         if self.scenario is None:
             return
+        try:
+            summary = cv.msg_to_episode(msg)
+        except cv.ConversionError as exc:
+            self.get_logger().error(f'ignored a /sim/episode message: {exc}')
+            return
+        start = summary.get('next_episode_stamp_ns')
+        if isinstance(start, int):
+            steps = summary.get('steps')
+            if self.start_from_sim and isinstance(steps, int) and steps > 0 and \
+                    start - self.episode_start_ns != steps * self.period_ns and \
+                    'step_period' not in self.counters:
+                self.counters['step_period'] += 1
+                self.get_logger().error(
+                    f"parameter step_period {self.p['step_period']} s does not match the sim's "
+                    f'({(start - self.episode_start_ns) / steps * 1e-9:g} s per step): '
+                    'scheduled DCs come at the wrong steps')
+            self.episode_start_ns, self.start_from_sim = start, True
         if not self.scenario.cases:
             self.apply_case()             # random scenario: a new draw per episode
         elif self.p['cycle_cases']:
             self.case_index = (self.case_index + 1) % len(self.scenario.cases)
             self.apply_case()
+        elif self.current_case().schedule:
+            self.apply_case()             # back to the case's first assignment
 
     def scan_unknown_agents(self) -> None:
         for name, _types in self.get_topic_names_and_types():

@@ -223,6 +223,7 @@ class SimNode(Node):
             'actions': [],
             'latency_ms': [[] for _ in range(self.n)],
             'dc_changes': np.zeros(self.n, np.int64),
+            'dc_change_steps': [],
             'started': time.monotonic(),
         }
         self.episode_stepping = False
@@ -247,9 +248,11 @@ class SimNode(Node):
             'rejected': s['rejected'],
             'holds': s['holds'],
             'dc_changes': s['dc_changes'],
+            'dc_change_steps': s['dc_change_steps'],
             'collections': s['collections'],
             'counters': dict(self.counters),
             'wall_s': round(time.monotonic() - s['started'], 4),
+            'next_episode_stamp_ns': self.state_stamp_ns(),   # state 0 of the next episode
             'decision_latency_ms': latency_summary(
                 [v for agent in s['latency_ms'] for v in agent]),
         }
@@ -502,6 +505,7 @@ class SimNode(Node):
             self.dc_changed_at = time.monotonic()
             if self.episode_stepping:
                 self.stats['dc_changes'][i] += 1
+                self.stats['dc_change_steps'].append([i, int(self.game.t)])
         if self.awaiting_dcs:
             self.awaiting_dcs.discard(i)
             self.release_held_state()

@@ -33,7 +33,8 @@ def evaluate_scripted(name: str, scenario: str, episodes: int, seed: int) -> Rol
     world = load_world(config.map)
     cases = load_scenario(scenario, world.shape, config.n_agents).cases
     return RolloutStats.concatenate([
-        run_episodes(world, config, case.dcs, scripted_act(name, seed + k), episodes, seed)
+        run_episodes(world, config, case.dcs, scripted_act(name, seed + k), episodes, seed,
+                     schedule=case.schedule)
         for k, case in enumerate(cases)])
 
 

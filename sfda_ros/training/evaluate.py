@@ -83,7 +83,7 @@ def evaluate_scenario(world, game_config: GameConfig, scenario_name: str, act_fn
     parts = []
     for case in cases:
         parts.append(run_episodes(world, game_config, case.dcs, act_fn, episodes, seed=seed,
-                                  n_envs=n_envs))
+                                  n_envs=n_envs, schedule=case.schedule))
     return scenario, RolloutStats.concatenate(parts), list(zip(cases, parts))
 
 
@@ -92,7 +92,8 @@ def uninstructed_outside_share(case_parts) -> float | None:
 
     An agent whose DC is the entire map is uninstructed; the cells outside every other agent's
     DC (its ADC is 0 there) are what the others leave open, the area the ADC is meant to send
-    it to (paper Figs. 11-13). Pooled over the cases' heatmaps; None without such an agent or
+    it to (paper Figs. 11-13). Pooled over the cases' heatmaps, with each case's first
+    assignment (a schedule's later ones are not counted apart); None without such an agent or
     without an open area.
     """
     outside = total = 0

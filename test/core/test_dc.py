@@ -123,3 +123,42 @@ def test_pgm_image_dark_is_in_dc_top_row_is_top(tmp_path):
     with pytest.raises(DCError, match='not a PGM'):
         (tmp_path / 'x.pgm').write_bytes(b'GIF89a')
         image_dc(str(tmp_path / 'x.pgm'), SHAPE)
+
+
+def test_schedule_reassigns_from_its_step_on():
+    case = load_scenario('shift', SHAPE, 4).cases[0]
+    assert [c.step for c in case.schedule] == [100]
+    for step, want in ((0, 'half2'), (99, 'half2'), (100, 'half0'), (199, 'half0')):
+        dcs, names = case.assignment_at(step)
+        assert names == ('entire', want, want, want)
+        assert np.array_equal(dcs[1], named_dc(want, SHAPE))
+
+
+@pytest.mark.parametrize('schedule,match', [
+    ('[{step: 0, dcs: [entire, entire]}]', 'integers >= 1'),
+    ('[{step: 5, dcs: [entire, entire]}, {step: 5, dcs: [entire, entire]}]', 'increasing'),
+    ('[{step: 5}]', 'mapping with step and dcs'),
+    ('[{step: 5, dcs: [entire]}]', 'step 5 gives 1 DCs for 2 agents'),
+    ('[{step: 5, dcs: [entire, half7]}]', 'half7'),
+])
+def test_broken_schedules_name_the_problem(tmp_path, schedule, match):
+    path = tmp_path / 'bad_schedule.yaml'
+    path.write_text(f'cases:\n  - dcs: [entire, half0]\n    schedule: {schedule}\n')
+    with pytest.raises(DCError, match=match):
+        load_scenario(str(path), SHAPE, 2)
+
+
+def test_rollout_applies_the_schedule_at_its_step():
+    from sfda_ros.core.config import GameConfig
+    from sfda_ros.core.rollout import run_episodes
+    from sfda_ros.core.world import load_world
+    world = load_world('central_room')
+    case = load_scenario('shift', world.shape, 4).cases[0]
+    seen = []
+
+    def act(game):
+        seen.append((game.t, game.dcs[0, 1].copy()))
+        return np.zeros((game.n_envs, 4), dtype=np.int64)
+    run_episodes(world, GameConfig(episode_steps=120), case.dcs, act, 1, schedule=case.schedule)
+    for t, dc in seen:
+        assert np.array_equal(dc, named_dc('half2' if t < 100 else 'half0', world.shape)), t

@@ -255,3 +255,23 @@ def test_model_brain_acts_as_the_network_forward(tmp_path):
             assert got == int(greedy_actions(quantiles)[0, 0])
             actions.append(got)
         game.step(np.array([actions]))
+
+
+def test_scheduled_dcs_change_during_every_episode(ros, tmp_path):
+    """A case with a schedule: agents 1-3 switch at step 10 of every episode, and every episode
+    starts again with the first assignment (sim episode_dcs)."""
+    scenario = tmp_path / 'switch.yaml'
+    scenario.write_text('cases:\n  - name: switch\n    dcs: [entire, half2, half2, half2]\n'
+                        '    schedule:\n      - {step: 10, dcs: [entire, half0, half0, half0]}\n')
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 3, 'episode_steps': 30, 'episode_dcs': True})
+    manager = ros.start('manager_node', params={'scenario': str(scenario)})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: len(episodes) >= 3, 60), ros.logs()
+    for summary in episodes:
+        assert summary['dc_changes'] == [0, 1, 1, 1], summary
+        # published when state 9 is out; in force for the step 9 -> 10 (or a step later)
+        assert sorted(a for a, _ in summary['dc_change_steps']) == [1, 2, 3]
+        assert all(9 <= t <= 11 for _, t in summary['dc_change_steps']), summary
+    assert manager.output().count("case 'switch' from step 10") >= 3, manager.output()
+    assert 'step_period' not in manager.output()
