@@ -275,3 +275,16 @@ def test_scheduled_dcs_change_during_every_episode(ros, tmp_path):
         assert all(9 <= t <= 11 for _, t in summary['dc_change_steps']), summary
     assert manager.output().count("case 'switch' from step 10") >= 3, manager.output()
     assert 'step_period' not in manager.output()
+
+
+def test_manager_step_period_unlike_the_sims_is_reported(ros, tmp_path):
+    scenario = tmp_path / 'switch.yaml'
+    scenario.write_text('cases:\n  - dcs: [entire, half2, half2, half2]\n'
+                        '    schedule: [{step: 5, dcs: [entire, half0, half0, half0]}]\n')
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 3, 'episode_steps': 10, 'episode_dcs': True})
+    manager = ros.start('manager_node', params={'scenario': str(scenario), 'step_period': 0.2})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: len(episodes) >= 3, 60), ros.logs()
+    assert manager.wait_for_output("parameter step_period 0.2 s does not match the sim's "
+                                   '(0.1 s per step)', 5), manager.output()
