@@ -7,4 +7,4 @@ cases:
     dcs: [entire, half2, half2, half2]
     schedule:
       - step: 100
-        dcs: [entire, half0, half0, half0]
+        dcs: [entire, half3, half3, half3]

@@ -128,7 +128,7 @@ def test_pgm_image_dark_is_in_dc_top_row_is_top(tmp_path):
 def test_schedule_reassigns_from_its_step_on():
     case = load_scenario('shift', SHAPE, 4).cases[0]
     assert [c.step for c in case.schedule] == [100]
-    for step, want in ((0, 'half2'), (99, 'half2'), (100, 'half0'), (199, 'half0')):
+    for step, want in ((0, 'half2'), (99, 'half2'), (100, 'half3'), (199, 'half3')):
         dcs, names = case.assignment_at(step)
         assert names == ('entire', want, want, want)
         assert np.array_equal(dcs[1], named_dc(want, SHAPE))
@@ -161,4 +161,4 @@ def test_rollout_applies_the_schedule_at_its_step():
         return np.zeros((game.n_envs, 4), dtype=np.int64)
     run_episodes(world, GameConfig(episode_steps=120), case.dcs, act, 1, schedule=case.schedule)
     for t, dc in seen:
-        assert np.array_equal(dc, named_dc('half2' if t < 100 else 'half0', world.shape)), t
+        assert np.array_equal(dc, named_dc('half2' if t < 100 else 'half3', world.shape)), t
