@@ -3,7 +3,7 @@
     evaluate --checkpoint PATH | --policy random|greedy|adc_greedy
              --scenario paper_biased|pattern1|pattern2|exp2|FILE.yaml [--scenario ...]
              [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
-             [--epsilon E]
+             [--epsilon E] [--zero-adc]
     evaluate plot-curves RUN_DIR [RUN_DIR ...] [--out PNG] [--smoothing 0.99]
 
 Prints a markdown table: per scenario the team objects and reward per episode (mean +- std),
@@ -37,9 +37,11 @@ from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world, WorldError
 
 
-def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0):
+def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
+                   zero_adc: bool = False):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
-    as DQN evaluations with a small eps_test, when epsilon > 0)."""
+    as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
+    network all-zero ADCs (an ablation: what it does without knowing the others' DCs)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -53,7 +55,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0):
         dc = Planes(dc_table.tensor(device), dc_ids)
         adc = None
         if net.kind == 'sfda7':
-            adc_ids = adc_table.ids(game.adcs)
+            adc_ids = adc_table.ids(np.zeros_like(game.adcs) if zero_adc else game.adcs)
             adc = Planes(adc_table.tensor(device), adc_ids)
         return act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
                    device)
@@ -253,6 +255,8 @@ def main(argv=None) -> int:
     parser.add_argument('--n-envs', type=int, default=None, help='episodes played together')
     parser.add_argument('--json', help='write the results as JSON here')
     parser.add_argument('--heatmaps', metavar='DIR', help='write per-agent heatmap PNGs here')
+    parser.add_argument('--zero-adc', action='store_true',
+                        help='sfDA7 ablation: feed all-zero ADCs (the game still scores DCs)')
     parser.add_argument('--epsilon', type=float, default=0.0,
                         help='random-action probability of the network policy (default 0: greedy)')
     parser.add_argument('--device', default='cpu')
@@ -275,8 +279,13 @@ def main(argv=None) -> int:
             if tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
                                       f'{tuple(net.grid_shape)} map, not {world.shape}')
-            act_fn = network_policy(net, config, args.seed, args.device, args.epsilon)
-            policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '')
+            if args.zero_adc and net.kind != 'sfda7':
+                raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
+                                      'reads no ADC')
+            act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
+                                    args.zero_adc)
+            policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
+                + (' (ADC zeroed)' if args.zero_adc else '')
         else:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:

@@ -125,3 +125,37 @@ def test_uninstructed_outside_share_counts_the_open_area():
     covered = np.stack([np.ones(shape, bool), lower, ~lower])
     assert uninstructed_outside_share([(SimpleNamespace(dcs=covered), SimpleNamespace(
         heatmaps=heatmaps))]) is None                # no open area (exp2)
+
+
+def test_zero_adc_ablation_feeds_zero_adcs(tmp_path, tiny_checkpoint, capsys):
+    from sfda_ros.core.checkpoint import build_net, load_checkpoint
+    from sfda_ros.core.dc import named_dc
+    from sfda_ros.core.game import Game
+    from sfda_ros.core.world import load_world
+    from sfda_ros.training.evaluate import network_policy
+    data = load_checkpoint(tiny_checkpoint)
+    config, net = data['config_object'], build_net(data, str(tiny_checkpoint), 'cpu')
+    world = load_world(config.game.map)
+    game = Game(world, config.game, 2, 0)
+    game.reset(np.stack([named_dc(n, world.shape) for n in ('entire', 'half0', 'half2', 'half3')]))
+    assert game.adcs.any()
+
+    class ZeroAdcGame:                     # the same game, its ADCs read as zeros
+        def __getattr__(self, name):
+            return getattr(game, name)
+
+        @property
+        def adcs(self):
+            return np.zeros_like(game.adcs)
+    ablated = network_policy(net, config, 0, zero_adc=True)(game)
+    plain_on_zeros = network_policy(net, config, 0)(ZeroAdcGame())
+    assert np.array_equal(ablated, plain_on_zeros)
+    out = tmp_path / 'ablated.json'
+    assert main(['--checkpoint', str(tiny_checkpoint), '--scenario', 'exp2', '--episodes', '1',
+                 '--zero-adc', '--json', str(out)]) == 0
+    assert 'sfda7-IQN (ADC zeroed)' in capsys.readouterr().out
+    sfda6 = tmp_path / 'sfda6.pt'
+    config6 = load_config(TINY, ['model.kind=sfda6'])
+    save_checkpoint(sfda6, config6, Learner(config6, (9, 7), 6).online)
+    assert main(['--checkpoint', str(sfda6), '--scenario', 'exp2', '--zero-adc']) == 2
+    assert 'reads no ADC' in capsys.readouterr().err
