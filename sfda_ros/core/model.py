@@ -402,7 +402,8 @@ class ConditionalCache:
     its ADC plane. So the position stream runs once for every cell of the map, each distinct
     (member, DC) and (member, ADC) plane is encoded once when first seen, and a step runs only
     phi, the local encoder and the IQN head. Equal to the network's forward up to float
-    rounding (tested). For policy nodes and evaluation, never for a network being trained: build
+    rounding (tested). For acting with fixed weights (the policy nodes), never for a network
+    being trained: build
     a new cache after the weights change.
     """
 
