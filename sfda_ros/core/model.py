@@ -403,8 +403,7 @@ class ConditionalCache:
     (member, DC) and (member, ADC) plane is encoded once when first seen, and a step runs only
     phi, the local encoder and the IQN head. Equal to the network's forward up to float
     rounding (tested). For acting with fixed weights (the policy nodes), never for a network
-    being trained: build
-    a new cache after the weights change.
+    being trained: build a new cache after the weights change.
     """
 
     def __init__(self, net: SfdaNet, max_planes: int = 512):
