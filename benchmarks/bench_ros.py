@@ -86,6 +86,43 @@ def scheduling_stalls(seconds: float = 5.0, gap_s: float = 0.003) -> dict:
             'lost': float(gaps_ms.sum() / 1e3 / seconds)}
 
 
+def decision_cost(calls: int = 500) -> dict:
+    """p50 ms of one policy decision (untrained sfDA7, 1 thread): through the node's
+    ConditionalCache, and through the plain forward pass it replaces."""
+    import torch
+    from sfda_ros.core.game import Game
+    from sfda_ros.core.config import GameConfig
+    from sfda_ros.core.iqn import greedy_actions
+    from sfda_ros.core.world import load_world
+    from sfda_ros.ros.policy_node import untrained_brain
+    torch.set_num_threads(1)
+    world = load_world('central_room')
+    game = Game(world, GameConfig(), 1, 0)
+    brain = untrained_brain('sfda7', 4, world.shape, 0, 0, 'cpu')
+    walls, objects, positions = world.walls, game.objects[0], game.positions[0]
+    dc, adc = game.dcs[0, 0], game.adcs[0, 0]
+
+    def plain():
+        view, position, dc_in, adc_in = brain.inputs(0, walls, objects, positions, dc, adc)
+        with torch.inference_mode():
+            quantiles = brain.net(torch.from_numpy(view), torch.from_numpy(position.copy()),
+                                  torch.from_numpy(dc_in.astype(np.float32)),
+                                  torch.from_numpy(adc_in.copy()), brain.taus())
+        return int(greedy_actions(quantiles)[0, 0])
+    out = {}
+    for label, fn in (('cached', lambda: brain.act(0, walls, objects, positions, dc, adc)),
+                      ('plain', plain)):
+        for _ in range(20):
+            fn()
+        times = []
+        for _ in range(calls):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        out[label] = float(np.percentile(times, 50) * 1e3)
+    return out
+
+
 def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -175,6 +212,9 @@ def main():
     os.environ.setdefault('AMENT_PREFIX_PATH', os.path.dirname(os.path.dirname(sys.executable)))
     base = 20 + os.getpid() % 60
     results = []
+    cost = decision_cost()
+    print(f"one policy decision (untrained sfDA7, 1 thread): p50 {cost['cached']:.3f} ms with the "
+          f"ConditionalCache, {cost['plain']:.3f} ms with the plain forward pass", flush=True)
     stalls = scheduling_stalls()
     print(f"scheduling stalls of a busy loop, 5 s before the runs: {stalls['count']} gaps > 3 ms "
           f"({stalls['over_20ms']} > 20 ms), longest {stalls['max_ms']:.1f} ms, "
@@ -195,7 +235,8 @@ def main():
     if args.json:
         import json
         with open(args.json, 'w') as stream:
-            json.dump({'scheduling_stalls': stalls, 'configs': results}, stream)
+            json.dump({'decision_ms': cost, 'scheduling_stalls': stalls, 'configs': results},
+                      stream)
     main4 = results[0]
     print(f"decision_latency_p99_ms: {main4['p99']:.2f}")
     print(f"lockstep_steps_per_s_4agents: {main4['steps_per_s']:.1f}")
