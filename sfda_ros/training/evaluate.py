@@ -5,6 +5,7 @@
              [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
              [--epsilon E] [--zero-adc]
     evaluate plot-curves RUN_DIR [RUN_DIR ...] [--out PNG] [--smoothing 0.99]
+                         [--metric objects|reward|objects_in_dc|collisions ...]
 
 Prints a markdown table: per scenario the team objects and reward per episode (mean +- std),
 and per agent its objects per episode and its DC compliance (the share of its collections
@@ -175,8 +176,12 @@ def ema(values, smoothing: float = 0.99) -> np.ndarray:
     return out
 
 
-def read_curve(run_dir: str):
-    """(env steps (E,), objects (E,), label) from a run directory's progress.csv."""
+CURVE_METRICS = ('objects', 'reward', 'objects_in_dc', 'collisions')
+"""progress.csv columns plot-curves can draw (per episode, the team's)."""
+
+
+def read_curve(run_dir: str, metric: str = 'objects'):
+    """(env steps (E,), metric (E,), label) from a run directory's progress.csv."""
     path = os.path.join(run_dir, 'progress.csv')
     if not os.path.exists(path):
         raise FileNotFoundError(f'{path} does not exist (not a run directory?)')
@@ -191,23 +196,28 @@ def read_curve(run_dir: str):
             cfg = yaml.safe_load(stream)
         label = f"{cfg['model']['kind']}-IQN ({label})"
         steps = cfg['game']['episode_steps']
+    if rows and metric not in rows[0]:
+        raise FileNotFoundError(f'{path} has no column {metric!r}')
     episodes = np.array([int(r['episode']) for r in rows])
-    objects = np.array([float(r['objects']) for r in rows])
-    return episodes * steps, objects, label
+    values = np.array([float(r[metric]) for r in rows])
+    return episodes * steps, values, label
 
 
-def plot_curves(run_dirs: list[str], out: str, smoothing: float = 0.99) -> str:
+def plot_curves(run_dirs: list[str], out: str, smoothing: float = 0.99,
+                metrics: tuple[str, ...] = ('objects',)) -> str:
+    """One panel per metric, one EMA curve per run; returns `out`."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for run_dir in run_dirs:
-        steps, objects, label = read_curve(run_dir)
-        ax.plot(steps, ema(objects, smoothing), label=label)
-    ax.set_xlabel('environment steps')
-    ax.set_ylabel(f'objects per episode (EMA {smoothing})')
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(6.4 * len(metrics), 4.0), squeeze=False)
+    for ax, metric in zip(axes[0], metrics):
+        for run_dir in run_dirs:
+            steps, values, label = read_curve(run_dir, metric)
+            ax.plot(steps, ema(values, smoothing), label=label)
+        ax.set_xlabel('environment steps')
+        ax.set_ylabel(f"{metric.replace('_', ' ')} per episode (EMA {smoothing})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     fig.savefig(out, dpi=120)
@@ -223,10 +233,12 @@ def plot_main(argv) -> int:
     parser.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
     parser.add_argument('--out', help='PNG path (default RUN_DIR/learning_curve.png)')
     parser.add_argument('--smoothing', type=float, default=0.99)
+    parser.add_argument('--metric', action='append', choices=CURVE_METRICS,
+                        help='what to draw, one panel each (repeatable; default objects)')
     args = parser.parse_args(argv)
     out = args.out or os.path.join(args.run_dirs[0], 'learning_curve.png')
     try:
-        plot_curves(args.run_dirs, out, args.smoothing)
+        plot_curves(args.run_dirs, out, args.smoothing, tuple(args.metric or ('objects',)))
     except FileNotFoundError as exc:
         print(f'evaluate plot-curves: {exc}', file=sys.stderr)
         return 2

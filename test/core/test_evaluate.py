@@ -87,7 +87,8 @@ def test_ema_and_plot_curves(tmp_path):
         run.mkdir()
         (run / 'config.yaml').write_text(yaml.safe_dump(
             {'model': {'kind': kind}, 'game': {'episode_steps': 200}}))
-        rows = ['episode,objects'] + [f'{e},{e % 7 + (kind == "sfda7")}' for e in range(1, 30)]
+        rows = ['episode,objects,reward'] + [f'{e},{e % 7 + (kind == "sfda7")},{-e}'
+                                             for e in range(1, 30)]
         (run / 'progress.csv').write_text('\n'.join(rows) + '\n')
         runs.append(str(run))
     steps, objects, label = read_curve(runs[1])
@@ -96,6 +97,12 @@ def test_ema_and_plot_curves(tmp_path):
     assert main(['plot-curves', *runs, '--out', str(out)]) == 0
     assert out.stat().st_size > 1000
     assert main(['plot-curves', str(tmp_path / 'none')]) == 2
+    assert read_curve(runs[0], 'reward')[1][-1] == -29.0
+    both = tmp_path / 'both.png'
+    assert main(['plot-curves', *runs, '--out', str(both), '--metric', 'objects',
+                 '--metric', 'reward']) == 0
+    assert both.stat().st_size > out.stat().st_size                # two panels
+    assert main(['plot-curves', *runs, '--metric', 'collisions']) == 2  # no such column
 
 
 def test_epsilon_option(tmp_path, tiny_checkpoint, capsys):
