@@ -215,20 +215,13 @@ class ManagerNode(Node):
         """True for this node's own publication coming back (by publisher GID; by content
         when the middleware gives no GID)."""
         echoes = self.pending_echo[i]
-        if gid is not None:
-            if not self.own_gids[i]:
-                self.own_gids[i] = qos.own_publisher_gids(self, f'{agent_ns(i)}/dc')
-            if gid in self.own_gids[i]:
-                if data in echoes:
-                    while echoes and echoes.popleft() != data:
-                        pass
-                return True
-            return False
-        if data in echoes:
-            while echoes and echoes.popleft() != data:
+        if gid is not None and not self.own_gids[i]:
+            self.own_gids[i] = qos.own_publisher_gids(self, f'{agent_ns(i)}/dc')
+        own = gid in self.own_gids[i] if gid is not None else data in echoes
+        if own and data in echoes:
+            while echoes.popleft() != data:     # drop it and any older echo
                 pass
-            return True
-        return False
+        return own
 
     def on_dc(self, i: int, msg: OccupancyGrid, gid: bytes | None = None) -> None:
         if self.info is None:

@@ -141,8 +141,7 @@ class TeamBatch:
     def __init__(self, nodes, flush_after: float = 0.02):
         self.nodes = nodes
         self.flush_after = flush_after
-        self.cache = None
-        self.members = None         # agent ids, member order
+        self.cache = None           # of the ensemble; members in node order
         self.pending = {}           # agent -> (node, stamp, inputs, positions)
         self.stamp = None
         self.timer = None
@@ -164,7 +163,6 @@ class TeamBatch:
         states = [b.net.state_dict() for b in brains]
         net.load_state_dict({k: torch.cat([s[k] for s in states], dim=0) for k in states[0]})
         self.cache = ConditionalCache(net.to(brains[0].device).eval())
-        self.members = [n.agent for n in self.nodes]
         return True
 
     def submit(self, node, stamp, objects, positions, dc, adc) -> bool:

@@ -160,7 +160,6 @@ class SimNode(Node):
         self.dc_changed_at = 0.0
         self.held_since = None              # a computed state waiting for the ADCs / DCs
         self.awaiting_dcs = set()           # episode_dcs: agents whose new DC has not come
-        self.episode_started_at = 0.0
         self.episode_stepping = False       # state 0 of the episode is on the graph
         self.deadline = 0.0           # lockstep: monotonic time when late agents hold
         self.state_published_at = 0.0
@@ -229,7 +228,6 @@ class SimNode(Node):
         self.episode_stepping = False
         if self.episodes_done > 0 and self.p['episode_dcs'] and self.p['mode'] == 'lockstep':
             self.awaiting_dcs = set(range(self.n))
-            self.episode_started_at = time.monotonic()
 
     def end_episode(self) -> None:
         s = self.stats
@@ -448,7 +446,7 @@ class SimNode(Node):
         if self.count_publishers(f'/{agent_ns(0)}/dc') == 0:
             self.awaiting_dcs = set()          # nobody assigns DCs: nothing to wait for
             return False
-        if time.monotonic() - self.episode_started_at > self.p['episode_dc_timeout']:
+        if time.monotonic() - self.stats['started'] > self.p['episode_dc_timeout']:
             self.counters['episode_dc_timeout'] += 1
             missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
             self.get_logger().warning(
