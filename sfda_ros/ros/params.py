@@ -82,10 +82,20 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         sys.exit(2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
+        if not shut_down_by_signal():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def shut_down_by_signal() -> bool:
+    """True when rclpy's context is gone: a Ctrl-C during start-up shuts it down under a node
+    being built, which then fails with RCLError ('the given context is not valid')."""
+    import rclpy
+    return not rclpy.ok()
 
 
 def accept_dc(node, agent: int, msg, info):

@@ -40,7 +40,7 @@ from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import agent_id_from_namespace, check, declare, make_executor
-from sfda_ros.ros.params import ParameterError
+from sfda_ros.ros.params import ParameterError, shut_down_by_signal
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -525,6 +525,9 @@ def main(args=None):
         code = 3
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
+        if not shut_down_by_signal():
+            raise
     finally:
         for node in nodes:
             node.destroy_node()

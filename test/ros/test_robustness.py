@@ -276,3 +276,27 @@ def test_sigint_at_any_time_ends_every_node(ros, delay):
         early = (0, 130, -signal.SIGINT)
         assert code in ((0,) if delay > 1 else early), (proc.label, code, proc.output())
         assert 'Traceback' not in proc.output(), proc.output()
+
+
+def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
+    """Ctrl-C between rclpy.init and the node's construction: rclpy's handler shuts the context
+    down, the node's constructor raises RCLError; main() ends quietly instead of a traceback.
+    Any other failure still propagates."""
+    import subprocess
+    import sys
+    code = ('import rclpy\n'
+            'from rclpy.node import Node\n'
+            'from sfda_ros.ros.params import spin_single_node\n'
+            'def interrupted():\n'
+            '    rclpy.shutdown()\n'
+            '    return Node("late")\n'
+            'def broken():\n'
+            '    raise RuntimeError("a real bug")\n'
+            'spin_single_node(interrupted, "t")\n'
+            'print("clean end")\n'
+            'spin_single_node(broken, "t")\n')
+    done = subprocess.run([sys.executable, '-c', code], env=ros.env, capture_output=True,
+                          text=True, timeout=60)
+    assert 'clean end' in done.stdout, done.stdout + done.stderr
+    assert done.returncode == 1 and 'RuntimeError: a real bug' in done.stderr
+    assert done.stderr.count('Traceback') == 1, done.stderr
