@@ -21,6 +21,10 @@ from sfda_ros.core.config import Config
 from sfda_ros.core.iqn import greedy_actions, iqn_target, quantile_huber_loss, select_taken
 from sfda_ros.core.model import build_model, EncodedPlanes, Planes, SfdaNet
 
+# The target network's DC / ADC encodings of the whole plane table are cached between syncs
+# while the tables are this small (the paper's DC set); above it each batch encodes its own.
+TARGET_CACHE_MAX_PLANES = 512
+
 
 def to_members(array: torch.Tensor, n_members: int) -> torch.Tensor:
     """(B, N, ...) -> (G, b, ...): (N, B, ...) if G == N, else (1, B * N, ...)."""
@@ -117,6 +121,10 @@ class Learner:
         self.target.load_state_dict(self.online.state_dict())
         self._target_planes = None
 
+    def forget_target_planes(self) -> None:
+        """Drop the cached target encodings (the plane tables were rewritten)."""
+        self._target_planes = None
+
     def _encoded_target_planes(self, dc_table, adc_table):
         """The target network's DC / ADC encodings of every table plane (cached: exact, the
         target's weights only change at a sync)."""
@@ -146,11 +154,14 @@ class Learner:
         adc = Planes(adc_table, batch['adc_id']) if online.kind == 'sfda7' else None
         with torch.no_grad():
             next_inputs = (batch['next_local_view'], batch['next_positions'], dc, adc)
-            dc_vectors, adc_vectors = self._encoded_target_planes(dc_table, adc_table)
-            target_inputs = (batch['next_local_view'], batch['next_positions'],
-                             EncodedPlanes(dc_vectors, batch['dc_id']),
-                             None if adc is None else EncodedPlanes(adc_vectors,
-                                                                    batch['adc_id']))
+            if len(dc_table) + len(adc_table) <= TARGET_CACHE_MAX_PLANES:
+                dc_vectors, adc_vectors = self._encoded_target_planes(dc_table, adc_table)
+                target_inputs = (batch['next_local_view'], batch['next_positions'],
+                                 EncodedPlanes(dc_vectors, batch['dc_id']),
+                                 None if adc is None else EncodedPlanes(adc_vectors,
+                                                                        batch['adc_id']))
+            else:   # many planes (rich DCs): encoding the batch's own is cheaper
+                target_inputs = next_inputs
             taus_next = self._taus(g, b, lc.n_target_quantiles)
             next_target = target(*target_inputs, taus_next)                # (G, b, N', A)
             if lc.double_dqn:

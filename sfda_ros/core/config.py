@@ -136,6 +136,13 @@ class TrainConfig:
     """torch.set_num_threads; 0 leaves torch's default."""
     dc_set: tuple = ('entire', 'half0', 'half1', 'half2', 'half3')
     """Training DC set; each agent draws one at random per episode (paper Fig. 8)."""
+    dc_sampler: str = 'uniform'
+    """How DCs are drawn per episode: 'uniform' (the paper: each agent one of dc_set) or
+    'rich' (beyond the paper: halves, quadrants, rectangles, unions, and team patterns where
+    some agents share or split an area and the others are free; core/dc_sampler.py)."""
+    init_from: str = ''
+    """Warm start: a checkpoint whose online weights initialise the online and target
+    networks (same model and team size); '' trains from scratch. Ignored on --resume."""
     checkpoint_every: int = 100
     """Write a checkpoint every this many episodes."""
     keep_checkpoints: int = 3
@@ -197,6 +204,8 @@ class Config:
             (t.episodes >= 1, 'train.episodes', t.episodes, '>= 1'),
             (t.n_envs >= 1, 'train.n_envs', t.n_envs, '>= 1'),
             (len(t.dc_set) >= 1, 'train.dc_set', t.dc_set, 'a non-empty list of DC names'),
+            (t.dc_sampler in ('uniform', 'rich'), 'train.dc_sampler', t.dc_sampler,
+             "'uniform' or 'rich'"),
             (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
             (t.matmul_precision in ('float32', 'bfloat16'), 'train.matmul_precision',
              t.matmul_precision, "'float32' or 'bfloat16'"),

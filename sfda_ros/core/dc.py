@@ -24,9 +24,13 @@ import numpy as np
 from sfda_ros.core.config import load_data_yaml
 
 TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')
+# Quadrants (not in the paper's training set): quad0 = lower left, quad1 = lower right,
+# quad2 = upper left, quad3 = upper right, split where the halves split.
+QUADRANT_DCS = ('quad0', 'quad1', 'quad2', 'quad3')
 DC_ALIASES = {'left': 'half0', 'right': 'half1', 'lower': 'half2', 'upper': 'half3',
-              'all': 'entire'}
-DC_NAMES = TRAINING_DCS + tuple(DC_ALIASES) + ('none',)
+              'all': 'entire', 'lower_left': 'quad0', 'lower_right': 'quad1',
+              'upper_left': 'quad2', 'upper_right': 'quad3'}
+DC_NAMES = TRAINING_DCS + QUADRANT_DCS + tuple(DC_ALIASES) + ('none',)
 
 
 class DCError(ValueError):
@@ -34,7 +38,8 @@ class DCError(ValueError):
 
 
 def named_dc(name: str, shape: tuple[int, int]) -> np.ndarray:
-    """The named DC on a (X, Y) map: entire, half0..3 (or left/right/lower/upper), none."""
+    """The named DC on a (X, Y) map: entire, half0..3 (or left/right/lower/upper),
+    quad0..3 (or lower_left/lower_right/upper_left/upper_right), none."""
     x_size, y_size = shape
     dc = np.zeros(shape, dtype=bool)
     canonical = DC_ALIASES.get(name, name)
@@ -48,6 +53,11 @@ def named_dc(name: str, shape: tuple[int, int]) -> np.ndarray:
         dc[:, :y_size // 2] = True
     elif canonical == 'half3':
         dc[:, y_size // 2:] = True
+    elif canonical in QUADRANT_DCS:
+        k = QUADRANT_DCS.index(canonical)
+        xs = slice(0, x_size // 2) if k % 2 == 0 else slice(x_size // 2, None)
+        ys = slice(0, y_size // 2) if k < 2 else slice(y_size // 2, None)
+        dc[xs, ys] = True
     elif canonical != 'none':
         raise DCError(f'unknown DC name {name!r}; expected one of {list(DC_NAMES)}')
     return dc

@@ -6,7 +6,8 @@ keeps `capacity` transitions (the baseline's 100,000 per learner); a shared lear
 (slot, agent) pairs from the union.
 
 Storage per slot: local views as uint8 (the planes are 0/1), positions as int16, DC / ADC as
-int16 ids into a `PlaneTable` (a training batch holds at most 5 distinct DCs and 35 ADCs), the
+int32 ids into a `PlaneTable` (with the paper's DC set a batch holds at most 5 distinct DCs and
+35 ADCs; the `rich` sampler adds new planes every round), the
 action as uint8 and the reward as float32. The DC / ADC of s' equal those of s (DCs are fixed
 within an episode), so they are stored once.
 """
@@ -30,18 +31,18 @@ class PlaneTable:
         return len(self._planes)
 
     def ids(self, planes: np.ndarray) -> np.ndarray:
-        """Ids of planes (..., X, Y) (any numeric dtype; new planes are added) -> (...) int16."""
+        """Ids of planes (..., X, Y) (any numeric dtype; new planes are added) -> (...) int32."""
         planes = np.asarray(planes, dtype=np.float32)
         assert planes.shape[-2:] == self.shape, (planes.shape, self.shape)
         flat = planes.reshape(-1, *self.shape)
-        out = np.empty(len(flat), dtype=np.int16)
+        out = np.empty(len(flat), dtype=np.int32)
         for k, plane in enumerate(flat):
             key = plane.tobytes()
             found = self._ids.get(key)
             if found is None:
                 found = len(self._planes)
-                if found >= np.iinfo(np.int16).max:
-                    raise OverflowError('more than 32767 distinct planes')
+                if found >= np.iinfo(np.int32).max:
+                    raise OverflowError('more than 2**31 - 1 distinct planes')
                 self._ids[key] = found
                 self._planes.append(plane.copy())
                 self._tensor = None
@@ -55,6 +56,22 @@ class PlaneTable:
                                                                          np.float32)
             self._tensor = torch.from_numpy(stack).to(device)
         return self._tensor
+
+    def compact(self, used_ids: np.ndarray) -> np.ndarray:
+        """Keep only the planes whose ids are in `used_ids` (any shape), in id order, and
+        return `remap` (len(self) before,) int32: old id -> new id (-1 where dropped).
+
+        A sampler that draws new planes every round (train.dc_sampler 'rich') would grow the
+        table without bound; the trainer compacts it to what the replay still references.
+        """
+        keep = np.unique(np.asarray(used_ids, dtype=np.int64).reshape(-1))
+        remap = np.full(len(self._planes), -1, dtype=np.int32)
+        remap[keep] = np.arange(len(keep), dtype=np.int32)
+        planes = [self._planes[i] for i in keep]
+        self.__init__(self.shape)
+        for plane in planes:
+            self.ids(plane)
+        return remap
 
     def state_dict(self) -> dict:
         return {'shape': list(self.shape), 'planes': self.tensor('cpu').clone()}
@@ -79,8 +96,8 @@ class ReplayBuffer:
         self.next_local_view = np.zeros((capacity, n, c, r, r), dtype=np.uint8)
         self.positions = np.zeros((capacity, n, 2), dtype=np.int16)
         self.next_positions = np.zeros((capacity, n, 2), dtype=np.int16)
-        self.dc_id = np.zeros((capacity, n), dtype=np.int16)
-        self.adc_id = np.zeros((capacity, n), dtype=np.int16)
+        self.dc_id = np.zeros((capacity, n), dtype=np.int32)
+        self.adc_id = np.zeros((capacity, n), dtype=np.int32)
         self.actions = np.zeros((capacity, n), dtype=np.uint8)
         self.rewards = np.zeros((capacity, n), dtype=np.float32)
         self.pointer = 0
@@ -141,6 +158,11 @@ class ReplayBuffer:
             'actions': take(self.actions, torch.int64),
             'rewards': take(self.rewards, torch.float32),
         }
+
+    def remap_planes(self, dc_remap: np.ndarray, adc_remap: np.ndarray) -> None:
+        """Rewrite the stored DC / ADC ids through PlaneTable.compact's remap arrays."""
+        self.dc_id[:self.size] = dc_remap[self.dc_id[:self.size]]
+        self.adc_id[:self.size] = adc_remap[self.adc_id[:self.size]]
 
     def state_dict(self) -> dict:
         """Everything, as tensors (for an exact resume; large)."""

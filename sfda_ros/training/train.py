@@ -4,7 +4,9 @@
           [--device cpu|cuda] [--resume CKPT] [--run-dir DIR] [--no-progress]
 
 Each round plays n_envs episodes in parallel; every agent of every environment draws its DC
-from train.dc_set per episode (paper Fig. 8). Acting is batched over all B * N agents. One
+per episode: uniformly from train.dc_set (train.dc_sampler 'uniform', paper Fig. 8) or from
+the richer mixture of core/dc_sampler.py ('rich'). train.init_from warm-starts the networks
+from another checkpoint's weights. Acting is batched over all B * N agents. One
 vector step adds B * N transitions to the replay; learner.updates_per_step gradient steps
 follow it once learner.warmup_steps environment steps have been played.
 
@@ -38,13 +40,16 @@ from sfda_ros.core.agent import act, Learner
 from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_checkpoint,
                                       save_checkpoint)
 from sfda_ros.core.config import Config, load_config, save_config
-from sfda_ros.core.dc import named_dc
+from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game
 from sfda_ros.core.model import Planes
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
 from sfda_ros.core.world import load_world
 
+# Compact the plane tables when they hold more planes than this (only the 'rich' sampler
+# gets there: the paper's DC set gives at most 5 DCs and a few dozen ADCs).
+PLANE_TABLE_COMPACT_AT = 6000
 CSV_FIELDS = ('episode', 'env', 'env_steps', 'objects', 'reward', 'objects_in_dc',
               'collisions', 'loss', 'epsilon', 'env_steps_per_s', 'wall_s')
 
@@ -74,8 +79,9 @@ class Trainer:
                                    self.n_channels, g.view_size)
         self.dc_table = PlaneTable(self.world.shape)
         self.adc_table = PlaneTable(self.world.shape)
-        self.dc_library = np.stack([named_dc(name, self.world.shape) for name in t.dc_set])
-        self.dc_library_ids = self.dc_table.ids(self.dc_library)
+        self.dc_sampler = DCSampler(t.dc_sampler, t.dc_set, self.world.object_area,
+                                    g.n_agents)
+        self.dc_table.ids(self.dc_sampler.library)   # ids 0.. are dc_set, in its order
         self.rounds_total = math.ceil(t.episodes / t.n_envs)
         self.round = 0
         self.episodes = 0
@@ -90,6 +96,8 @@ class Trainer:
         os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
         if resume:
             self._resume(resume)
+        elif t.init_from:
+            self._warm_start(t.init_from)
         save_config(config, os.path.join(run_dir, 'config.yaml'))
         self.csv_path = os.path.join(run_dir, 'progress.csv')
         if not os.path.exists(self.csv_path) or self.episodes == 0:
@@ -103,9 +111,11 @@ class Trainer:
         cfg = self.config
         lc = cfg.learner
         b, n = self.n_envs, cfg.game.n_agents
-        choice = self.rng.integers(0, len(self.dc_library), size=(b, n))
-        self.game.reset(self.dc_library[choice])
-        dc_ids = self.dc_library_ids[choice]
+        if len(self.dc_table) + len(self.adc_table) > PLANE_TABLE_COMPACT_AT:
+            self._compact_plane_tables()
+        dcs = self.dc_sampler.draw(self.rng, b)
+        self.game.reset(dcs)
+        dc_ids = self.dc_table.ids(dcs)
         adc_ids = self.adc_table.ids(self.game.adcs)
         dc_table = self.dc_table.tensor(self.device)
         adc_table = self.adc_table.tensor(self.device)
@@ -258,6 +268,33 @@ class Trainer:
             os.unlink(old)
         return path
 
+    def _compact_plane_tables(self) -> None:
+        """Drop DC / ADC planes the replay no longer holds (the dc_set planes stay first)."""
+        size = len(self.replay)
+        library = np.arange(len(self.dc_sampler.library))
+        dc_remap = self.dc_table.compact(np.concatenate(
+            [library, self.replay.dc_id[:size].reshape(-1)]))
+        adc_remap = self.adc_table.compact(self.replay.adc_id[:size])
+        self.replay.remap_planes(dc_remap, adc_remap)
+        self.learner.forget_target_planes()
+
+    def _warm_start(self, path: str) -> None:
+        """Online and target networks start from the weights of checkpoint `path`."""
+        data = load_checkpoint(path, self.device)
+        source = data['config_object']
+        mine = self.config
+        if source.model != mine.model or source.game.n_agents != mine.game.n_agents or \
+                source.game.agent_channels != mine.game.agent_channels or \
+                source.learner.shared_params != mine.learner.shared_params:
+            raise CheckpointError(f'train.init_from {path!r}: its model, team size or learner '
+                                  'layout differs from this config')
+        try:
+            self.learner.online.load_state_dict(data['weights'])
+        except RuntimeError as exc:
+            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+                from exc
+        self.learner.sync_target()
+
     def _resume(self, path: str) -> None:
         data = load_checkpoint(path, self.device)
         state = data.get('training')
@@ -345,7 +382,11 @@ def main(argv=None) -> int:
         print('train: --device cuda but no CUDA device is available', file=sys.stderr)
         return 2
     os.makedirs(run_dir, exist_ok=True)
-    trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
+    try:
+        trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
+    except CheckpointError as exc:
+        print(f'train: {exc}', file=sys.stderr)
+        return 2
     print(f'train: run directory {run_dir}', file=sys.stderr)
 
     def on_signal(signum, _frame):

@@ -20,7 +20,7 @@ def fill(buffer, m, start=0, n=2):
 def test_compact_storage_dtypes():
     buffer = ReplayBuffer(10, n_agents=2, n_channels=3, view_size=3)
     assert buffer.local_view.dtype == np.uint8 and buffer.positions.dtype == np.int16
-    assert buffer.dc_id.dtype == np.int16 and buffer.actions.dtype == np.uint8
+    assert buffer.dc_id.dtype == np.int32 and buffer.actions.dtype == np.uint8
 
 
 def test_ring_wraps_and_keeps_the_newest():
@@ -68,10 +68,30 @@ def test_plane_table_ids_are_stable():
     planes[0, 1, 0, 0] = 1
     planes[1, 0] = 2
     ids = table.ids(planes)
-    assert ids.shape == (2, 2) and ids.dtype == np.int16
+    assert ids.shape == (2, 2) and ids.dtype == np.int32
     assert ids.tolist() == [[0, 1], [2, 0]]
     assert len(table) == 3 and table.tensor().shape == (3, 3, 2)
     assert torch.equal(table.tensor()[ids[1, 0]], torch.full((3, 2), 2.0))
     copy = PlaneTable((3, 2))
     copy.load_state_dict(table.state_dict())
     assert copy.ids(planes).tolist() == ids.tolist() and len(copy) == 3
+
+
+def test_plane_table_compact_keeps_referenced_planes_and_remaps_the_replay():
+    table = PlaneTable((3, 2))
+    planes = np.zeros((6, 3, 2), np.float32)
+    for k in range(6):
+        planes[k].flat[k] = k + 1
+    assert table.ids(planes).tolist() == list(range(6))
+    buffer = ReplayBuffer(10, n_agents=2, n_channels=3, view_size=3)
+    fill(buffer, 4)                              # ids k % 5 for k = 0..3 -> 0, 1, 2, 3
+    buffer.adc_id[:4] = [[5, 5], [3, 3], [5, 3], [3, 5]]
+    before_dc = [table.tensor()[i].clone() for i in buffer.dc_id[:4, 0]]
+    remap = table.compact(np.concatenate([buffer.dc_id[:4].ravel(), buffer.adc_id[:4].ravel()]))
+    assert len(table) == 5 and remap.tolist() == [0, 1, 2, 3, -1, 4]
+    buffer.remap_planes(remap, remap)
+    assert buffer.adc_id[:4].tolist() == [[4, 4], [3, 3], [4, 3], [3, 4]]
+    for i, plane in zip(buffer.dc_id[:4, 0], before_dc):
+        assert torch.equal(table.tensor()[i], plane)
+    assert table.ids(planes[5:6]).tolist() == [4]          # still found by content
+    assert table.ids(planes[4:5]).tolist() == [5]          # a dropped plane comes back new

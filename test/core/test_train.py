@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -124,3 +125,43 @@ def test_sigint_finishes_the_round_and_saves(tmp_path):
     assert 8 <= episodes < 4000 and episodes % 4 == 0             # whole rounds of n_envs
     assert f'stopped after episode {episodes}' in err
     assert load_checkpoint(run_dir / 'last.pt')['training']['counters']['episodes'] == episodes
+
+
+def test_rich_dcs_compact_the_plane_tables_and_resume_exactly(tmp_path, monkeypatch):
+    import sfda_ros.training.train as train_module
+    monkeypatch.setattr(train_module, 'PLANE_TABLE_COMPACT_AT', 12)
+    compactions = []
+    original = Trainer._compact_plane_tables
+    monkeypatch.setattr(Trainer, '_compact_plane_tables',
+                        lambda self: compactions.append(1) or original(self))
+    rich = ['train.dc_sampler=rich', 'learner.replay_capacity=40']
+    full = run(tmp_path, 'full', rich)
+    table = full.dc_table.tensor()
+    assert compactions                        # 2 rounds x 4 envs x 2 agents: > 12 planes
+    # after a compaction only the replay's planes (40 slots = 2 episodes of 4 envs) remain
+    assert len(full.dc_table) + len(full.adc_table) <= 5 + 2 * (2 * 4 * 2)
+    assert full.replay.dc_id[:len(full.replay)].max() < len(table)
+    # the replay's ids still point at planes of the dc_set or drawn ones: binary planes
+    assert set(np.unique(table.numpy()).tolist()) <= {0.0, 1.0}
+    half = run(tmp_path, 'half', rich + ['train.episodes=4'])
+    shutil.copytree(tmp_path / 'half', tmp_path / 'resumed')
+    resumed = Trainer(load_config(TINY, QUICK + rich), str(tmp_path / 'resumed'),
+                      resume=str(tmp_path / 'resumed' / 'last.pt'), progress=False)
+    assert len(resumed.replay) == len(half.replay)
+    resumed.run()
+    assert_same(weights(full), weights(resumed))
+
+
+def test_init_from_warm_starts_online_and_target(tmp_path, capsys):
+    source = run(tmp_path, 'source')
+    path = str(tmp_path / 'source' / 'last.pt')
+    config = load_config(TINY, QUICK + [f'train.init_from={path}'])
+    warm = Trainer(config, str(tmp_path / 'warm'), progress=False)
+    assert_same(weights(source), weights(warm))
+    assert_same(weights(source), {k: v for k, v in warm.learner.target.state_dict().items()})
+    assert main(['--config', TINY, '--set', f'train.init_from={path}', '--set',
+                 'model.embed_dim=32', '--run-dir', str(tmp_path / 'bad')]) == 2
+    assert 'differs from this config' in capsys.readouterr().err
+    assert main(['--config', TINY, '--set', 'train.init_from=/no/such.pt', '--run-dir',
+                 str(tmp_path / 'bad2')]) == 2
+    assert 'no/such.pt' in capsys.readouterr().err
