@@ -110,7 +110,7 @@ class Trainer:
         """Play n_envs episodes in parallel, learning along; returns the round's figures."""
         cfg = self.config
         lc = cfg.learner
-        b, n = self.n_envs, cfg.game.n_agents
+        b = self.n_envs
         if len(self.dc_table) + len(self.adc_table) > PLANE_TABLE_COMPACT_AT:
             self._compact_plane_tables()
         dcs = self.dc_sampler.draw(self.rng, b)
