@@ -47,3 +47,7 @@ manager:
     threads: 1
     dc_wait: 5.0             # s after /map to wait for the latched DC / ADC (DDS discovery of
                              # a late joiner can take ~3 s) before using entire / zeros
+    loop_guard: true         # model policies: break greedy loops (no repeated blocked move, no
+                             # step back in a 2-cycle, no move onto the last loop_memory cells);
+                             # false: the paper's pure greedy
+    loop_memory: 8

@@ -45,16 +45,19 @@ def from_members(array: torch.Tensor, b: int, n: int) -> torch.Tensor:
 @torch.inference_mode()
 def greedy_policy_actions(net: SfdaNet, local_view: torch.Tensor, positions: torch.Tensor,
                           dc, adc, n_quantiles: int,
-                          generator: torch.Generator | None = None) -> torch.Tensor:
-    """argmax_a mean_k Z_tau_k(s, a) for inputs already laid out (G, b, ...) -> (G, b)."""
+                          generator: torch.Generator | None = None,
+                          avoid: torch.Tensor | None = None) -> torch.Tensor:
+    """argmax_a mean_k Z_tau_k(s, a) for inputs already laid out (G, b, ...) -> (G, b);
+    `avoid` (G, b, A) bool masks actions out (iqn.greedy_actions)."""
     g, b = local_view.shape[:2]
     taus = torch.rand(g, b, n_quantiles, generator=generator, device=local_view.device)
-    return greedy_actions(net(local_view, positions, dc, adc, taus))
+    return greedy_actions(net(local_view, positions, dc, adc, taus), avoid)
 
 
 def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         epsilon: float, n_quantiles: int, rng: np.random.Generator,
-        generator: torch.Generator | None = None, device='cpu') -> np.ndarray:
+        generator: torch.Generator | None = None, device='cpu',
+        avoid: np.ndarray | None = None) -> np.ndarray:
     """Epsilon-greedy joint action, batched over all B * N agents.
 
     Args:
@@ -66,6 +69,7 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         epsilon: probability of a uniformly random action, per agent.
         n_quantiles: K, tau samples averaged for the greedy action.
         rng: draws the exploration; generator: draws the taus.
+        avoid: optional (B, N, A) bool, greedy actions not to take (core/loops.py).
     Returns:
         (B, N) int64 actions.
     """
@@ -88,7 +92,8 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         return random_actions
     greedy = greedy_policy_actions(net, prep(local_view, torch.float32),
                                    prep(positions, torch.int64), prep_planes(dc),
-                                   prep_planes(adc), n_quantiles, generator)
+                                   prep_planes(adc), n_quantiles, generator,
+                                   None if avoid is None else prep(avoid, torch.bool))
     greedy = from_members(greedy, b, n).cpu().numpy()
     return np.where(explore, random_actions, greedy)
 

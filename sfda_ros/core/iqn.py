@@ -65,16 +65,22 @@ def quantile_huber_loss(quantiles: torch.Tensor, targets: torch.Tensor, taus: to
     return per_transition.mean() if reduce else per_transition
 
 
-def greedy_actions(quantiles: torch.Tensor) -> torch.Tensor:
+def greedy_actions(quantiles: torch.Tensor, avoid: torch.Tensor | None = None) -> torch.Tensor:
     """argmax_a of the mean over quantile samples.
 
     Args:
         quantiles: (..., T, A).
+        avoid: optional (..., A) bool, actions not to take (core/loops.py LoopGuard); where
+            every action is avoided, none is.
     Returns:
         (...) int64 actions.
     """
     assert quantiles.dim() >= 2, quantiles.shape
-    return quantiles.mean(dim=-2).argmax(dim=-1)
+    values = quantiles.mean(dim=-2)
+    if avoid is not None:
+        avoid = avoid & ~avoid.all(dim=-1, keepdim=True)
+        values = values.masked_fill(avoid, float('-inf'))
+    return values.argmax(dim=-1)
 
 
 def iqn_target(rewards: torch.Tensor, next_target_quantiles: torch.Tensor,

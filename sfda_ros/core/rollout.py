@@ -12,6 +12,7 @@ import numpy as np
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import Game
+from sfda_ros.core.loops import LoopCounter
 from sfda_ros.core.world import World
 
 ActFn = Callable[[Game], np.ndarray]
@@ -34,6 +35,10 @@ class RolloutStats:
     """(E, N) blocked moves of each agent."""
     heatmaps: np.ndarray
     """(N, X, Y) where each agent collected, summed over the episodes."""
+    agent_wall_push_steps: np.ndarray
+    """(E, N) steps each agent spent pushing into a wall or agent again (core/loops.py)."""
+    agent_cycle_steps: np.ndarray
+    """(E, N) steps each agent spent in a 2-cycle without collecting (core/loops.py)."""
 
     @property
     def compliance(self) -> np.ndarray:
@@ -45,9 +50,11 @@ class RolloutStats:
     @staticmethod
     def concatenate(parts: list['RolloutStats']) -> 'RolloutStats':
         """Pool the episodes of several rollouts (e.g. the 16 biased cases)."""
-        return RolloutStats(*(np.concatenate([getattr(p, f) for p in parts]) for f in (
-            'team_objects', 'team_reward', 'agent_objects', 'agent_in_dc',
-            'agent_collisions')), heatmaps=sum(p.heatmaps for p in parts))
+        per_episode = ('team_objects', 'team_reward', 'agent_objects', 'agent_in_dc',
+                       'agent_collisions', 'agent_wall_push_steps', 'agent_cycle_steps')
+        return RolloutStats(heatmaps=sum(p.heatmaps for p in parts),
+                            **{f: np.concatenate([getattr(p, f) for p in parts])
+                               for f in per_episode})
 
 
 def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: ActFn,
@@ -61,7 +68,7 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
     """
     n_envs = min(episodes, n_envs or episodes)
     n_agents = game_config.n_agents
-    rows = {k: [] for k in ('objects', 'reward', 'in_dc', 'collisions')}
+    rows = {k: [] for k in ('objects', 'reward', 'in_dc', 'collisions', 'pushes', 'cycles')}
     heatmaps = np.zeros((n_agents,) + world.shape, dtype=np.int64)
     for first in range(0, episodes, n_envs):
         ids = list(range(first, min(first + n_envs, episodes)))
@@ -72,6 +79,7 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
         in_dc = np.zeros_like(objects)
         collisions = np.zeros_like(objects)
         changes = {change.step: change.dcs for change in schedule}
+        loops = LoopCounter(game.positions)
         while not game.done:
             if game.t in changes:
                 game.set_dcs(changes[game.t])
@@ -80,13 +88,17 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
             in_dc += result.collected_in_dc
             collisions += result.collided
             reward += result.rewards
+            loops.update(result.positions, result.collided, result.collected)
             env, agent = np.nonzero(result.collected)
             np.add.at(heatmaps, (agent, result.positions[env, agent, 0],
                                  result.positions[env, agent, 1]), 1)
         for key, value in (('objects', objects), ('reward', reward), ('in_dc', in_dc),
-                           ('collisions', collisions)):
+                           ('collisions', collisions), ('pushes', loops.wall_push_steps),
+                           ('cycles', loops.cycle_steps)):
             rows[key].append(value)
     objects, reward = np.concatenate(rows['objects']), np.concatenate(rows['reward'])
     return RolloutStats(team_objects=objects.sum(axis=1), team_reward=reward.sum(axis=1),
                         agent_objects=objects, agent_in_dc=np.concatenate(rows['in_dc']),
-                        agent_collisions=np.concatenate(rows['collisions']), heatmaps=heatmaps)
+                        agent_collisions=np.concatenate(rows['collisions']), heatmaps=heatmaps,
+                        agent_wall_push_steps=np.concatenate(rows['pushes']),
+                        agent_cycle_steps=np.concatenate(rows['cycles']))

@@ -53,6 +53,10 @@ PARAMETERS = {
     'device': ('cpu', 'torch device of the model'),
     'threads': (1, 'torch.set_num_threads for the model (1 suits one process per agent)'),
     'dc_wait': (5.0, 'seconds after /map to wait for the latched DC/ADC before using entire'),
+    'loop_guard': (True, 'model policies: detected-loop fallback (no repeated blocked move, no '
+                   'step back in a 2-cycle, no move onto the last loop_memory cells); false: '
+                   "the paper's pure greedy"),
+    'loop_memory': (8, 'with loop_guard: cells of the last this many positions not to step on'),
 }
 
 
@@ -107,6 +111,21 @@ class ModelBrain:
         self.n_taus = config.learner.n_action_quantiles
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
+        self.guard = None           # core.loops.LoopGuard of this agent, when enabled
+
+    def enable_loop_guard(self, memory: int) -> None:
+        from sfda_ros.core.loops import LoopGuard
+        self.guard = LoopGuard(1, 1, memory)
+
+    def avoid(self, agent: int, positions):
+        """(1, 1, A) bool tensor of the moves the loop guard forbids now, or None."""
+        if self.guard is None:
+            return None
+        return self.torch.as_tensor(self.guard.avoid(positions[agent][None, None]))
+
+    def record(self, action: int) -> None:
+        if self.guard is not None:
+            self.guard.record(np.array([[action]]))
 
     def inputs(self, agent: int, walls, objects, positions, dc, adc):
         """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
@@ -126,7 +145,9 @@ class ModelBrain:
         from sfda_ros.core.iqn import greedy_actions
         quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
                                self.taus())                                # (1, 1, T, A)
-        return int(greedy_actions(quantiles)[0, 0])
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions))[0, 0])
+        self.record(action)
+        return action
 
 
 class TeamBatch:
@@ -173,7 +194,8 @@ class TeamBatch:
             self.run()                          # a new state: finish the previous batch
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
-        self.pending[node.agent] = (node, stamp, inputs, positions)
+        avoid = node.brain.avoid(node.agent, positions)
+        self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
         if len(self.pending) == len(self.nodes):
             self.run()
         elif self.timer is None:
@@ -194,8 +216,11 @@ class TeamBatch:
         template = next(iter(pending.values()))[2]
         stacked = [[] for _ in template]        # view, position, DC, ADC: one row per member
         taus = []
-        for node in self.nodes:
+        avoid = torch.zeros(len(self.nodes), 1, len(ACTION_DELTAS), dtype=torch.bool)
+        for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)
+            if entry and entry[4] is not None:
+                avoid[g] = entry[4][0]
             for column, value, like in zip(stacked, entry[2] if entry else template, template):
                 column.append(value if entry or like is None else np.zeros_like(like))
             node_taus = node.brain.taus()       # drawn for absent members too: one per state
@@ -203,10 +228,11 @@ class TeamBatch:
         view, position, dc, adc = (None if column[0] is None else np.concatenate(column)
                                    for column in stacked)
         quantiles = self.cache(view, position, dc, adc, torch.cat(taus))  # (G, 1, T, A)
-        actions = greedy_actions(quantiles)[:, 0].tolist()
+        actions = greedy_actions(quantiles, avoid)[:, 0].tolist()
         for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)
             if entry:
+                node.brain.record(actions[g])
                 node.publish_action(entry[1], entry[3], actions[g])
 
 
@@ -279,6 +305,7 @@ class PolicyNode(Node):
         check(p['policy'] in SCRIPTED_POLICIES + MODEL_POLICIES, 'policy', p['policy'],
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
         check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
+        check(p['loop_memory'] >= 0, 'loop_memory', p['loop_memory'], '>= 0')
         self.p = p
         self.brain = None
         if p['policy'] in SCRIPTED_POLICIES:
@@ -288,8 +315,8 @@ class PolicyNode(Node):
             if p['threads'] > 0:
                 torch.set_num_threads(p['threads'])
             if p['policy'] == 'checkpoint':   # fail fast, before any topic arrives
-                self.brain = checkpoint_brain(p['checkpoint'], agent, None, p['seed'],
-                                              p['device'])
+                self.brain = self.guarded(checkpoint_brain(p['checkpoint'], agent, None,
+                                                           p['seed'], p['device']))
         self.counters = collections.Counter()
         self.info = None
         self.walls = None
@@ -344,7 +371,7 @@ class PolicyNode(Node):
         self.started = time.monotonic()       # dc_wait counts from here (wall time)
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
-            self.brain = self.make_model_brain()
+            self.brain = self.guarded(self.make_model_brain())
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "
@@ -354,6 +381,12 @@ class PolicyNode(Node):
             if raw is not None:
                 handler(raw)
         self.raw_dc = self.raw_adc = None
+
+    def guarded(self, brain):
+        """The model brain with the loop guard of parameters loop_guard / loop_memory."""
+        if self.p['loop_guard']:
+            brain.enable_loop_guard(self.p['loop_memory'])
+        return brain
 
     def make_model_brain(self):
         p = self.p

@@ -31,6 +31,7 @@ from sfda_ros.core.checkpoint import build_net, CheckpointError, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
+from sfda_ros.core.loops import LoopGuard
 from sfda_ros.core.model import Planes
 from sfda_ros.core.plots import save_heatmaps
 from sfda_ros.core.replay import PlaneTable
@@ -39,18 +40,30 @@ from sfda_ros.core.world import load_world, WorldError
 
 
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
-                   zero_adc: bool = False):
+                   zero_adc: bool = False, loop_guard: bool = False,
+                   loop_memory: int = 0):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
-    network all-zero ADCs (an ablation: what it does without knowing the others' DCs)."""
+    network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
+    loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
+    step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
+    positions)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
     shape = net.grid_shape
     dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
     k = config.learner.n_action_quantiles
+    guards = {}
 
     def act_fn(game):
+        avoid = None
+        if loop_guard:
+            guard = guards.get(id(game))
+            if guard is None or game.t == 0:
+                guards.clear()            # one game at a time: forget the finished ones
+                guard = guards[id(game)] = LoopGuard(*game.positions.shape[:2], loop_memory)
+            avoid = guard.avoid(game.positions)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
         dc = Planes(dc_table.tensor(device), dc_ids)
@@ -58,8 +71,11 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
         if net.kind == 'sfda7':
             adc_ids = adc_table.ids(np.zeros_like(game.adcs) if zero_adc else game.adcs)
             adc = Planes(adc_table.tensor(device), adc_ids)
-        return act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
-                   device)
+        actions = act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
+                      device, avoid)
+        if loop_guard:
+            guard.record(actions)
+        return actions
     return act_fn
 
 
@@ -121,6 +137,8 @@ def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
                        'objects': float(stats.agent_objects[:, i].mean()),
                        'objects_in_dc': float(stats.agent_in_dc[:, i].mean()),
                        'collisions': float(stats.agent_collisions[:, i].mean()),
+                       'wall_push_steps': float(stats.agent_wall_push_steps[:, i].mean()),
+                       'cycle_steps': float(stats.agent_cycle_steps[:, i].mean()),
                        'compliance': None if math.isnan(compliance[i]) else
                        float(compliance[i])})
     return {
@@ -130,6 +148,9 @@ def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
         'objects_std': float(stats.team_objects.std()),
         'reward_mean': float(stats.team_reward.mean()),
         'reward_std': float(stats.team_reward.std()),
+        'negative_reward_episodes': int((stats.team_reward < 0).sum()),
+        'loop_steps_per_episode': float((stats.agent_wall_push_steps
+                                         + stats.agent_cycle_steps).sum(axis=1).mean()),
         'agents': agents,
         'uninstructed_outside_share': uninstructed_outside_share(case_parts),
         'cases': [{'name': case.name, 'dcs': list(case.dc_names),
@@ -146,13 +167,16 @@ def _fmt(value) -> str:
 def markdown_table(policy: str, records: list[dict]) -> str:
     n = len(records[0]['agents']) if records else 0
     head = ('| policy | scenario | episodes | objects / episode | reward / episode | '
+            'loop steps / episode | episodes with reward < 0 | '
             + ' | '.join(f'agent {i} objects (compliance)' for i in range(n)) + ' |')
-    lines = [head, '|' + '---|' * (5 + n)]
+    lines = [head, '|' + '---|' * (7 + n)]
     for r in records:
         agents = ' | '.join(f"{a['objects']:.1f} ({_fmt(a['compliance'])})" for a in r['agents'])
         lines.append(f"| {policy} | {r['scenario']} | {r['episodes']} | "
                      f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
-                     f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | {agents} |")
+                     f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | "
+                     f"{r['loop_steps_per_episode']:.1f} | {r['negative_reward_episodes']} | "
+                     f"{agents} |")
     shares = [(r['scenario'], r.get('uninstructed_outside_share')) for r in records]
     if any(share is not None for _, share in shares):
         lines += ['', 'Uninstructed (entire-DC) agents: share of their collections outside '
@@ -272,6 +296,12 @@ def main(argv=None) -> int:
                         help='sfDA7 ablation: feed all-zero ADCs (the game still scores DCs)')
     parser.add_argument('--epsilon', type=float, default=0.0,
                         help='random-action probability of the network policy (default 0: greedy)')
+    parser.add_argument('--loop-guard', action='store_true',
+                        help='detected-loop fallback (no repeated blocked move, no step back '
+                        'in a 2-cycle; core/loops.py); default: pure greedy, as the paper')
+    parser.add_argument('--loop-memory', type=int, default=0, metavar='M',
+                        help='with --loop-guard: also no move onto a cell of the last M '
+                        'positions (default 0)')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch threads (default 1: small batches gain nothing from more, '
@@ -296,9 +326,10 @@ def main(argv=None) -> int:
                 raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
                                       'reads no ADC')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
-                                    args.zero_adc)
+                                    args.zero_adc, args.loop_guard, args.loop_memory)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
-                + (' (ADC zeroed)' if args.zero_adc else '')
+                + (' (ADC zeroed)' if args.zero_adc else '') \
+                + (f' (loop guard {args.loop_memory})' if args.loop_guard else '')
         else:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:
