@@ -176,7 +176,7 @@ def markdown_table(policy: str, records: list[dict]) -> str:
                      f"{r['objects_mean']:.1f} ± {r['objects_std']:.1f} | "
                      f"{r['reward_mean']:.1f} ± {r['reward_std']:.1f} | "
                      f"{r['loop_steps_per_episode']:.1f} | {r['negative_reward_episodes']} | "
-                     f"{agents} |")
+                     f'{agents} |')
     shares = [(r['scenario'], r.get('uninstructed_outside_share')) for r in records]
     if any(share is not None for _, share in shares):
         lines += ['', 'Uninstructed (entire-DC) agents: share of their collections outside '
