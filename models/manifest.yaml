@@ -1,0 +1,16 @@
+# What each shipped policy guarantees; test/core/test_shipped_models.py checks every entry
+# (and that every models/*.pt has one) on fixed seeded episodes, so a change to the model,
+# the observations or the loader cannot silently break a shipped policy.
+#   kind:            the model kind the file must hold
+#   min_compliance:  lowest share of an instructed (non-entire) agent's collections inside its
+#                    DC, pooled over the checked cases (loop guard on, as the policy node runs)
+#   min_vs_random:   team objects at least this many times the random policy's on the same
+#                    episodes, and the team reward above zero
+sfda7_iqn.pt:
+  kind: sfda7
+  min_compliance: 0.9
+  min_vs_random: 5.0
+sfda6_iqn.pt:
+  kind: sfda6
+  min_compliance: 0.5
+  min_vs_random: 5.0

@@ -1,0 +1,79 @@
+"""Every shipped policy in models/ still plays: DC compliance and a wide margin over random.
+
+Four cases of the paper's biased scenario (one per combination, the free agent rotating),
+two seeded episodes each, loop guard on (the policy node's default). models/manifest.yaml says
+what each file guarantees.
+"""
+import glob
+import os
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from sfda_ros.core.checkpoint import build_net, load_checkpoint
+from sfda_ros.core.dc import load_scenario
+from sfda_ros.core.model import SfdaNet
+from sfda_ros.core.rollout import RolloutStats, run_episodes
+from sfda_ros.core.world import load_world
+from sfda_ros.training.evaluate import network_policy, scripted_policy
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MODELS = os.path.join(ROOT, 'models')
+with open(os.path.join(MODELS, 'manifest.yaml'), encoding='utf-8') as _stream:
+    MANIFEST = yaml.safe_load(_stream)
+CASES = ('k1_entire0', 'k2_entire1', 'k3_entire2', 'k4_entire3')
+EPISODES, SEED = 2, 20261215
+
+
+def play(world, game_config, act_fn):
+    scenario = load_scenario('paper_biased', world.shape, game_config.n_agents)
+    cases = [c for c in scenario.cases if c.name in CASES]
+    parts = [run_episodes(world, game_config, case.dcs, act_fn, EPISODES, seed=SEED)
+             for case in cases]
+    instructed = np.stack([~case.dcs.reshape(len(case.dcs), -1).all(axis=1) for case in cases])
+    return RolloutStats.concatenate(parts), parts, instructed
+
+
+def test_every_shipped_checkpoint_is_in_the_manifest():
+    shipped = sorted(os.path.basename(p) for p in glob.glob(os.path.join(MODELS, '*.pt')))
+    assert shipped and shipped == sorted(MANIFEST)
+
+
+@pytest.mark.parametrize('name', sorted(MANIFEST))
+def test_shipped_policy_obeys_its_dc_and_beats_random(name):
+    torch.set_num_threads(1)
+    promise = MANIFEST[name]
+    data = load_checkpoint(os.path.join(MODELS, name))
+    config = data['config_object']
+    assert config.model.kind == promise['kind']
+    net = build_net(data, name)
+    world = load_world(config.game.map)
+    stats, parts, instructed = play(world, config.game,
+                                    network_policy(net, config, SEED, loop_guard=True,
+                                                   loop_memory=8))
+    baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
+    assert stats.team_objects.mean() >= promise['min_vs_random'] * baseline.team_objects.mean()
+    assert stats.team_reward.mean() > 0 and stats.team_reward.min() > baseline.team_reward.mean()
+    objects = np.stack([p.agent_objects.sum(axis=0) for p in parts])       # (cases, N)
+    in_dc = np.stack([p.agent_in_dc.sum(axis=0) for p in parts])
+    compliance = in_dc[instructed].sum() / max(1, objects[instructed].sum())
+    assert compliance >= promise['min_compliance'], compliance
+
+
+def test_the_check_rejects_an_untrained_network():
+    """The same thresholds fail for random weights: the test above can fail."""
+    torch.set_num_threads(1)
+    data = load_checkpoint(os.path.join(MODELS, 'sfda7_iqn.pt'))
+    config = data['config_object']
+    torch.manual_seed(0)
+    meta = data['model']
+    untrained = SfdaNet(config.model, int(meta['n_local_channels']), config.game.view_size,
+                        tuple(meta['grid_shape']), int(meta['n_members']),
+                        float(meta['adc_scale'])).eval()
+    world = load_world(config.game.map)
+    stats, _, _ = play(world, config.game, network_policy(untrained, config, SEED,
+                                                          loop_guard=True, loop_memory=8))
+    baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
+    assert stats.team_objects.mean() < 5.0 * baseline.team_objects.mean()
