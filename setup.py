@@ -43,6 +43,7 @@ setup(
             'train = sfda_ros.launcher:train',
             'evaluate = sfda_ros.launcher:evaluate',
             'baselines = sfda_ros.launcher:baselines',
+            'reproduce = sfda_ros.launcher:reproduce',
         ],
     },
 )

@@ -23,6 +23,7 @@ EXECUTABLES = {
     'train': 'sfda_ros.training.train',
     'evaluate': 'sfda_ros.training.evaluate',
     'baselines': 'sfda_ros.training.baselines_table',
+    'reproduce': 'sfda_ros.training.reproduce',
 }
 """Executable name -> module with a main(); the module's last name works too (sim_node)."""
 

@@ -26,6 +26,7 @@ class PlaneTable:
         self._ids: dict[bytes, int] = {}
         self._planes: list[np.ndarray] = []
         self._tensor: torch.Tensor | None = None
+        self._tensor_device = ''
 
     def __len__(self) -> int:
         return len(self._planes)
@@ -51,10 +52,13 @@ class PlaneTable:
 
     def tensor(self, device='cpu') -> torch.Tensor:
         """(U, X, Y) float32 table (cached)."""
-        if self._tensor is None or self._tensor.device != torch.device(device):
+        # Keyed by the device as asked: torch.device('cuda') != a tensor's 'cuda:0', and a
+        # re-upload per call would also defeat the learner's target-encoding cache.
+        if self._tensor is None or self._tensor_device != str(device):
             stack = np.stack(self._planes) if self._planes else np.zeros((0,) + self.shape,
                                                                          np.float32)
             self._tensor = torch.from_numpy(stack).to(device)
+            self._tensor_device = str(device)
         return self._tensor
 
     def compact(self, used_ids: np.ndarray) -> np.ndarray:

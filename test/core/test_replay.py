@@ -95,3 +95,12 @@ def test_plane_table_compact_keeps_referenced_planes_and_remaps_the_replay():
         assert torch.equal(table.tensor()[i], plane)
     assert table.ids(planes[5:6]).tolist() == [4]          # still found by content
     assert table.ids(planes[4:5]).tolist() == [5]          # a dropped plane comes back new
+
+
+def test_plane_table_tensor_is_cached_per_device_until_a_plane_is_added():
+    table = PlaneTable((3, 2))
+    table.ids(np.ones((3, 2)))
+    first = table.tensor(torch.device('cpu'))
+    assert table.tensor(torch.device('cpu')) is first and table.tensor('cpu') is first
+    table.ids(np.zeros((3, 2)))
+    assert len(table.tensor('cpu')) == 2

@@ -8,7 +8,8 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-EXECUTABLES = ('sim', 'manager', 'policy', 'dc', 'bringup', 'train', 'evaluate', 'baselines')
+EXECUTABLES = ('sim', 'manager', 'policy', 'dc', 'bringup', 'train', 'evaluate', 'baselines',
+               'reproduce')
 
 
 @pytest.fixture(scope='module')
