@@ -69,7 +69,6 @@ def test_mean_and_standard_error():
     assert mean == 2.0 and se == pytest.approx(1.0)
 
 
-
 @pytest.mark.skipif(torch.cuda.is_available(), reason='a CUDA device is present')
 def test_gpu_script_runs_reproduce_and_stops_cleanly_without_cuda(tmp_path):
     import subprocess
