@@ -4,6 +4,7 @@
               --export models/sfda7_s0.pt --out results/sfda7_s0 \\
               [--device cuda] [--set section.key=value ...] [--seeds 1 2 3 4] \\
               [--scenario paper_biased ...] [--episodes 10] [--loop-guard]
+    reproduce --evaluate-only --export models/sfda7_iqn.pt --out results/sfda7 [...]
 
 1. train: from scratch, or with --resume semantics when RUN_DIR/last.pt exists (so the same
    command continues an interrupted run; --set still applies, e.g. train.episodes);
@@ -12,6 +13,7 @@
    (with --loop-guard) with the loop guard too; OUT/<mode>_seed<k>.json per run and
    OUT/summary.md + summary.json: mean and standard error over the seeds.
 
+--evaluate-only skips steps 1 and 2 (the figures of a shipped policy).
 `--device cuda` without a CUDA device stops before any work with exit 2. On a GPU the paper's
 schedule is `--set train.n_envs=1 --set learner.updates_per_step=1`.
 """
@@ -34,11 +36,13 @@ DEFAULT_SCENARIOS = ('paper_biased', 'pattern1', 'pattern2', 'exp2')
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='reproduce', description=__doc__.split('\n')[0])
-    parser.add_argument('--config', required=True, help='training YAML')
+    parser.add_argument('--config', help='training YAML (not needed with --evaluate-only)')
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='SECTION.KEY=VALUE')
     parser.add_argument('--device', choices=('cpu', 'cuda'), default=None)
-    parser.add_argument('--run-dir', required=True)
+    parser.add_argument('--run-dir', help='run directory (not needed with --evaluate-only)')
+    parser.add_argument('--evaluate-only', action='store_true',
+                        help='skip training and export: evaluate the policy at --export')
     parser.add_argument('--export', required=True, help='exported policy (.pt)')
     parser.add_argument('--out', required=True, help='folder of the evaluation results')
     parser.add_argument('--scenario', action='append', default=None,
@@ -49,7 +53,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--loop-guard', action='store_true',
                         help='also evaluate with the loop guard (memory 8)')
     parser.add_argument('--no-progress', action='store_true')
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if not args.evaluate_only and not (args.config and args.run_dir):
+        parser.error('--config and --run-dir are required unless --evaluate-only')
+    return args
 
 
 def mean_and_se(values) -> tuple[float, float]:
@@ -102,6 +109,14 @@ def main(argv=None) -> int:
     if args.device == 'cuda' and not torch.cuda.is_available():
         print('reproduce: --device cuda but no CUDA device is available', file=sys.stderr)
         return 2
+    if args.evaluate_only:
+        from sfda_ros.core.checkpoint import load_checkpoint
+        try:
+            counters = (load_checkpoint(args.export).get('training') or {}).get('counters', {})
+        except CheckpointError as exc:
+            print(f'reproduce: {exc}', file=sys.stderr)
+            return 2
+        return evaluate_seeds(args, counters)
     last = os.path.join(args.run_dir, 'last.pt')
     train_args = (['--resume', last] if os.path.exists(last) else ['--config', args.config])
     train_args += ['--run-dir', args.run_dir] + [x for o in args.overrides for x in ('--set', o)]
@@ -120,6 +135,11 @@ def main(argv=None) -> int:
         return 2
     print(f"reproduce: exported {args.export} ({counters.get('episodes')} episodes)",
           file=sys.stderr)
+    return evaluate_seeds(args, counters)
+
+
+def evaluate_seeds(args, counters: dict) -> int:
+    """Evaluate args.export once per seed and mode; write the per-run JSON and the summary."""
     os.makedirs(args.out, exist_ok=True)
     modes = {'greedy': []}
     if args.loop_guard:

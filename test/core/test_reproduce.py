@@ -48,6 +48,13 @@ def test_cpu_pipeline_end_to_end_and_resumes(tmp_path):
     # the same command with more episodes continues the run from last.pt
     assert pipeline(tmp_path, 'cpu', QUICK[1:] + ['train.episodes=8']) == 0
     check_outputs(tmp_path, 8)
+    (tmp_path / 'out' / 'summary.json').unlink()
+    assert main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
+                 str(tmp_path / 'out'), '--scenario', str(tmp_path / 'tiny_case.yaml'),
+                 '--episodes', '2', '--seeds', '1', '2', '--loop-guard']) == 0
+    check_outputs(tmp_path, 8)
+    assert main(['--evaluate-only', '--export', str(tmp_path / 'nope.pt'), '--out',
+                 str(tmp_path / 'out')]) == 2
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason='no CUDA device on this machine')
