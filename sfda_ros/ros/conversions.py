@@ -302,10 +302,24 @@ def goal_to_msg(cell: Iterable[int], info: MapMetaData, stamp: Time,
 
 def goal_to_cell(msg: PoseStamped, info: MapMetaData,
                  frame_id: str = MAP_FRAME) -> tuple[int, int]:
-    """Cell (x, y) of a goal; the frame must be the map frame (or empty)."""
+    """Cell (x, y) of a goal inside the grid; the frame must be the map frame (or empty).
+
+    Every pose field must be finite, and the point must lie on the grid: a goal far outside
+    (x = 1e19) is refused here, before any integer arithmetic could overflow.
+    """
     if msg.header.frame_id not in ('', frame_id):
         raise ConversionError(f'goal frame {msg.header.frame_id!r}: expected {frame_id!r}')
-    return point_to_cell(msg.pose.position.x, msg.pose.position.y, info)
+    p, q = msg.pose.position, msg.pose.orientation
+    values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(v) for v in values):
+        raise ConversionError(f'goal pose has a non-finite field {values}')
+    r = info.resolution
+    gx = (p.x - info.origin.position.x) / r
+    gy = (p.y - info.origin.position.y) / r
+    if not (0 <= gx < info.width and 0 <= gy < info.height):
+        raise ConversionError(f'goal ({p.x:.6g}, {p.y:.6g}) lies outside the '
+                              f'{info.width} x {info.height} map')
+    return point_to_cell(p.x, p.y, info)
 
 
 def odometry_msg(cell: Iterable[int], info: MapMetaData, stamp: Time, child_frame_id: str,

@@ -153,6 +153,26 @@ def test_goal_round_trip_and_frame_check():
         cv.goal_to_cell(msg, inf)
 
 
+@pytest.mark.parametrize('field, value', [
+    ('x', 1e19), ('x', -1e19), ('y', 1e300), ('x', 0.5), ('y', 1e9)])
+def test_goal_off_the_grid_is_refused_before_any_integer_overflow(field, value):
+    inf = info(resolution=2.0, origin=(1.0, 1.0))        # grid spans x, y in [1, 1 + 2 * size)
+    msg = cv.goal_to_msg((5, 9), inf, cv.ns_to_stamp(0))
+    setattr(msg.pose.position, field, value)
+    with pytest.raises(cv.ConversionError, match='outside'):
+        cv.goal_to_cell(msg, inf)
+
+
+@pytest.mark.parametrize('part, field', [('position', 'z'), ('orientation', 'w'),
+                                         ('orientation', 'x')])
+def test_goal_with_any_non_finite_field_is_refused(part, field):
+    inf = info(resolution=2.0, origin=(1.0, 1.0))
+    msg = cv.goal_to_msg((5, 9), inf, cv.ns_to_stamp(0))
+    setattr(getattr(msg.pose, part), field, float('inf'))
+    with pytest.raises(cv.ConversionError, match='finite'):
+        cv.goal_to_cell(msg, inf)
+
+
 def test_stamps_are_exact_integers():
     for k in (0, 1, 199, 10_000_001):
         ns = cv.step_to_ns(k, 0.1)

@@ -165,6 +165,38 @@ def test_bad_goals_are_rejected_and_the_agent_holds(ros):
     assert sim.popen.poll() is None
 
 
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_goal_with_huge_or_non_finite_numbers_is_refused_and_the_sim_plays_on(ros, mode):
+    """x = 1e19 once ended the sim with an OverflowError; now each is a counted rejection."""
+    from geometry_msgs.msg import PoseStamped
+    episodes = []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    stamps = []
+    ros.node.create_subscription(PoseArray, '/agents/poses',
+                                 lambda m: stamps.append(m.header.stamp), qos.STATE)
+    goal = ros.node.create_publisher(PoseStamped, '/agent_0/goal_pose', qos.STATE)
+    dc = ros.node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
+    dc.publish(cv.dc_to_msg(named_dc('entire', SHAPE), INFO))
+    sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 8,
+                                        'action_timeout': 0.3, 'mode': mode, 'rate_hz': 5.0})
+    bad = [('x', 1e19), ('y', -1e19), ('x', float('nan')), ('z', float('inf'))]
+    sent = 0
+    deadline = time.monotonic() + 30
+    while not episodes and time.monotonic() < deadline:
+        ros.spin_for(0.05)
+        if len(stamps) >= 2 + sent and sent < len(bad):      # one per state, once stepping
+            msg = cv.goal_to_msg(tuple(WORLD.start_cells[0]), INFO, stamps[-1])
+            setattr(msg.pose.position, *bad[sent])
+            goal.publish(msg)
+            sent += 1
+    assert episodes, ros.logs()
+    assert sim.popen.poll() is None, sim.output()
+    assert episodes[0]['counters']['goal_malformed'] == len(bad), episodes[0]['counters']
+    out = sim.output()
+    assert 'outside the' in out and 'non-finite' in out and 'Traceback' not in out
+
+
 def test_policy_that_dies_does_not_stop_the_others(ros):
     episodes = []
     ros.node.create_subscription(String, '/sim/episode',
