@@ -1,9 +1,12 @@
 """Entry points that import their module inside a Ctrl-C guard.
 
 Importing torch and rclpy takes a second or more on a small machine; a SIGINT in that window
-would end the process with a KeyboardInterrupt traceback. Through this module it ends quietly
-with exit code 130 (128 + SIGINT, as shells report it); once a node runs, its own handling
-applies (exit 0 on Ctrl-C).
+would end the process with a KeyboardInterrupt traceback, or, when it lands inside rclpy's
+C-extension import, with an ImportError ("The C extension ... isn't present") chained to the
+KeyboardInterrupt. Through this module SIGINT and SIGTERM are blocked while the executable's
+module is imported; a signal that arrived meanwhile then ends the process quietly with exit
+code 130 (128 + SIGINT, as shells report it) before main() runs. Once a node runs, its own
+handling applies (exit 0 on Ctrl-C).
 
     python -m sfda_ros.launcher <executable> [args ...]      # sim, manager, policy, dc, ...
 """
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import signal
 import sys
 
 EXECUTABLES = {
@@ -40,11 +44,37 @@ def module_of(name: str) -> str:
     raise KeyError(f'unknown executable {name!r}; one of {sorted(EXECUTABLES)}')
 
 
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def import_quietly(module: str):
+    """Import `module` with SIGINT / SIGTERM blocked; None if one arrived meanwhile (it is
+    then discarded, and the caller exits 130)."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    failure = None
+    try:
+        loaded = importlib.import_module(module)
+    except Exception as exc:  # noqa: BLE001 - re-raised below unless a stop signal came
+        failure = exc
+    pending = STOP_SIGNALS & signal.sigpending()
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in pending}
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)       # delivered, ignored
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+    if pending:
+        return None
+    if failure is not None:
+        raise failure
+    return loaded
+
+
 def run(name: str):
     """Import the executable's module and call its main() (it reads sys.argv)."""
     try:
-        main = importlib.import_module(module_of(name)).main
-        return main()
+        loaded = import_quietly(module_of(name))
+        if loaded is None:
+            return INTERRUPTED
+        return loaded.main()
     except KeyboardInterrupt:
         return INTERRUPTED
 

@@ -35,3 +35,45 @@ def test_runs_the_executable_with_its_arguments():
                          cwd=ROOT, capture_output=True, text=True, timeout=120,
                          env={**os.environ, 'PYTHONPATH': ROOT})
     assert out.returncode == 0 and out.stdout.startswith('usage: train')
+
+
+FAKE_RUN = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from sfda_ros import launcher
+launcher.EXECUTABLES['fake'] = 'fake_node'
+sys.exit(launcher.run('fake'))
+"""
+# Like rclpy's C-extension import: a KeyboardInterrupt inside it surfaces as an ImportError.
+FAKE_NODE = """
+import os, signal, time
+try:
+    if os.environ.get('SEND_SIGNAL'):
+        os.kill(os.getpid(), getattr(signal, os.environ['SEND_SIGNAL']))
+    time.sleep(0.2)
+except KeyboardInterrupt:
+    raise ImportError("The C extension 'fake' isn't present on the system")
+def main():
+    print('main ran')
+    return 0
+"""
+
+
+@pytest.mark.parametrize('send, code, ran', [('', 0, True), ('SIGINT', 130, False),
+                                             ('SIGTERM', 130, False)])
+def test_a_stop_signal_during_the_import_ends_quietly(tmp_path, send, code, ran):
+    (tmp_path / 'fake_node.py').write_text(FAKE_NODE)
+    out = subprocess.run([sys.executable, '-c', FAKE_RUN, str(tmp_path)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60,
+                         env={**os.environ, 'PYTHONPATH': ROOT, 'SEND_SIGNAL': send})
+    assert out.returncode == code, out.stderr
+    assert ('main ran' in out.stdout) == ran
+    assert 'Traceback' not in out.stderr and 'ImportError' not in out.stderr, out.stderr
+
+
+def test_an_import_error_without_a_signal_still_propagates(tmp_path):
+    (tmp_path / 'fake_node.py').write_text('raise ImportError("really missing")\n')
+    out = subprocess.run([sys.executable, '-c', FAKE_RUN, str(tmp_path)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60,
+                         env={**os.environ, 'PYTHONPATH': ROOT})
+    assert out.returncode == 1 and 'ImportError: really missing' in out.stderr
