@@ -375,3 +375,5 @@ def load_data_yaml(name_or_path: str, folder: str, error_type: type[Exception],
             return path, yaml.safe_load(stream)
     except yaml.YAMLError as exc:
         raise error_type(f'{what} file {path!r} is not valid YAML: {exc}') from exc
+    except (UnicodeDecodeError, OSError) as exc:
+        raise error_type(f'{what} file {path!r} cannot be read as text: {exc}') from exc

@@ -51,9 +51,10 @@ class ManagerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('manager', **kwargs)
-        p = declare(self, PARAMETERS)
+        p = declare(self, PARAMETERS, live=('scenario', 'case'))
         check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
         check(p['step_period'] > 0, 'step_period', p['step_period'], '> 0')
+        check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
         self.n = p['n_agents']
         self.p = p
         self.rng = np.random.default_rng(p['seed'])
@@ -172,9 +173,7 @@ class ManagerNode(Node):
                 scenario = param.value
             elif param.name == 'case':
                 case = str(param.value)
-            elif param.name in ('n_agents', 'seed'):
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} is read at start-up only')
+            # every other parameter is declared read-only: rclpy refuses it before this
         if (scenario, case) == (self.p['scenario'], self.p['case']):
             return SetParametersResult(successful=True)
         if self.shape is None:

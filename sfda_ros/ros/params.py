@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Any, Callable, Mapping
 
@@ -14,12 +15,63 @@ class ParameterError(ValueError):
     """A node parameter has a value outside what the node accepts."""
 
 
-def declare(node, spec: Mapping[str, tuple[Any, str]]) -> dict:
-    """Declare every `name: (default, description)` of `spec` and return {name: value}."""
+INT64 = (-2 ** 63, 2 ** 63 - 1)
+
+
+def coerce(name: str, value: Any, default: Any) -> Any:
+    """`value` as the type of `default`, or ParameterError naming the parameter.
+
+    What a user obviously meant is accepted: an integer for a float (`action_timeout:=1`), a
+    whole float for an integer (`seed:=2.0`), a number for a string (`case:=999`). Floats must
+    be finite; integers must fit 64 bits; nothing else converts (`n_agents:=four`, `seed:=1.5`).
+    """
+    kind = type(default)
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise ParameterError(f'parameter {name!r} = {value!r}: expected true or false')
+    if kind is int:
+        if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+            value = int(value)
+        if isinstance(value, int) and not isinstance(value, bool) and \
+                INT64[0] <= value <= INT64[1]:
+            return value
+        raise ParameterError(f'parameter {name!r} = {value!r}: expected an integer')
+    if kind is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and \
+                math.isfinite(float(value)):
+            return float(value)
+        raise ParameterError(f'parameter {name!r} = {value!r}: expected a finite number')
+    if kind is str:
+        if isinstance(value, str):
+            return value
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return str(value)
+        raise ParameterError(f'parameter {name!r} = {value!r}: expected a string')
+    return value
+
+
+def declare(node, spec: Mapping[str, tuple[Any, str]], live: tuple = ()) -> dict:
+    """Declare every `name: (default, description)` of `spec` and return {name: value}.
+
+    A value given at start-up (`-p name:=value`, a parameter file) is converted to the
+    default's type by `coerce` (ParameterError names the parameter otherwise). Parameters not
+    in `live` are read-only: the node reads them once, so `ros2 param set` is refused rather
+    than answered "successful" with no effect.
+    """
     values = {}
     for name, (default, description) in spec.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description))
-        values[name] = node.get_parameter(name).value
+        # Typed declaration refuses an override of another type with a traceback; read the
+        # override untyped first, convert it, then declare the parameter typed.
+        node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
+        value = coerce(name, node.get_parameter(name).value, default)
+        node.undeclare_parameter(name)
+        read_only = name not in live
+        text = description + ('' if not read_only else ' (read at start-up; read-only)')
+        node.declare_parameter(name, value, ParameterDescriptor(description=text,
+                                                                read_only=read_only),
+                               ignore_override=True)
+        values[name] = value
     return values
 
 

@@ -306,6 +306,8 @@ class PolicyNode(Node):
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
         check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
         check(p['loop_memory'] >= 0, 'loop_memory', p['loop_memory'], '>= 0')
+        check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
+        check(p['n_agents'] >= 0, 'n_agents', p['n_agents'], '>= 0')
         self.p = p
         self.brain = None
         if p['policy'] in SCRIPTED_POLICIES:
@@ -532,7 +534,11 @@ def main(args=None):
     parser.add_argument('--no-batch', action='store_true',
                         help='composed model policies: one forward pass per node instead of '
                              'one batched pass per state')
-    ours, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    try:
+        ours, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    except RuntimeError as exc:      # RCLInvalidROSArgsError: a malformed --ros-args rule
+        print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=argv)
     nodes = []
     code = 0
