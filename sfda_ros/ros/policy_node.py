@@ -326,8 +326,11 @@ class PolicyNode(Node):
         self.adc = None
         self.raw_dc = self.raw_adc = None
         self.objects = None        # (stamp_ns, (X, Y) bool)
-        self.poses = None          # (stamp_ns, PoseArray)
-        self.last_answered = -1
+        self.poses = None          # (stamp_ns, PoseArray, publisher gid)
+        # Last state answered, per publisher of /agents/poses: each publisher is one sim run
+        # (a restarted sim is a new one and starts at stamp 0 again), and a foreign message
+        # with a far-future stamp only advances its own entry.
+        self.last_answered = collections.OrderedDict()
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.batch = None          # TeamBatch when composed with --batch
         self.pending = None        # a state waiting for the DC (stamp_ns, objects, positions)
@@ -435,25 +438,39 @@ class PolicyNode(Node):
         self.objects = (cv.stamp_to_ns(msg.header.stamp), objects)
         self.try_act()
 
-    def on_poses(self, msg: PoseArray) -> None:
-        self.poses = (cv.stamp_to_ns(msg.header.stamp), msg)
+    def on_poses(self, msg: PoseArray, info) -> None:
+        """A state's poses; `info` (rclpy MessageInfo) names the publisher: the sim run."""
+        gid = bytes(((info or {}).get('publisher_gid') or {}).get('data', b'')) or None
+        self.poses = (cv.stamp_to_ns(msg.header.stamp), msg, gid)
         self.try_act()
 
     def try_act(self) -> None:
         if self.objects is None or self.poses is None or self.info is None:
             return
         stamp = self.objects[0]
-        if stamp != self.poses[0] or stamp < self.last_answered:
+        if stamp != self.poses[0]:
             return
-        if stamp == self.last_answered:
+        run = self.poses[2]
+        last = self.last_answered.get(run, -1)
+        if stamp < last:
+            self.count('stale_state', f'dropped a state stamped {stamp * 1e-9:.3f} s: this sim '
+                       f'run was already answered up to {last * 1e-9:.3f} s')
+            return
+        if stamp == last:
             # The sim re-published a state it got no goal for: send the same goal again.
             if self.last_goal is not None and self.last_goal[0] == stamp:
                 self.counters['goal_resent'] += 1
                 self.pub_goal.publish(self.last_goal[1])
             return
-        if self.last_answered < 0:
+        if not self.last_answered:
             self.get_logger().info(f'first state ({stamp * 1e-9:.3f} s) received')
-        self.last_answered = stamp
+        elif run not in self.last_answered:
+            self.get_logger().info(f'states from a new publisher of /agents/poses (a restarted '
+                                   f'sim?) from {stamp * 1e-9:.3f} s on: following them')
+        self.last_answered[run] = stamp
+        self.last_answered.move_to_end(run)
+        while len(self.last_answered) > 8:          # forget long-gone runs
+            self.last_answered.popitem(last=False)
         try:
             positions = cv.pose_array_to_positions(self.poses[1], self.info)
         except cv.ConversionError as exc:

@@ -288,3 +288,45 @@ def test_manager_step_period_unlike_the_sims_is_reported(ros, tmp_path):
     assert ros.spin_until(lambda: len(episodes) >= 3, 60), ros.logs()
     assert manager.wait_for_output("parameter step_period 0.2 s does not match the sim's "
                                    '(0.1 s per step)', 5), manager.output()
+
+
+def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_state(ros):
+    """Each publisher of /agents/poses is a sim run of its own: a restart (stamps from 0 again)
+    is followed, and one foreign state stamped far in the future does not silence the run."""
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    info = cv.make_info(SHAPE)
+    goals = []
+    ros.node.create_subscription(PoseStamped, '/agent_0/goal_pose',
+                                 lambda m: goals.append(cv.stamp_to_ns(m.header.stamp)),
+                                 qos.STATE)
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, info))
+    dc = ros.node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
+    dc.publish(cv.dc_to_msg(named_dc('entire', SHAPE), info))
+    runs = {name: (ros.node.create_publisher(OccupancyGrid, '/objects', qos.STATE),
+                   ros.node.create_publisher(PoseArray, '/agents/poses', qos.STATE))
+            for name in ('first', 'restarted', 'foreign')}
+    policy = ros.start('policy_node', ns='/agent_0', params={'policy': 'greedy'})
+    assert policy.wait_for_output('received', 30), policy.output()     # /map
+    objects = np.zeros(SHAPE, bool)
+    objects[30, 5] = True
+
+    def state(run, seconds):
+        stamp = cv.ns_to_stamp(int(seconds * 1e9))
+        ns = cv.stamp_to_ns(stamp)
+        pub_objects, pub_poses = runs[run]
+        assert ros.spin_until(lambda: pub_poses.get_subscription_count() > 0 and
+                              pub_objects.get_subscription_count() > 0, 20), policy.output()
+        pub_objects.publish(cv.objects_to_msg(objects, info, stamp))
+        pub_poses.publish(cv.positions_to_pose_array(WORLD.start_cells[:4], info, stamp))
+        return ros.spin_until(lambda: ns in goals, 10)
+
+    assert state('first', 50.0) and state('first', 50.1)
+    assert state('restarted', 0.0), policy.output()              # a new run from 0 s
+    assert state('restarted', 0.1)
+    assert state('foreign', 1e6)                                  # one state far ahead
+    assert state('restarted', 0.2), policy.output()              # the run goes on
+    assert state('restarted', 0.3)
+    assert not state('restarted', 0.15)                            # stale in its own run
+    assert 'stale_state #1' in policy.output()
+    assert 'a new publisher of /agents/poses' in policy.output()
