@@ -98,7 +98,13 @@ def info_shape(info: MapMetaData) -> tuple[int, int]:
 
 
 def check_info(info: MapMetaData, expected: MapMetaData, what: str = 'grid') -> None:
-    """Raise ConversionError unless `info` has the expected size, resolution and origin."""
+    """Raise ConversionError unless `info` has the expected size, resolution and origin (all
+    finite: a NaN origin never compares unequal, so it is refused first)."""
+    o = info.origin
+    numbers = (info.resolution, o.position.x, o.position.y, o.position.z, o.orientation.x,
+               o.orientation.y, o.orientation.z, o.orientation.w)
+    if not all(math.isfinite(v) for v in numbers):
+        raise ConversionError(f'{what} has a non-finite resolution or origin {numbers}')
     if (info.width, info.height) != (expected.width, expected.height):
         raise ConversionError(
             f"{what} is {info.width} x {info.height} cells: expected the map's "
@@ -196,13 +202,17 @@ def dc_to_msg(dc: np.ndarray, info: MapMetaData, stamp: Time | None = None,
 
 
 def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
-              allow_none: bool = True) -> np.ndarray:
+              allow_none: bool = True, frame_id: str | None = None) -> np.ndarray:
     """(X, Y) bool DC of a received OccupancyGrid: value > 0 means "in DC".
 
-    Raises ConversionError on a size / resolution / origin other than the map's, empty data,
+    Raises ConversionError on a frame other than `frame_id` (when given; an empty frame is
+    read as the map's), a size / resolution / origin other than the map's, empty data,
     values outside [0, 100] (e.g. -1 unknown or 127), or, unless `allow_none` (the core's
     'none' DC: the agent earns nothing), a DC with no cell in it.
     """
+    if frame_id is not None and msg.header.frame_id not in ('', frame_id):
+        raise ConversionError(f'{what} is in frame {msg.header.frame_id!r}: expected the '
+                              f"map's {frame_id!r}")
     grid = msg_to_grid(msg, expected, what)
     lo, hi = int(grid.min()), int(grid.max())
     if lo < 0 or hi > 100:

@@ -33,6 +33,7 @@ from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, AGENT_NAMESPACE, agent_ns, check, declare
+from sfda_ros.ros.params import log_limited
 from sfda_ros.ros.params import spin_single_node
 
 PARAMETERS = {
@@ -207,6 +208,7 @@ class ManagerNode(Node):
                                         'to switch maps (keeping the current one)')
             return
         self.info = msg.info
+        self.frame = msg.header.frame_id or cv.MAP_FRAME
         self.shape = cv.info_shape(msg.info)
         self.use_scenario(self.p['scenario'], self.p['case'])
 
@@ -227,7 +229,7 @@ class ManagerNode(Node):
             return
         if self.is_own(i, gid, bytes(msg.data)):
             return
-        dc = accept_dc(self, i, msg, self.info)
+        dc = accept_dc(self, i, msg, self.info, self.frame)
         if dc is None:
             return
         if self.dcs is not None and np.array_equal(dc, self.dcs[i]):
@@ -237,8 +239,8 @@ class ManagerNode(Node):
         self.dc_names[i] = 'external'
         self.publish_dc(i)
         self.publish_adcs()
-        self.get_logger().info(f'{agent_ns(i)} re-directed by an external DC ({int(dc.sum())} '
-                               'cells); every ADC updated')
+        log_limited(self, 'external_dc_lines', f'{agent_ns(i)} re-directed by an external DC '
+                    f'({int(dc.sum())} cells); every ADC updated', level='info')
 
     def on_episode(self, msg: String) -> None:
         if self.scenario is None:

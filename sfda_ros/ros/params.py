@@ -150,17 +150,26 @@ def shut_down_by_signal() -> bool:
     return not rclpy.ok()
 
 
-def accept_dc(node, agent: int, msg, info):
+def log_limited(node, key: str, text: str, level: str = 'error') -> int:
+    """Count `key` in node.counters and log `text`: the first 5 times, then every 100th (a
+    1 kHz stream of bad input prints about 10 lines a second, not a thousand). Returns the
+    count."""
+    node.counters[key] += 1
+    n = node.counters[key]
+    if n <= 5 or n % 100 == 0:
+        getattr(node.get_logger(), level)(f'{text} ({key} #{n})')
+    return n
+
+
+def accept_dc(node, agent: int, msg, info, frame_id: str | None = None):
     """The DC grid (X, Y) bool of a message on /agent_<agent>/dc, or None when it is bad.
 
-    A bad DC is counted in `node.counters['bad_dc']` and logged; the caller keeps the agent's
-    last good DC.
+    A bad DC is counted in `node.counters['bad_dc']` and logged (rate-limited); the caller
+    keeps the agent's last good DC. `frame_id`: the map's frame, which the DC must share.
     """
     from sfda_ros.ros import conversions as cv
     try:
-        return cv.msg_to_dc(msg, info, f'DC on /{agent_ns(agent)}/dc')
+        return cv.msg_to_dc(msg, info, f'DC on /{agent_ns(agent)}/dc', frame_id=frame_id)
     except cv.ConversionError as exc:
-        node.counters['bad_dc'] += 1
-        node.get_logger().error(f'rejected {exc} (bad_dc #{node.counters["bad_dc"]}); '
-                                f'{agent_ns(agent)} keeps its last good DC')
+        log_limited(node, 'bad_dc', f'rejected {exc}; {agent_ns(agent)} keeps its last good DC')
         return None

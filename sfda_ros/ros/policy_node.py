@@ -321,6 +321,7 @@ class PolicyNode(Node):
                                                            p['seed'], p['device']))
         self.counters = collections.Counter()
         self.info = None
+        self.frame = None          # the map's frame: DCs must share it
         self.walls = None
         self.dc = None
         self.adc = None
@@ -373,6 +374,7 @@ class PolicyNode(Node):
                        every=True)
             return
         self.info, self.walls = msg.info, walls
+        self.frame = msg.header.frame_id or cv.MAP_FRAME
         self.started = time.monotonic()       # dc_wait counts from here (wall time)
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
@@ -408,9 +410,10 @@ class PolicyNode(Node):
             self.raw_dc = msg
             return
         try:
-            self.dc = cv.msg_to_dc(msg, self.info, f'DC on /{self.ns}/dc')
+            self.dc = cv.msg_to_dc(msg, self.info, f'DC on /{self.ns}/dc',
+                                   frame_id=self.frame)
         except cv.ConversionError as exc:
-            self.count('bad_dc', f'rejected {exc}; keeping the last good DC', every=True)
+            self.count('bad_dc', f'rejected {exc}; keeping the last good DC')
             return
         self.flush_pending()
 
@@ -421,7 +424,7 @@ class PolicyNode(Node):
         try:
             self.adc = cv.msg_to_adc(msg, self.info, f'ADC on /{self.ns}/adc')
         except cv.ConversionError as exc:
-            self.count('bad_adc', f'rejected {exc}; keeping the last good ADC', every=True)
+            self.count('bad_adc', f'rejected {exc}; keeping the last good ADC')
             return
         self.flush_pending()
 

@@ -494,7 +494,7 @@ class SimNode(Node):
         self.release_held_state()
 
     def on_dc(self, i: int, msg: OccupancyGrid) -> None:
-        dc = accept_dc(self, i, msg, self.info)
+        dc = accept_dc(self, i, msg, self.info, self.frame)
         if dc is None:
             return
         changed = not np.array_equal(self.dcs[i], dc)

@@ -207,3 +207,47 @@ def test_decision_latency_summary():
     assert latency_summary([]) == {'count': 0, 'p50': 0.0, 'p99': 0.0, 'max': 0.0}
     summary = latency_summary(list(range(1, 101)))          # 1..100 ms
     assert summary == {'count': 100, 'p50': 50.5, 'p99': 99.01, 'max': 100.0}
+
+
+@pytest.mark.parametrize('field', ['x', 'y', 'w', 'resolution'])
+def test_dc_with_a_nan_origin_orientation_or_resolution_is_refused(field):
+    inf = info()
+    msg = cv.dc_to_msg(np.ones(SHAPE, bool), inf)
+    if field == 'resolution':
+        msg.info.resolution = float('nan')
+    elif field == 'w':
+        msg.info.origin.orientation.w = float('nan')
+    else:
+        setattr(msg.info.origin.position, field, float('nan'))
+    with pytest.raises(cv.ConversionError, match='non-finite'):
+        cv.msg_to_dc(msg, inf)
+
+
+def test_dc_in_another_frame_is_refused_and_an_empty_frame_is_the_maps():
+    inf = info()
+    msg = cv.dc_to_msg(np.ones(SHAPE, bool), inf)
+    msg.header.frame_id = 'odom'
+    with pytest.raises(cv.ConversionError, match="frame 'odom'"):
+        cv.msg_to_dc(msg, inf, frame_id='map')
+    msg.header.frame_id = ''
+    assert cv.msg_to_dc(msg, inf, frame_id='map').all()
+
+
+def test_log_limited_counts_everything_and_prints_the_first_five_then_every_hundredth():
+    import collections
+    from sfda_ros.ros.params import log_limited
+
+    class FakeNode:
+        counters = collections.Counter()
+        lines = []
+
+        def get_logger(self):
+            return self
+
+        def error(self, text):
+            self.lines.append(text)
+    node = FakeNode()
+    for _ in range(1000):
+        log_limited(node, 'bad_dc', 'rejected')
+    assert node.counters['bad_dc'] == 1000
+    assert len(node.lines) == 5 + 10 and node.lines[-1] == 'rejected (bad_dc #1000)'

@@ -33,6 +33,8 @@ def bad_dcs():
         for key, value in change.items():
             if key == 'origin_x':
                 msg.info.origin.position.x = value
+            elif key == 'frame':
+                msg.header.frame_id = value
             elif key == 'data':
                 msg.data = value
             else:
@@ -52,6 +54,8 @@ def bad_dcs():
         ('short', variant(data=array.array('b', bytes(cells - 1)))),
         ('minus_one', variant(data=array.array('b', minus_one.tobytes()))),
         ('127', variant(data=array.array('b', big.tobytes()))),
+        ('nan_origin', variant(origin_x=float('nan'))),
+        ('frame', variant(frame='odom')),
     ]
 
 
@@ -71,13 +75,27 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
     for k, (_label, msg) in enumerate(cases, 1):
         pub.publish(msg)
         for proc in (manager, sim, policies):    # every node rejects every one of them
-            assert proc.wait_for_output(f'bad_dc #{k})', 10), (_label, proc.output())
+            if k <= 5:                           # then the lines are rate-limited
+                assert proc.wait_for_output(f'bad_dc #{k})', 10), (_label, proc.output())
+        ros.spin_for(0.2)
     out = manager.output()
     for text in ('48 x 25 cells', '49 x 26 cells', 'resolution 0.5', 'origin (2.0',
-                 'empty data', '1224 cells', 'value -1', 'value 127'):
+                 'empty data'):
         assert text in out, (text, out)
-    for proc in (manager, sim, policies):    # each message counted once (two readers per DC)
-        assert f'bad_dc #{len(cases) + 1})' not in proc.output()
+    # A flood of bad DCs (keep-last depth 1: a reader may miss some): every one that arrives
+    # is counted, about one line per hundred printed.
+    flood = cases[-1][1]
+    for _ in range(300):
+        pub.publish(flood)
+        ros.spin_for(0.002)
+    before = len(episodes)
+    assert ros.spin_until(lambda: len(episodes) >= before + 2, 60), sim.output()
+    total = episodes[-1]['counters'].get('bad_dc', 0)
+    assert total > len(cases) + 100, episodes[-1]['counters']
+    for proc in (manager, sim, policies):
+        lines = [line for line in proc.output().splitlines() if 'bad_dc #' in line]
+        assert 5 <= len(lines) <= 5 + 2 * (len(cases) + 300) // 100 + 2, (proc.label, lines)
+    assert f'bad_dc #{total + 1})' not in sim.output()      # each counted once
     # Nothing changed: the ADC of agent 0 was never re-published, the game went on.
     assert len(adcs) == 1
     before = len(episodes)
