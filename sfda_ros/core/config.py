@@ -3,7 +3,7 @@
 A config file has up to four sections, `game`, `model`, `learner`, `train`; each maps onto the
 dataclass of the same name. Unknown keys, wrong types and out-of-range values raise
 `ConfigError` naming the offending key and value. Defaults follow the paper (Table I) and the
-public baseline code (see REFERENCE.md); the comment on each field says which.
+public baseline code (docs/TRAINING.md compares them); the comment on each field says which.
 """
 
 from __future__ import annotations

@@ -2,8 +2,9 @@
 
 A DC is a binary (X, Y) grid indexed [x, y]: 1 where its agent should work (paper §III-E).
 The training set is {entire, half0, half1, half2, half3} with half0 = left (x < X // 2),
-half1 = right, half2 = lower (y < Y // 2), half3 = upper (REFERENCE.md). The ADC of agent i is
-the sum of every other agent's DC (paper eq. 1): one matrix whatever N is.
+half1 = right, half2 = lower (y < Y // 2), half3 = upper (the one reading consistent with every
+statement of the paper). The ADC of agent i is the sum of every other agent's DC (paper eq. 1):
+one matrix whatever N is.
 
 Scenarios (config/scenarios/*.yaml) name a DC per agent for one or more cases::
 

@@ -111,7 +111,7 @@ def make_executor(context=None):
 
 
 def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) -> None:
-    """The main() of a one-node executable (STYLE.md form).
+    """The main() of a one-node executable, in the ros2/demos form.
 
     rclpy.init, build the node, spin; Ctrl-C or an external shutdown end it cleanly (exit 0),
     a ParameterError prints its message and exits with status 2.

@@ -1,4 +1,4 @@
-"""Explicit QoS profiles of the topic contract (docs/ROS.md, DESIGN.md)."""
+"""Explicit QoS profiles of the topic contract (docs/ROS.md)."""
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

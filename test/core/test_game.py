@@ -206,10 +206,10 @@ def test_hold_stays_without_collision_and_blocks_others():
 @pytest.mark.parametrize('n_objects', [3, 30])     # rejection sampling / free-cell list
 def test_respawn_keeps_the_count_on_free_object_cells(n_objects):
     world = load_world('tiny')
-    game = Game(world, GameConfig(map='tiny', n_agents=2, n_objects=n_objects), n_envs=4,
-                seed=0)
+    game = Game(world, GameConfig(map='tiny', n_agents=2, n_objects=n_objects,
+                                  episode_steps=40), n_envs=4, seed=0)
     rng = np.random.default_rng(0)
-    collected = 0
+    collected = resets = 0
     for _ in range(150):
         result = game.step(rng.integers(4, size=(4, 2)))
         collected += result.collected.sum()
@@ -217,6 +217,8 @@ def test_respawn_keeps_the_count_on_free_object_cells(n_objects):
         assert not (game.objects & ~world.object_area).any()
         env = np.arange(4)[:, None]
         assert not game.objects[env, game.positions[..., 0], game.positions[..., 1]].any()
-        if game.done:
+        if game.done:                      # the count holds across resets too
             game.reset()
-    assert collected > 10
+            resets += 1
+            assert (game.objects.sum(axis=(1, 2)) == n_objects).all()
+    assert collected > 10 and resets == 3

@@ -46,7 +46,12 @@ def test_game_observation_shapes_and_planes():
     assert (obs.adc == 3).all()                     # three others, all entire
     env = np.arange(2)[:, None]
     view_objects = obs.local_view[:, :, -1].sum(axis=(-2, -1))
-    assert view_objects.shape == (2, 4) and view_objects.max() <= 49
+    assert view_objects.shape == (2, 4)
+    for e in range(2):                     # the objects plane counts the 7 x 7 window's objects
+        for i in range(4):
+            x, y = game.positions[e, i]
+            window = game.objects[e, max(0, x - 3):x + 4, max(0, y - 3):y + 4]
+            assert view_objects[e, i] == window.sum()
     assert obs.local_view[env, np.arange(4), 0, 3, 3].all()
 
 

@@ -198,8 +198,19 @@ def test_episode_json_round_trip():
 
 
 def test_no_rclpy_init_needed():
-    import rclpy
-    assert not rclpy.ok()
+    """The conversions are pure: a fresh process that never calls rclpy.init uses them."""
+    import subprocess
+    import sys
+    code = ('import numpy as np, rclpy\n'
+            'from sfda_ros.ros import conversions as cv\n'
+            'info = cv.make_info((49, 25))\n'
+            'grid = np.zeros((49, 25), bool); grid[3, 7] = True\n'
+            'back = cv.msg_to_dc(cv.dc_to_msg(grid, info), info)\n'
+            'assert (back == grid).all() and not rclpy.ok()\n'
+            'print("pure")\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and 'pure' in out.stdout, out.stderr
 
 
 def test_decision_latency_summary():
