@@ -9,8 +9,9 @@ goal k received by the sim - state k published by the sim, per agent and state; 
 / wall seconds of the measured episodes. This script only reads the latched /sim/episode
 summaries, so it adds no process that works per step.
 
-The last two lines are `decision_latency_p99_ms: <x>` and `lockstep_steps_per_s_4agents: <x>`
-(both of the 4-agent, 4-process configuration, the ROS default).
+The last three lines are `decision_latency_p95_ms: <x>`, `decision_latency_p99_ms: <x>` and
+`lockstep_steps_per_s_4agents: <x>` (all of the 4-agent, 4-process configuration, the ROS
+default).
 
     .venv/bin/python benchmarks/bench_ros.py [--episodes 3] [--with-16-processes]
 """
@@ -195,7 +196,8 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir):
     lat = np.array([v for s in measured for agent in s['latency_ms'] for v in agent])
     late = sum(sum(s['late']) for s in measured)
     return {'label': label, 'steps_per_s': steps_per_s, 'p50': float(np.percentile(lat, 50)),
-            'p99': float(np.percentile(lat, 99)), 'max': float(lat.max()), 'late': late,
+            'p95': float(np.percentile(lat, 95)), 'p99': float(np.percentile(lat, 99)),
+            'max': float(lat.max()), 'late': late,
             'states': steps, 'latency_ms': [s['latency_ms'] for s in measured]}
 
 
@@ -230,7 +232,8 @@ def main():
             r = run_config(label, n, compose, episodes, base + k, map_path, folder)
             results.append(r)
             print(f"{r['label']:<26} {r['steps_per_s']:7.1f} steps/s   decision latency "
-                  f"p50 {r['p50']:6.2f} ms  p99 {r['p99']:6.2f} ms  max {r['max']:6.1f} ms  "
+                  f"p50 {r['p50']:6.2f} ms  p95 {r['p95']:6.2f} ms  p99 {r['p99']:6.2f} ms  "
+                  f"max {r['max']:6.1f} ms  "
                   f"({r['states']} states, {r['late']} late goals)", flush=True)
     if args.json:
         import json
@@ -238,6 +241,7 @@ def main():
             json.dump({'decision_ms': cost, 'scheduling_stalls': stalls, 'configs': results},
                       stream)
     main4 = results[0]
+    print(f"decision_latency_p95_ms: {main4['p95']:.2f}")
     print(f"decision_latency_p99_ms: {main4['p99']:.2f}")
     print(f"lockstep_steps_per_s_4agents: {main4['steps_per_s']:.1f}")
 
