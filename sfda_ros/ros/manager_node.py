@@ -32,8 +32,8 @@ from std_msgs.msg import String
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, AGENT_NAMESPACE, agent_ns, check, declare
-from sfda_ros.ros.params import log_limited
+from sfda_ros.ros.params import accept_dc, agent_ns, check, declare
+from sfda_ros.ros.params import log_limited, report_unknown_agents
 from sfda_ros.ros.params import spin_single_node
 
 PARAMETERS = {
@@ -271,16 +271,7 @@ class ManagerNode(Node):
             self.apply_case()             # back to the case's first assignment
 
     def scan_unknown_agents(self) -> None:
-        for name, _types in self.get_topic_names_and_types():
-            if not name.endswith('/dc'):
-                continue
-            match = AGENT_NAMESPACE.search(name[:-len('/dc')])
-            if match and int(match.group(1)) >= self.n and name not in self.reported_unknown:
-                self.reported_unknown.add(name)
-                self.counters['unknown_agent'] += 1
-                self.get_logger().error(
-                    f'{name}: agent {match.group(1)} is not in the team (agents 0..{self.n - 1});'
-                    f' ignored (unknown_agent #{self.counters["unknown_agent"]})')
+        report_unknown_agents(self, '/dc', self.n, self.reported_unknown)
 
 
 def main(args=None):

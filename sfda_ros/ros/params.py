@@ -150,6 +150,21 @@ def shut_down_by_signal() -> bool:
     return not rclpy.ok()
 
 
+def report_unknown_agents(node, suffix: str, n_agents: int, reported: set) -> None:
+    """Log once (error, counter `unknown_agent`) each topic `/agent_<k><suffix>` on the graph
+    with k >= n_agents: nothing in the team reads it (`reported` remembers the topics)."""
+    for name, _types in node.get_topic_names_and_types():
+        if not name.endswith(suffix):
+            continue
+        match = AGENT_NAMESPACE.search(name[:-len(suffix)])
+        if match and int(match.group(1)) >= n_agents and name not in reported:
+            reported.add(name)
+            node.counters['unknown_agent'] += 1
+            node.get_logger().error(
+                f'{name}: agent {match.group(1)} is not in the team (agents 0..{n_agents - 1});'
+                f' ignored (unknown_agent #{node.counters["unknown_agent"]})')
+
+
 def log_limited(node, key: str, text: str, level: str = 'error') -> int:
     """Count `key` in node.counters and log `text`: the first 5 times, then every 100th (a
     1 kHz stream of bad input prints about 10 lines a second, not a thousand). Returns the

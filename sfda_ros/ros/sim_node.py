@@ -40,6 +40,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_ns, check, declare, ParameterError
+from sfda_ros.ros.params import report_unknown_agents
 from sfda_ros.ros.params import spin_single_node
 
 _DEFAULT_GAME = GameConfig()
@@ -140,6 +141,9 @@ class SimNode(Node):
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
             for i in range(self.n)]
+        self.reported_unknown = set()      # /agent_k/goal_pose topics with k >= n, said once
+        self.create_timer(1.0, lambda: report_unknown_agents(self, '/goal_pose', self.n,
+                                                             self.reported_unknown))
         for i in range(self.n):
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
                                          lambda msg, _gid, i=i: self.on_dc(i, msg))
@@ -330,6 +334,7 @@ class SimNode(Node):
 
     def on_goal(self, i: int, msg: PoseStamped) -> None:
         if not self.running:
+            self.counters['goal_while_stopped'] += 1     # before state 0 or after the last
             return
         stamp = cv.stamp_to_ns(msg.header.stamp)
         now = self.state_stamp_ns()
@@ -344,7 +349,7 @@ class SimNode(Node):
                 return
             self.latest_goal[i] = msg
             return
-        if stamp <= self.answered[i]:
+        if stamp == self.answered[i]:
             self.counters['goal_duplicate'] += 1   # a repeated answer to a re-published state
             return
         if stamp < now:

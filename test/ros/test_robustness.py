@@ -215,6 +215,39 @@ def test_goal_with_huge_or_non_finite_numbers_is_refused_and_the_sim_plays_on(ro
     assert 'outside the' in out and 'non-finite' in out and 'Traceback' not in out
 
 
+def test_goal_drops_are_counted_and_reported(ros):
+    """A goal for an agent outside the team, an old-stamped and a negative-stamped goal each
+    get a line and a counter; a repeated answer is a counted duplicate."""
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseStamped
+    episodes = []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    stamps = []
+    ros.node.create_subscription(PoseArray, '/agents/poses',
+                                 lambda m: stamps.append(m.header.stamp), qos.STATE)
+    goal = ros.node.create_publisher(PoseStamped, '/agent_0/goal_pose', qos.STATE)
+    stranger = ros.node.create_publisher(PoseStamped, '/agent_3/goal_pose', qos.STATE)
+    sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 6,
+                                        'action_timeout': 0.5})
+    assert ros.spin_until(lambda: len(stamps) >= 2, 30), sim.output()
+    here = tuple(WORLD.start_cells[0])
+    first = stamps[0]
+    stranger.publish(cv.goal_to_msg(here, INFO, stamps[-1]))
+    current = stamps[-1]
+    goal.publish(cv.goal_to_msg(here, INFO, current))               # hold: answered
+    ros.spin_for(0.1)
+    goal.publish(cv.goal_to_msg(here, INFO, current))               # duplicate
+    if cv.stamp_to_ns(first) < cv.stamp_to_ns(current):
+        goal.publish(cv.goal_to_msg(here, INFO, first))             # stale (older state)
+    goal.publish(cv.goal_to_msg(here, INFO, Time(sec=-5)))          # negative stamp: stale
+    assert ros.spin_until(lambda: episodes, 30), sim.output()
+    counters = episodes[0]['counters']
+    assert counters.get('goal_duplicate', 0) >= 1 and counters.get('goal_stale', 0) >= 1
+    assert sim.wait_for_output('agent 3 is not in the team', 10), sim.output()
+    assert 'before the current state' in sim.output()
+
+
 def test_policy_that_dies_does_not_stop_the_others(ros):
     episodes = []
     ros.node.create_subscription(String, '/sim/episode',
