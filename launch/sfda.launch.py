@@ -10,7 +10,10 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
+from launch.actions import RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -42,9 +45,15 @@ def _nodes(context):
     from sfda_ros.core.dc import reassigns_during_play
     if reassigns_during_play(value['scenario']):
         sim['episode_dcs'] = True      # random draws, schedules: state 0 waits for the DCs
+    # episodes > 0: the sim exits after the last one and the whole launch ends with it
+    sim['exit_when_done'] = sim['episodes'] > 0
+    sim_node = Node(package='sfda_ros', executable='sim', name='sim', output='screen',
+                    parameters=[params_file, sim])
     nodes = [
-        Node(package='sfda_ros', executable='sim', name='sim', output='screen',
-             parameters=[params_file, sim]),
+        sim_node,
+        RegisterEventHandler(OnProcessExit(
+            target_action=sim_node,
+            on_exit=[EmitEvent(event=Shutdown(reason='the sim has played its episodes'))])),
         Node(package='sfda_ros', executable='manager', name='manager', output='screen',
              parameters=[params_file, {
                  'n_agents': n_agents, 'scenario': value['scenario'], 'case': value['case'],

@@ -28,6 +28,8 @@ sim:
     publish_odom: true
     record_trajectory: false
     record_latency: false    # lockstep: every decision latency (ms) in /sim/episode
+    exit_when_done: false    # with episodes > 0: exit 1 s after the last episode (the launch file
+                             # sets it, so `ros2 launch ... episodes:=3` ends)
 manager:
   ros__parameters:
     scenario: exp2           # paper_biased | pattern1 | pattern2 | exp2 | random | a path

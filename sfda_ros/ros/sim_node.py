@@ -72,6 +72,8 @@ PARAMETERS = {
     'publish_odom': (True, 'publish /agent_i/odom every step'),
     'record_trajectory': (False, "add every step's positions and actions to /sim/episode"),
     'record_latency': (False, 'lockstep: add every decision latency (ms) to /sim/episode'),
+    'exit_when_done': (False, 'with episodes > 0: end the process (exit 0) 1 s after the last '
+                              'episode (the launch file then ends the launch)'),
 }
 
 
@@ -276,8 +278,16 @@ class SimNode(Node):
         if self.p['episodes'] and self.episodes_done >= self.p['episodes']:
             self.finished = True
             self.get_logger().info(f'played {self.episodes_done} episodes; stepping stops')
+            if self.p['exit_when_done']:
+                # 1 s for the latched /sim/episode to reach its readers, then a clean exit
+                self.exit_timer = self.create_timer(1.0, self.exit_now)
             return
         self.start_episode()
+
+    def exit_now(self) -> None:
+        self.exit_timer.cancel()
+        self.get_logger().info('exit_when_done: ending the sim')
+        self.context.try_shutdown()      # the executor stops; main() exits 0
 
     # -- state out -------------------------------------------------------------------------
 

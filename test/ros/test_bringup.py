@@ -128,3 +128,62 @@ def test_nodes_start_with_the_params_file(ros, module):
             'policy_node': 'agent_1: policy greedy'}[module]
     assert node.wait_for_output(text, 20), node.output()
     assert node.stop() == 0, node.output()
+
+
+def load_launch_file_with_stub_launch(monkeypatch):
+    """The launch file's module, on stand-ins of launch / launch_ros (not on PyPI) that record
+    what the file builds."""
+    import importlib.util
+    import sys
+    import types
+
+    class Recorded:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return context[self.name]
+    names = {'launch': ['LaunchDescription'],
+             'launch.actions': ['DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction',
+                                'RegisterEventHandler'],
+             'launch.event_handlers': ['OnProcessExit'], 'launch.events': ['Shutdown'],
+             'launch_ros.actions': ['Node']}
+    for module, classes in names.items():
+        stub = types.ModuleType(module)
+        for cls in classes:
+            setattr(stub, cls, type(cls, (Recorded,), {}))
+        monkeypatch.setitem(sys.modules, module, stub)
+    substitutions = types.ModuleType('launch.substitutions')
+    substitutions.LaunchConfiguration = LaunchConfiguration
+    monkeypatch.setitem(sys.modules, 'launch.substitutions', substitutions)
+    monkeypatch.setitem(sys.modules, 'launch_ros', types.ModuleType('launch_ros'))
+    spec = importlib.util.spec_from_file_location('sfda_launch', LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('episodes, ends', [('3', True), ('0', False)])
+def test_launch_ends_when_the_sim_has_played_its_episodes(monkeypatch, episodes, ends):
+    module = load_launch_file_with_stub_launch(monkeypatch)
+    context = {name: default for name, (default, _text) in module.ARGUMENTS.items()}
+    context.update(episodes=episodes, params_file=PARAMS_FILE)
+    actions = module._nodes(context)
+    sim = next(a for a in actions if a.kwargs.get('executable') == 'sim')
+    assert sim.kwargs['parameters'][1]['exit_when_done'] is ends
+    handler = next(a for a in actions if type(a).__name__ == 'RegisterEventHandler')
+    on_exit = handler.args[0]
+    assert on_exit.kwargs['target_action'] is sim
+    assert type(on_exit.kwargs['on_exit'][0].kwargs['event']).__name__ == 'Shutdown'
+
+
+def test_sim_with_exit_when_done_ends_cleanly_after_its_episodes(ros):
+    sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 3,
+                                        'action_timeout': 0.2, 'startup_timeout': 0.5,
+                                        'exit_when_done': True})
+    assert sim.popen.wait(timeout=60) == 0, sim.output()
+    assert 'played 1 episodes' in sim.output() and 'Traceback' not in sim.output()
