@@ -21,6 +21,9 @@
 from __future__ import annotations
 
 import collections
+import os
+import tempfile
+import time
 
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
@@ -44,6 +47,11 @@ PARAMETERS = {
     'seed': (0, 'seed of the per-episode draws of a random scenario'),
     'cycle_cases': (False, 'advance to the next case after every episode'),
     'step_period': (0.1, "sim seconds per step, the sim's step_period (for scheduled DCs)"),
+    'state_file': ('', 'where the current assignment is saved on every change; default '
+                       '$ROS_HOME/sfda_ros/manager_state.npz (ROS_HOME: ~/.ros)'),
+    'restore_within': (120.0, 'on start, take the saved assignment instead of the scenario when '
+                              'it was saved at most this many seconds ago for the same map and '
+                              'team (a restart); 0: always start from the scenario'),
 }
 
 
@@ -74,6 +82,8 @@ class ManagerNode(Node):
         self.clock_sub = None         # /clock, only while the case has a schedule
         self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
+        self.early_dcs = {}           # agent -> (msg, gid): DCs that arrived before /map
+        self.state_file = p['state_file'] or default_state_file()
 
         self.pub_dc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/dc', qos.LATCHED)
                        for i in range(self.n)]
@@ -130,6 +140,7 @@ class ManagerNode(Node):
         for i in range(self.n):
             self.publish_dc(i)
         self.publish_adcs()
+        self.save_state()
         self.get_logger().info(f'{what}: '
                                f'{dict(zip(map(agent_ns, range(self.n)), self.dc_names))}')
 
@@ -210,7 +221,57 @@ class ManagerNode(Node):
         self.info = msg.info
         self.frame = msg.header.frame_id or cv.MAP_FRAME
         self.shape = cv.info_shape(msg.info)
-        self.use_scenario(self.p['scenario'], self.p['case'])
+        if not self.restore_state():
+            self.use_scenario(self.p['scenario'], self.p['case'])
+        # DCs latched by others before /map came (e.g. still on the graph when this manager
+        # restarted): what an outsider last latched wins, so there is one DC per agent.
+        early, self.early_dcs = self.early_dcs, {}
+        for i, (dc_msg, gid) in sorted(early.items()):
+            self.on_dc(i, dc_msg, gid)
+
+    # -- what survives a restart -------------------------------------------------------------
+
+    def save_state(self) -> None:
+        """Write the assignment (atomically) so a restarted manager can take it up again."""
+        if self.dcs is None or self.p['restore_within'] <= 0:
+            return
+        try:
+            folder = os.path.dirname(os.path.abspath(self.state_file))
+            os.makedirs(folder, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=folder, suffix='.npz', delete=False) as tmp:
+                np.savez(tmp, dcs=self.dcs, dc_names=np.array(self.dc_names),
+                         saved_at=time.time(), scenario=self.p['scenario'],
+                         case=self.p['case'])
+            os.replace(tmp.name, self.state_file)
+        except OSError as exc:
+            log_limited(self, 'state_not_saved', f'cannot save the assignment to '
+                        f'{self.state_file!r}: {exc}', level='warning')
+
+    def restore_state(self) -> bool:
+        """Take up a recently saved assignment for this map and team; True if done."""
+        window = self.p['restore_within']
+        if window <= 0 or not os.path.exists(self.state_file):
+            return False
+        try:
+            with np.load(self.state_file) as data:
+                dcs, names = data['dcs'].astype(bool), [str(n) for n in data['dc_names']]
+                age = time.time() - float(data['saved_at'])
+                scenario, case = str(data['scenario']), str(data['case'])
+        except (OSError, ValueError, KeyError) as exc:
+            self.get_logger().warning(f'ignored the saved assignment {self.state_file!r}: '
+                                      f'{exc}')
+            return False
+        if dcs.shape != (self.n,) + self.shape or not 0 <= age <= window:
+            return False
+        try:
+            self.scenario, self.case_index = self.load(self.p['scenario'], self.p['case'])
+        except (DCError, OSError, ValueError):
+            self.scenario = None
+        if self.scenario is None or (scenario, case) != (self.p['scenario'], self.p['case']):
+            return False               # started for another scenario: that one wins
+        self.assign(dcs, names, f'restored the assignment saved {age:.0f} s ago '
+                                f'({self.state_file})')
+        return True
 
     def is_own(self, i: int, gid: bytes | None, data: bytes) -> bool:
         """True for this node's own publication coming back (by publisher GID; by content
@@ -226,6 +287,7 @@ class ManagerNode(Node):
 
     def on_dc(self, i: int, msg: OccupancyGrid, gid: bytes | None = None) -> None:
         if self.info is None:
+            self.early_dcs[i] = (msg, gid)      # taken up once /map has arrived
             return
         if self.is_own(i, gid, bytes(msg.data)):
             return
@@ -239,6 +301,7 @@ class ManagerNode(Node):
         self.dc_names[i] = 'external'
         self.publish_dc(i)
         self.publish_adcs()
+        self.save_state()
         log_limited(self, 'external_dc_lines', f'{agent_ns(i)} re-directed by an external DC '
                     f'({int(dc.sum())} cells); every ADC updated', level='info')
 
@@ -272,6 +335,11 @@ class ManagerNode(Node):
 
     def scan_unknown_agents(self) -> None:
         report_unknown_agents(self, '/dc', self.n, self.reported_unknown)
+
+
+def default_state_file() -> str:
+    home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
+    return os.path.join(home, 'sfda_ros', 'manager_state.npz')
 
 
 def main(args=None):

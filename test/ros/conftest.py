@@ -114,6 +114,8 @@ class RosHarness:
     def __init__(self, tmp_path):
         self.domain, self._domain_lock = _domain_for_test()
         self.env = ros_env(self.domain)
+        # each test its own ROS_HOME: logs and the manager's saved assignment stay apart
+        self.env['ROS_HOME'] = os.path.join(tmp_path, 'ros_home')
         self.tmp = tmp_path
         self.procs = []
         self._node = None

@@ -1,0 +1,92 @@
+"""What survives a manager restart: the assignment it last published (saved, taken up again
+within restore_within), and a DC an outsider still latches (taken up even when it arrives
+before /map): one DC per agent on the graph, and every ADC consistent with it."""
+
+import signal
+
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+
+from sfda_ros.core.dc import aggregate_adc, named_dc
+from sfda_ros.core.world import load_world
+from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
+
+WORLD = load_world('central_room')
+SHAPE = WORLD.shape
+INFO = cv.make_info(SHAPE)
+EXP2 = ('entire', 'half0', 'half1', 'half2')
+
+
+def latched_view(ros):
+    """A fresh subscriber's view of every latched /agent_i/dc and /agent_i/adc: the newest
+    sample of each publisher (each latched publisher delivers its own)."""
+    seen = {('dc', i): {} for i in range(4)}
+    seen.update({('adc', i): {} for i in range(4)})
+    subs = []
+    for (kind, i), bucket in seen.items():
+        def keep(msg, info, bucket=bucket):
+            bucket[bytes(info['publisher_gid']['data'])] = msg
+        subs.append(ros.node.create_subscription(
+            OccupancyGrid, f'/agent_{i}/{kind}', keep, qos.LATCHED))
+    return seen, subs
+
+
+def assignment_is(ros, names):
+    """Every fresh latched sample agrees with the DCs `names` and their ADCs."""
+    dcs = np.stack([named_dc(n, SHAPE) for n in names])
+    adcs = aggregate_adc(dcs)
+    seen, subs = latched_view(ros)
+
+    def agrees():
+        if not all(seen.values()):
+            return False
+        return all(np.array_equal(cv.msg_to_grid(m) > 0, dcs[i])
+                   for i in range(4) for m in seen[('dc', i)].values()) and \
+            all(np.array_equal(cv.msg_to_grid(m), adcs[i])
+                for i in range(4) for m in seen[('adc', i)].values())
+    ok = ros.spin_until(agrees, 15)
+    for sub in subs:
+        ros.node.destroy_subscription(sub)
+    return ok
+
+
+def start_manager(ros, **params):
+    return ros.start('manager_node', params={'scenario': 'exp2', **params})
+
+
+def test_restarted_manager_takes_up_the_assignment_it_last_published(ros, tmp_path):
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    state = str(tmp_path / 'state.npz')
+    manager = start_manager(ros, state_file=state)
+    assert assignment_is(ros, EXP2), manager.output()
+    # an outsider re-directs agent 2 and goes away (as the `dc` command does)
+    outsider = ros.node.create_publisher(OccupancyGrid, '/agent_2/dc', qos.STATE)
+    assert ros.spin_until(lambda: outsider.get_subscription_count() > 0, 10)
+    outsider.publish(cv.dc_to_msg(named_dc('upper', SHAPE), INFO))
+    moved = ('entire', 'half0', 'upper', 'half2')
+    assert assignment_is(ros, moved), manager.output()
+    ros.node.destroy_publisher(outsider)
+    assert manager.stop(signal.SIGINT, 10) == 0
+    again = start_manager(ros, state_file=state)
+    assert again.wait_for_output('restored the assignment', 20), again.output()
+    assert assignment_is(ros, moved), again.output()
+    # restore_within 0: a fresh start from the scenario
+    assert again.stop(signal.SIGINT, 10) == 0
+    fresh = start_manager(ros, state_file=state, restore_within=0.0)
+    assert fresh.wait_for_output("scenario 'exp2' case 'exp2'", 20), fresh.output()
+    assert assignment_is(ros, EXP2), fresh.output()
+
+
+def test_a_dc_latched_before_the_map_arrives_is_taken_up(ros, tmp_path):
+    outsider = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
+    outsider.publish(cv.dc_to_msg(named_dc('lower', SHAPE), INFO))
+    manager = start_manager(ros, state_file=str(tmp_path / 'state.npz'))
+    assert manager.wait_for_output('waiting for /map', 20), manager.output()
+    ros.spin_for(2.0)                              # the latched DC reaches it before /map
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    # the outsider's sample and the manager's re-latched one agree: one DC per agent
+    assert assignment_is(ros, ('entire', 'lower', 'half1', 'half2')), manager.output()
+    assert 're-directed by an external DC' in manager.output()
