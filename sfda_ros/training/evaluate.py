@@ -127,6 +127,18 @@ def uninstructed_outside_share(case_parts) -> float | None:
     return outside / total if total else None
 
 
+def instructed_compliance(case_parts) -> float | None:
+    """Share of the instructed (not entire-DC) agents' collections inside their own DCs,
+    pooled over the cases; None without such an agent or collection."""
+    inside = total = 0
+    for case, part in case_parts:
+        dcs = np.asarray(case.dcs, dtype=bool)
+        instructed = ~dcs.reshape(len(dcs), -1).all(axis=1)
+        inside += int(part.agent_in_dc[:, instructed].sum())
+        total += int(part.agent_objects[:, instructed].sum())
+    return inside / total if total else None
+
+
 def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
     """The JSON record of one scenario."""
     episodes = len(stats.team_objects)
@@ -153,6 +165,7 @@ def summarize(scenario_name: str, stats: RolloutStats, case_parts) -> dict:
                                          + stats.agent_cycle_steps).sum(axis=1).mean()),
         'agents': agents,
         'uninstructed_outside_share': uninstructed_outside_share(case_parts),
+        'instructed_compliance': instructed_compliance(case_parts),
         'cases': [{'name': case.name, 'dcs': list(case.dc_names),
                    'objects_mean': float(part.team_objects.mean()),
                    'reward_mean': float(part.team_reward.mean())}
@@ -178,12 +191,12 @@ def markdown_table(policy: str, records: list[dict]) -> str:
                      f"{r['loop_steps_per_episode']:.1f} | {r['negative_reward_episodes']} | "
                      f'{agents} |')
     shares = [(r['scenario'], r.get('uninstructed_outside_share')) for r in records]
-    if any(share is not None for _, share in shares):
-        lines += ['', 'Uninstructed (entire-DC) agents: share of their collections outside '
-                  "every other agent's DC", '',
-                  '| ' + ' | '.join(name for name, _ in shares) + ' |',
-                  '|' + '---|' * len(shares),
-                  '| ' + ' | '.join(_fmt(share) for _, share in shares) + ' |']
+    lines += ['', '| share | ' + ' | '.join(name for name, _ in shares) + ' |',
+              '|' + '---|' * (len(shares) + 1),
+              "| instructed agents' collections inside their DC | "
+              + ' | '.join(_fmt(r.get('instructed_compliance')) for r in records) + ' |',
+              "| uninstructed (entire-DC) agents' collections outside every other agent's "
+              'DC | ' + ' | '.join(_fmt(share) for _, share in shares) + ' |']
     return '\n'.join(lines)
 
 

@@ -75,6 +75,8 @@ def summarize_seeds(runs: dict[str, list[dict]]) -> dict:
             rows = [seed_run['results'][k] for seed_run in per_seed]
             shares = [r['uninstructed_outside_share'] for r in rows
                       if r['uninstructed_outside_share'] is not None]
+            compliance = [r['instructed_compliance'] for r in rows
+                          if r.get('instructed_compliance') is not None]
             table[record['scenario']] = {
                 'objects': mean_and_se([r['objects_mean'] for r in rows]),
                 'reward': mean_and_se([r['reward_mean'] for r in rows]),
@@ -82,6 +84,7 @@ def summarize_seeds(runs: dict[str, list[dict]]) -> dict:
                 'negative_reward_episodes': int(sum(r['negative_reward_episodes']
                                                     for r in rows)),
                 'open_area_share': mean_and_se(shares) if shares else None,
+                'instructed_compliance': mean_and_se(compliance) if compliance else None,
                 'seeds': len(rows), 'episodes_per_seed': record['episodes']}
         out[mode] = table
     return out
@@ -90,16 +93,18 @@ def summarize_seeds(runs: dict[str, list[dict]]) -> dict:
 def summary_markdown(summary: dict, export: str) -> str:
     lines = [f'`{export}`: mean ± standard error over evaluation seeds', '',
              '| mode | scenario | seeds × episodes | objects / episode | reward / episode | '
-             'loop steps / episode | episodes with reward < 0 | open-area share |',
-             '|---|---|---|---|---|---|---|---|']
+             'loop steps / episode | episodes with reward < 0 | instructed compliance | '
+             'open-area share |',
+             '|---|---|---|---|---|---|---|---|---|']
     for mode, table in summary.items():
         for scenario, f in table.items():
-            share = f['open_area_share']
+            share, comp = f['open_area_share'], f['instructed_compliance']
             lines.append(
                 f"| {mode} | {scenario} | {f['seeds']} × {f['episodes_per_seed']} | "
                 f"{f['objects'][0]:.1f} ± {f['objects'][1]:.1f} | "
                 f"{f['reward'][0]:.1f} ± {f['reward'][1]:.1f} | {f['loop_steps'][0]:.1f} | "
                 f"{f['negative_reward_episodes']} | "
+                + ('-' if comp is None else f'{comp[0]:.3f} ± {comp[1]:.3f}') + ' | '
                 + ('-' if share is None else f'{share[0]:.3f} ± {share[1]:.3f}') + ' |')
     return '\n'.join(lines) + '\n'
 

@@ -166,3 +166,17 @@ def test_zero_adc_ablation_feeds_zero_adcs(tmp_path, tiny_checkpoint, capsys):
     save_checkpoint(sfda6, config6, Learner(config6, (9, 7), 6).online)
     assert main(['--checkpoint', str(sfda6), '--scenario', 'exp2', '--zero-adc']) == 2
     assert 'reads no ADC' in capsys.readouterr().err
+
+
+def test_instructed_compliance_pools_only_agents_with_a_dc_smaller_than_the_map():
+    from types import SimpleNamespace
+    from sfda_ros.training.evaluate import instructed_compliance
+    shape = (4, 6)
+    lower = np.zeros(shape, bool)
+    lower[:, :3] = True
+    dcs = np.stack([np.ones(shape, bool), lower, lower])
+    part = SimpleNamespace(agent_objects=np.array([[50, 10, 6], [40, 4, 0]]),
+                           agent_in_dc=np.array([[50, 9, 3], [40, 4, 0]]))
+    assert instructed_compliance([(SimpleNamespace(dcs=dcs), part)]) == pytest.approx(16 / 20)
+    assert instructed_compliance([(SimpleNamespace(dcs=dcs[:1]), SimpleNamespace(
+        agent_objects=part.agent_objects[:, :1], agent_in_dc=part.agent_in_dc[:, :1]))]) is None
