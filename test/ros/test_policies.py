@@ -181,14 +181,18 @@ class _FakeNode:
         pass
 
 
-@pytest.mark.parametrize('kind', ['sfda7', 'sfda6'])
-def test_team_batch_gives_the_actions_of_separate_nodes(kind):
+@pytest.mark.parametrize('kind, memory', [('sfda7', None), ('sfda6', None), ('sfda7', 8)])
+def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
+    """Also with the loop guard (memory 8): each member keeps its own guard state."""
     from sfda_ros.core.config import GameConfig
     from sfda_ros.core.game import Game
     from sfda_ros.ros.policy_node import TeamBatch
     n = 4
     batched = [_FakeNode(i, untrained_brain(kind, n, SHAPE, i, 0, 'cpu')) for i in range(n)]
     solo = [untrained_brain(kind, n, SHAPE, i, 0, 'cpu') for i in range(n)]
+    if memory is not None:
+        for brain in [node.brain for node in batched] + solo:
+            brain.enable_loop_guard(memory)
     batch = TeamBatch(batched)
     game = Game(WORLD, GameConfig(), 1, 0)
     dc = np.ones(SHAPE, bool)
@@ -200,6 +204,8 @@ def test_team_batch_gives_the_actions_of_separate_nodes(kind):
         want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
         assert [node.action for node in batched] == want
         game.step(np.array([want]))
+    if memory is not None:       # the guard did step in (an untrained net loops at once)
+        assert sum(brain.guard.guarded for brain in solo) > 0
 
 
 def test_policy_inputs_equal_the_core_observation(tmp_path):
