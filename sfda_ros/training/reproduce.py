@@ -11,7 +11,8 @@
 2. export: RUN_DIR/last.pt -> EXPORT (weights and config only, a few MB);
 3. evaluate: the exported policy on every scenario, once per evaluation seed, pure greedy and
    (with --loop-guard) with the loop guard too; OUT/<mode>_seed<k>.json per run and
-   OUT/summary.md + summary.json: mean and standard error over the seeds.
+   OUT/summary.md + summary.json: mean and standard error over the seeds; --heatmaps adds
+   the per-agent heatmaps of the first seed (OUT/heatmaps_<mode>/<scenario>.png).
 
 --evaluate-only skips steps 1 and 2 (the figures of a shipped policy).
 `--device cuda` without a CUDA device stops before any work with exit 2. On a GPU the paper's
@@ -52,6 +53,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='evaluation seeds (default 1 2 3 4; training uses train.seed)')
     parser.add_argument('--loop-guard', action='store_true',
                         help='also evaluate with the loop guard (memory 8)')
+    parser.add_argument('--heatmaps', action='store_true',
+                        help='per-agent heatmaps of the first seed, OUT/heatmaps_<mode>/')
     parser.add_argument('--no-progress', action='store_true')
     args = parser.parse_args(argv)
     if not args.evaluate_only and not (args.config and args.run_dir):
@@ -159,6 +162,9 @@ def evaluate_seeds(args, counters: dict) -> int:
                          '--device', args.device or 'cpu'] + extra
             for scenario in args.scenario or DEFAULT_SCENARIOS:
                 eval_args += ['--scenario', scenario]
+            if args.heatmaps and seed == args.seeds[0]:
+                eval_args += ['--heatmaps', os.path.join(
+                    args.out, f"heatmaps_{mode.replace(' ', '_')}")]
             code = evaluate.main(eval_args)
             if code != 0:
                 return code

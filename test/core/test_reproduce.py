@@ -24,7 +24,7 @@ def pipeline(tmp_path, device, overrides=QUICK):
     scenario.write_text(SCENARIO)
     args = ['--config', TINY, '--run-dir', str(tmp_path / 'run'), '--export',
             str(tmp_path / 'policy.pt'), '--out', str(tmp_path / 'out'), '--scenario',
-            str(scenario), '--episodes', '2', '--seeds', '1', '2', '--loop-guard',
+            str(scenario), '--episodes', '2', '--seeds', '1', '2', '--loop-guard', '--heatmaps',
             '--device', device, '--no-progress'] + [x for o in overrides for x in ('--set', o)]
     return main(args)
 
@@ -39,6 +39,7 @@ def check_outputs(tmp_path, episodes):
         figures = summary['summary'][mode]['tiny_case']
         assert figures['seeds'] == 2 and figures['episodes_per_seed'] == 2
     assert (tmp_path / 'out' / 'greedy_seed2.json').exists()
+    assert (tmp_path / 'out' / 'heatmaps_loop_guard' / 'tiny_case.png').exists()
     assert 'loop guard' in (tmp_path / 'out' / 'summary.md').read_text()
 
 
