@@ -1,7 +1,7 @@
 """sim + manager + N policy nodes (namespaces agent_0..agent_{N-1}) on a ROS 2 distro.
 
-    ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 policy:=checkpoint \
-        checkpoint:=/path/sfda7.pt episodes:=3
+    ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 episodes:=3
+    ros2 launch sfda_ros sfda.launch.py policy:=checkpoint checkpoint:=/path/sfda7.pt
 
 Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
 """
@@ -21,8 +21,9 @@ ARGUMENTS = {
     'n_agents': ('4', 'N, number of agents and policy nodes'),
     'scenario': ('pattern1', 'DC scenario in config/scenarios/'),
     'case': ('0', 'case of the scenario (index or name)'),
-    'policy': ('greedy', 'greedy | adc_greedy | random | checkpoint | untrained_sfda7'),
-    'checkpoint': ('', 'checkpoint file for policy:=checkpoint'),
+    'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | random | untrained_sfda7'),
+    'checkpoint': ('', "checkpoint file for policy:=checkpoint; '': the shipped policy "
+                       '(models/sfda7_rich.pt, else models/sfda7_iqn.pt)'),
     'episodes': ('0', 'episodes to play (0: forever)'),
     'episode_steps': ('200', 'H, steps per episode'),
     'seed': ('0', 'game seed'),

@@ -43,8 +43,9 @@ manager:
 /**/policy:
   ros__parameters:
     agent_id: -1             # -1: from the namespace agent_<i>
-    policy: greedy           # greedy | adc_greedy | random | checkpoint | untrained_sfda7 | untrained_sfda6
-    checkpoint: ''           # for policy: checkpoint
+    policy: checkpoint       # checkpoint | greedy | adc_greedy | random | untrained_sfda7 | untrained_sfda6
+    checkpoint: ''           # for policy: checkpoint; '': the shipped models/sfda7_rich.pt
+                             # (else models/sfda7_iqn.pt)
     n_agents: 0              # untrained models: N (0: 4)
     seed: 0
     device: cpu

@@ -140,6 +140,25 @@ def load_policy(path: str | os.PathLike, device='cpu') -> tuple[Config, list[Sfd
     return config, [net.member(i).to(device).eval() for i in range(n_agents)]
 
 
+SHIPPED_POLICIES = ('sfda7_rich.pt', 'sfda7_iqn.pt')
+"""The shipped models/ files a node or `make demo` takes when no checkpoint is named, in order:
+the users' policy (rich DCs, any DC shape), then the faithful sfDA7."""
+
+
+def shipped_policy() -> str:
+    """Path of the first of SHIPPED_POLICIES in models/ (share/sfda_ros/models when
+    installed), or '' when none is there."""
+    from sfda_ros.core.config import package_share_dir
+    try:
+        folder = os.path.join(package_share_dir(), 'models')
+    except FileNotFoundError:
+        return ''
+    for name in SHIPPED_POLICIES:
+        if os.path.isfile(os.path.join(folder, name)):
+            return os.path.join(folder, name)
+    return ''
+
+
 def export_policy(source: str | os.PathLike, destination: str | os.PathLike,
                   note: dict | None = None) -> dict:
     """Copy a checkpoint's policy (config + online weights + counters) without the resume

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import glob
 import json
 import os
 import signal
@@ -23,21 +22,14 @@ import subprocess
 import sys
 import time
 
-from sfda_ros.core.config import package_share_dir
 from sfda_ros.core.dc import reassigns_during_play
 
 
 def default_checkpoint() -> str:
-    """The shipped sfDA7 checkpoint in models/ (share/sfda_ros/models when installed), or ''."""
-    try:
-        folder = os.path.join(package_share_dir(), 'models')
-    except FileNotFoundError:
-        return ''
-    for pattern in ('sfda7*.pt', '*.pt'):
-        found = sorted(glob.glob(os.path.join(folder, pattern)))
-        if found:
-            return found[0]
-    return ''
+    """The shipped policy (core.checkpoint.SHIPPED_POLICIES: the users' sfDA7, then the
+    faithful one) in models/ (share/sfda_ros/models when installed), or ''."""
+    from sfda_ros.core.checkpoint import shipped_policy
+    return shipped_policy()
 
 
 def parse_args(argv):

@@ -46,8 +46,9 @@ MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
 PARAMETERS = {
     'agent_id': (-1, 'agent this node drives; -1: from the namespace agent_<i>'),
-    'policy': ('greedy', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
-    'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'"),
+    'policy': ('checkpoint', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
+    'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'; '': the shipped policy "
+                       '(models/sfda7_rich.pt, else models/sfda7_iqn.pt)'),
     'n_agents': (0, 'N of untrained models; 0: the default GameConfig N'),
     'seed': (0, 'seed of scripted tie-breaks / IQN tau samples / untrained weights'),
     'device': ('cpu', 'torch device of the model'),
@@ -252,7 +253,8 @@ def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int,
 def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
     """The network of a checkpoint for `agent`; CheckpointError names the file and the problem."""
     if not path:
-        raise CheckpointError("policy 'checkpoint' needs parameter checkpoint:=<file.pt>")
+        raise CheckpointError("policy 'checkpoint': no checkpoint:=<file.pt> given and no "
+                              'shipped policy in models/')
     if not os.path.isfile(path):
         raise CheckpointError(f'checkpoint {path!r} does not exist')
     try:
@@ -317,6 +319,9 @@ class PolicyNode(Node):
             if p['threads'] > 0:
                 torch.set_num_threads(p['threads'])
             if p['policy'] == 'checkpoint':   # fail fast, before any topic arrives
+                if not p['checkpoint']:
+                    from sfda_ros.core.checkpoint import shipped_policy
+                    p['checkpoint'] = shipped_policy()
                 self.brain = self.guarded(checkpoint_brain(p['checkpoint'], agent, None,
                                                            p['seed'], p['device']))
         self.counters = collections.Counter()

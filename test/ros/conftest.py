@@ -122,7 +122,13 @@ class RosHarness:
         self._context = None
 
     # -- processes ---------------------------------------------------------------------
-    def start(self, module, name=None, ns=None, params=None, extra=()):
+    def start(self, module, name=None, ns=None, params=None, extra=(), bare=False):
+        if module == 'policy_node' and not bare and 'policy' not in (params or {}) and \
+                not any('policy:=' in str(a) or a == '--params-file' for a in extra):
+            # The protocol tests drive the team with the scripted greedy policy (replayable
+            # against the core, no torch start-up); the node's own default, the shipped
+            # checkpoint, has tests of its own (bare=True: the node's defaults as they are).
+            params = {'policy': 'greedy', **(params or {})}
         label = f'{ns or ""}_{name or module}'.strip('_').replace('/', '_')
         log_path = os.path.join(self.tmp, f'{label}_{len(self.procs)}.log')
         cmd = [sys.executable, '-m', 'sfda_ros.launcher', module, *extra,

@@ -125,7 +125,7 @@ def test_nodes_start_with_the_params_file(ros, module):
     node = ros.start(module, extra=['--ros-args', '--params-file', PARAMS_FILE, *extra])
     text = {'sim_node': "map 'central_room' 49 x 25, 4 agents, seed 0, lockstep",
             'manager_node': "scenario 'exp2' case '0' for 4 agents",
-            'policy_node': 'agent_1: policy greedy'}[module]
+            'policy_node': 'agent_1: policy checkpoint ('}[module]
     assert node.wait_for_output(text, 20), node.output()
     assert node.stop() == 0, node.output()
 

@@ -83,7 +83,7 @@ def call(ros, node, service, request):
     ('policy_node', 'agent_0/policy', policy_node.PARAMETERS, ())])
 def test_every_start_up_parameter_is_read_only(ros, module, node, spec, live):
     ns = '/agent_0' if module == 'policy_node' else None
-    ros.start(module, ns=ns)
+    ros.start(module, ns=ns, bare=True)
     names = [n for n in spec if n not in live]
     request = SetParameters.Request()
     request.parameters = [ParameterMsg(name=n, value=typed_value(spec[n][0])) for n in names]
