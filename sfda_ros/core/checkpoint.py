@@ -24,14 +24,11 @@ import tempfile
 import torch
 
 from sfda_ros.core.config import Config, ConfigError
+from sfda_ros.core.errors import CheckpointError  # noqa: F401 - re-exported
 from sfda_ros.core.model import SfdaNet
 
 FORMAT = 'sfda_ros.checkpoint'
 FORMAT_VERSION = 1
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint file is missing, unreadable, of the wrong format or inconsistent."""
 
 
 def atomic_torch_save(obj, path: str | os.PathLike) -> None:

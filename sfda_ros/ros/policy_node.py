@@ -36,6 +36,7 @@ from rclpy.parameter import Parameter
 
 from sfda_ros.core.baselines import make_scripted_policy, SCRIPTED_POLICIES
 from sfda_ros.core.config import GameConfig
+from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
@@ -59,10 +60,6 @@ PARAMETERS = {
                    "the paper's pure greedy"),
     'loop_memory': (8, 'with loop_guard: cells of the last this many positions not to step on'),
 }
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint cannot drive this agent (missing, unreadable, incompatible)."""
 
 
 # ------------------------------------------------------------------------------ brains
@@ -263,7 +260,7 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
         raise CheckpointError(f'checkpoint {path!r}: this build has no checkpoint loader '
                               f'(sfda_ros.core.checkpoint: {exc})') from exc
     try:
-        net, config = _load_with_core(core_checkpoint, path, agent, device)
+        net, config = _load_with_core(core_checkpoint.load_policy, path, agent, device)
     except CheckpointError:
         raise
     except Exception as exc:  # noqa: BLE001 - any loader failure is reported with the file
@@ -275,12 +272,9 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
     return ModelBrain(net, config, seed + agent, device)
 
 
-def _load_with_core(core_checkpoint, path: str, agent: int, device: str):
+def _load_with_core(load_policy, path: str, agent: int, device: str):
     """(single-member net, Config) of `agent` through core checkpoint.load_policy."""
-    try:
-        config, nets = core_checkpoint.load_policy(path, device)
-    except core_checkpoint.CheckpointError as exc:
-        raise CheckpointError(str(exc)) from exc
+    config, nets = load_policy(path, device)
     if agent >= len(nets):
         raise CheckpointError(f'checkpoint {path!r} was trained for {len(nets)} agents; there '
                               f'is no network for agent {agent}')

@@ -105,3 +105,16 @@ def test_export_policy_is_small_and_loadable(tmp_path):
     _, nets = load_policy(small)
     assert torch.equal(nets[2].state_dict()['phi.weight'][0],
                        learner.online.state_dict()['phi.weight'][2])
+
+
+def test_one_checkpoint_error_for_the_core_and_the_nodes():
+    """The ROS layer raises and catches the core's class (a light module: no torch import)."""
+    import subprocess
+    import sys
+    from sfda_ros.core import checkpoint, errors
+    assert checkpoint.CheckpointError is errors.CheckpointError
+    out = subprocess.run([sys.executable, '-c', 'import sys, sfda_ros.core.errors; '
+                          'print("torch" in sys.modules)'], capture_output=True, text=True,
+                         timeout=60, cwd=os.path.dirname(os.path.dirname(os.path.dirname(
+                             os.path.abspath(__file__)))))
+    assert out.stdout.strip() == 'False', out.stderr
