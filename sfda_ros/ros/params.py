@@ -172,7 +172,15 @@ def log_limited(node, key: str, text: str, level: str = 'error') -> int:
     node.counters[key] += 1
     n = node.counters[key]
     if n <= 5 or n % 100 == 0:
-        getattr(node.get_logger(), level)(f'{text} ({key} #{n})')
+        # One call line per severity: rclpy's logger refuses a call site whose severity
+        # changes between calls ("Logger severity cannot be changed between calls").
+        logger, line = node.get_logger(), f'{text} ({key} #{n})'
+        if level == 'info':
+            logger.info(line)
+        elif level == 'warning':
+            logger.warning(line)
+        else:
+            logger.error(line)
     return n
 
 

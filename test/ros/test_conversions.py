@@ -262,3 +262,22 @@ def test_log_limited_counts_everything_and_prints_the_first_five_then_every_hund
         log_limited(node, 'bad_dc', 'rejected')
     assert node.counters['bad_dc'] == 1000
     assert len(node.lines) == 5 + 10 and node.lines[-1] == 'rejected (bad_dc #1000)'
+
+
+def test_log_limited_mixes_severities_on_a_real_rclpy_logger():
+    """rclpy refuses a call site whose severity changes; log_limited is called with several."""
+    import collections
+    import rclpy
+    from rclpy.node import Node
+    from sfda_ros.ros.params import log_limited
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('log_probe', context=context)
+        node.counters = collections.Counter()
+        for level in ('info', 'error', 'warning', 'info', 'error'):
+            log_limited(node, f'k_{level}', 'line', level=level)
+        assert sum(node.counters.values()) == 5
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
