@@ -12,5 +12,9 @@ sfda7_iqn.pt:
   min_vs_random: 5.0
 sfda6_iqn.pt:
   kind: sfda6
-  min_compliance: 0.5
+  min_compliance: 0.65
+  min_vs_random: 5.0
+sfda7_rich.pt:
+  kind: sfda7
+  min_compliance: 0.8
   min_vs_random: 5.0
