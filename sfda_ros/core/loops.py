@@ -30,6 +30,18 @@ def _move_index(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return out.reshape(delta.shape[:-1])
 
 
+def _pushed(history: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """history (..., L, 2) with `positions` (..., 2) appended as the newest, oldest dropped."""
+    return np.concatenate([history[..., 1:, :], positions[..., None, :]], axis=-2)
+
+
+def _two_cycle(h: np.ndarray) -> np.ndarray:
+    """(...) bool: the last four positions h (..., 4, 2) go back and forth between two cells
+    (p_t = p_{t-2}, p_{t-1} = p_{t-3}, p_t != p_{t-1})."""
+    return (h[..., 3, :] == h[..., 1, :]).all(-1) & (h[..., 2, :] == h[..., 0, :]).all(-1) & \
+        (h[..., 3, :] != h[..., 2, :]).any(-1)
+
+
 class LoopGuard:
     """Forbids the moves that keep a greedy agent in a loop; state for (B, N) agents."""
 
@@ -54,8 +66,7 @@ class LoopGuard:
         self.last_action[jumped] = -1
         blocked = (self.valid > 0) & (self.last_action >= 0) & \
             (positions == last).all(axis=-1)
-        self.history = np.concatenate([self.history[..., 1:, :], positions[..., None, :]],
-                                      axis=-2)
+        self.history = _pushed(self.history, positions)
         self.valid = np.minimum(self.valid + 1, self.length)
         avoid = np.zeros(self.shape + (len(ACTION_DELTAS),), dtype=bool)
         env, agent = np.nonzero(blocked)
@@ -68,8 +79,7 @@ class LoopGuard:
             slots = np.arange(self.memory)[::-1] < (self.valid[..., None] - 1)
             avoid |= (seen & slots[..., None, :]).any(-1)
         h = self.history[..., -HISTORY:, :]
-        cycling = (self.valid >= HISTORY) & (h[..., 3, :] == h[..., 1, :]).all(-1) & \
-            (h[..., 2, :] == h[..., 0, :]).all(-1) & (h[..., 3, :] != h[..., 2, :]).any(-1)
+        cycling = (self.valid >= HISTORY) & _two_cycle(h)
         back = _move_index(h[..., 3, :], h[..., 2, :])
         env, agent = np.nonzero(cycling & (back >= 0))
         avoid[env, agent, back[env, agent]] = True
@@ -104,13 +114,9 @@ class LoopCounter:
         positions = np.asarray(positions, dtype=np.int64)
         same_cell = (positions == self.history[..., -1, :]).all(-1)
         self.wall_push_steps += collided & self.prev_blocked & same_cell
-        self.history = np.concatenate([self.history[..., 1:, :], positions[..., None, :]],
-                                      axis=-2)
+        self.history = _pushed(self.history, positions)
         self.steps += 1
-        h = self.history
         if self.steps >= HISTORY - 1:
-            cycling = (h[..., 3, :] == h[..., 1, :]).all(-1) & \
-                (h[..., 2, :] == h[..., 0, :]).all(-1) & (h[..., 3, :] != h[..., 2, :]).any(-1)
-            self.cycle_steps += cycling & ~collected & ~self.prev_collected
+            self.cycle_steps += _two_cycle(self.history) & ~collected & ~self.prev_collected
         self.prev_blocked = np.asarray(collided, dtype=bool)
         self.prev_collected = np.asarray(collected, dtype=bool)

@@ -323,13 +323,11 @@ def goal_to_cell(msg: PoseStamped, info: MapMetaData,
     values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
     if not all(math.isfinite(v) for v in values):
         raise ConversionError(f'goal pose has a non-finite field {values}')
-    r = info.resolution
-    gx = (p.x - info.origin.position.x) / r
-    gy = (p.y - info.origin.position.y) / r
-    if not (0 <= gx < info.width and 0 <= gy < info.height):
+    x, y = point_to_cell(p.x, p.y, info)            # Python ints: no overflow here
+    if not (0 <= x < info.width and 0 <= y < info.height):
         raise ConversionError(f'goal ({p.x:.6g}, {p.y:.6g}) lies outside the '
                               f'{info.width} x {info.height} map')
-    return point_to_cell(p.x, p.y, info)
+    return x, y
 
 
 def odometry_msg(cell: Iterable[int], info: MapMetaData, stamp: Time, child_frame_id: str,

@@ -54,15 +54,14 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     shape = net.grid_shape
     dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
     k = config.learner.n_action_quantiles
-    guards = {}
+    guard = None
 
     def act_fn(game):
+        nonlocal guard
         avoid = None
         if loop_guard:
-            guard = guards.get(id(game))
-            if guard is None or game.t == 0:
-                guards.clear()            # one game at a time: forget the finished ones
-                guard = guards[id(game)] = LoopGuard(*game.positions.shape[:2], loop_memory)
+            if guard is None or game.t == 0:      # a new game (run_episodes plays one at a time)
+                guard = LoopGuard(*game.positions.shape[:2], loop_memory)
             avoid = guard.avoid(game.positions)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
