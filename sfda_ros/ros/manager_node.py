@@ -261,14 +261,13 @@ class ManagerNode(Node):
             self.get_logger().warning(f'ignored the saved assignment {self.state_file!r}: '
                                       f'{exc}')
             return False
-        if dcs.shape != (self.n,) + self.shape or not 0 <= age <= window:
-            return False
+        if dcs.shape != (self.n,) + self.shape or not 0 <= age <= window or \
+                (scenario, case) != (self.p['scenario'], self.p['case']):
+            return False               # another map, team or scenario: the scenario wins
         try:
-            self.scenario, self.case_index = self.load(self.p['scenario'], self.p['case'])
+            self.scenario, self.case_index = self.load(scenario, case)
         except (DCError, OSError, ValueError):
-            self.scenario = None
-        if self.scenario is None or (scenario, case) != (self.p['scenario'], self.p['case']):
-            return False               # started for another scenario: that one wins
+            return False               # use_scenario reports the broken scenario
         self.assign(dcs, names, f'restored the assignment saved {age:.0f} s ago '
                                 f'({self.state_file})')
         return True

@@ -41,7 +41,7 @@ from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import agent_id_from_namespace, check, declare, make_executor
-from sfda_ros.ros.params import ParameterError, shut_down_by_signal
+from sfda_ros.ros.params import log_limited, ParameterError, shut_down_by_signal
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -354,11 +354,13 @@ class PolicyNode(Node):
             self.get_logger().warning(text)
 
     def count(self, key: str, text: str, every: bool = False) -> None:
-        """Count a bad input and log it (per-state problems: the first 5, then every 100th)."""
+        """Count a bad input and log it (per-state problems: the first 5, then every 100th;
+        `every`: each one)."""
+        if not every:
+            log_limited(self, key, text)
+            return
         self.counters[key] += 1
-        n = self.counters[key]
-        if every or n <= 5 or n % 100 == 0:
-            self.get_logger().error(f'{text} ({key} #{n})')
+        self.get_logger().error(f'{text} ({key} #{self.counters[key]})')
 
     # -- latched inputs --------------------------------------------------------------------
 

@@ -40,7 +40,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_ns, check, declare, ParameterError
-from sfda_ros.ros.params import report_unknown_agents
+from sfda_ros.ros.params import log_limited, report_unknown_agents
 from sfda_ros.ros.params import spin_single_node
 
 _DEFAULT_GAME = GameConfig()
@@ -317,13 +317,10 @@ class SimNode(Node):
     # -- goals in --------------------------------------------------------------------------
 
     def reject(self, i: int, kind: str, detail: str) -> None:
-        self.counters[f'goal_{kind}'] += 1
         if self.running:
             self.stats['rejected'][i] += 1
-        n = self.counters[f'goal_{kind}']
-        if n <= 5 or n % 100 == 0:
-            self.get_logger().warning(f'rejected goal of {agent_ns(i)} ({kind} #{n}): {detail}; '
-                                      'the agent holds still')
+        log_limited(self, f'goal_{kind}', f'rejected goal of {agent_ns(i)}: {detail}; the '
+                    'agent holds still', level='warning')
 
     def goal_to_action(self, i: int, msg: PoseStamped):
         """The action of a goal for state k, 'hold', or None (rejected and logged)."""
@@ -397,13 +394,10 @@ class SimNode(Node):
             return
         late = [i for i, g in enumerate(self.goals) if g is None]
         for i in late:
-            self.counters['late'] += 1
             self.stats['late'][i] += 1
-            n = self.counters['late']
-            if n <= 5 or n % 100 == 0:
-                self.get_logger().warning(
-                    f'{agent_ns(i)} sent no goal for state {self.state_stamp_ns() * 1e-9:.3f} s '
-                    f"within {self.p['action_timeout']} s: it holds still (late #{n})")
+            log_limited(self, 'late', f'{agent_ns(i)} sent no goal for state '
+                        f"{self.state_stamp_ns() * 1e-9:.3f} s within {self.p['action_timeout']} "
+                        's: it holds still', level='warning')
             self.goals[i] = 'hold'
         self.advance()
 

@@ -183,17 +183,22 @@ def test_bad_goals_are_rejected_and_the_agent_holds(ros):
     assert sim.popen.poll() is None
 
 
+def goal_probe(ros):
+    """(episode summaries, state stamps, agent 0's goal publisher), filled as the test spins."""
+    from geometry_msgs.msg import PoseStamped
+    episodes, stamps = [], []
+    ros.node.create_subscription(String, '/sim/episode',
+                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    ros.node.create_subscription(PoseArray, '/agents/poses',
+                                 lambda m: stamps.append(m.header.stamp), qos.STATE)
+    return episodes, stamps, ros.node.create_publisher(PoseStamped, '/agent_0/goal_pose',
+                                                       qos.STATE)
+
+
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_goal_with_huge_or_non_finite_numbers_is_refused_and_the_sim_plays_on(ros, mode):
     """x = 1e19 once ended the sim with an OverflowError; now each is a counted rejection."""
-    from geometry_msgs.msg import PoseStamped
-    episodes = []
-    ros.node.create_subscription(String, '/sim/episode',
-                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
-    stamps = []
-    ros.node.create_subscription(PoseArray, '/agents/poses',
-                                 lambda m: stamps.append(m.header.stamp), qos.STATE)
-    goal = ros.node.create_publisher(PoseStamped, '/agent_0/goal_pose', qos.STATE)
+    episodes, stamps, goal = goal_probe(ros)
     dc = ros.node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
     dc.publish(cv.dc_to_msg(named_dc('entire', SHAPE), INFO))
     sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 8,
@@ -220,13 +225,7 @@ def test_goal_drops_are_counted_and_reported(ros):
     get a line and a counter; a repeated answer is a counted duplicate."""
     from builtin_interfaces.msg import Time
     from geometry_msgs.msg import PoseStamped
-    episodes = []
-    ros.node.create_subscription(String, '/sim/episode',
-                                 lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
-    stamps = []
-    ros.node.create_subscription(PoseArray, '/agents/poses',
-                                 lambda m: stamps.append(m.header.stamp), qos.STATE)
-    goal = ros.node.create_publisher(PoseStamped, '/agent_0/goal_pose', qos.STATE)
+    episodes, stamps, goal = goal_probe(ros)
     stranger = ros.node.create_publisher(PoseStamped, '/agent_3/goal_pose', qos.STATE)
     sim = ros.start('sim_node', params={'n_agents': 1, 'episodes': 1, 'episode_steps': 6,
                                         'action_timeout': 0.5})
