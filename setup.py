@@ -27,7 +27,7 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('config') + tree('models'),
     # ROS wheels are never listed here: on a distro they would shadow the system rclpy.
-    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'Pillow'],
     zip_safe=True,
     maintainer='sfda_ros maintainers',
     maintainer_email='maintainers@sfda-ros.invalid',

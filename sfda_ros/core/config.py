@@ -26,7 +26,10 @@ class GameConfig:
     """The object collection game (paper §III-B, §V-A)."""
 
     map: str = 'central_room'
-    """Map name in config/maps/ (without .yaml) or a path to a map YAML file."""
+    """Map name in config/maps/ (without .yaml) or a path to a map YAML file (ASCII rows, or a
+    nav2 map_server YAML with a PGM / PNG image)."""
+    cell_size: float = 0.0
+    """map_server maps: metres per game cell (0: one cell per image pixel). ASCII maps: 0."""
     n_agents: int = 4
     """N, number of agents (paper: 4)."""
     n_objects: int = 80
@@ -173,6 +176,8 @@ class Config:
         checks = [
             (g.n_agents >= 1, 'game.n_agents', g.n_agents, '>= 1'),
             (g.n_objects >= 0, 'game.n_objects', g.n_objects, '>= 0'),
+            (g.cell_size >= 0 and g.cell_size != float('inf'), 'game.cell_size', g.cell_size,
+             'a finite number of metres >= 0'),
             (g.episode_steps >= 1, 'game.episode_steps', g.episode_steps, '>= 1'),
             (g.view_size >= 3 and g.view_size % 2 == 1, 'game.view_size', g.view_size,
              'an odd integer >= 3'),

@@ -23,6 +23,7 @@ import os
 import numpy as np
 
 from sfda_ros.core.config import load_data_yaml
+from sfda_ros.core.maps import MapError, read_image
 
 TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')
 # Quadrants (not in the paper's training set): quad0 = lower left, quad1 = lower right,
@@ -78,50 +79,18 @@ def rect_dc(shape: tuple[int, int], x0: int, y0: int, x1: int, y1: int) -> np.nd
     return dc
 
 
-def read_pgm(path: str) -> np.ndarray:
-    """Read a binary (P5) or ASCII (P2) PGM into an (H, W) array, row 0 = top of the image."""
-    try:
-        with open(path, 'rb') as stream:
-            raw = stream.read()
-    except OSError as exc:
-        raise DCError(f'cannot read image {path!r}: {exc.strerror}') from exc
-    tokens, pos = [], 0
-    # The header holds 4 whitespace-separated tokens (magic, width, height, maxval); '#' starts
-    # a comment up to the end of the line.
-    while len(tokens) < 4 and pos < len(raw):
-        if raw[pos:pos + 1] == b'#':
-            pos = raw.find(b'\n', pos) + 1 or len(raw)
-        elif raw[pos:pos + 1].isspace():
-            pos += 1
-        else:
-            end = pos
-            while end < len(raw) and not raw[end:end + 1].isspace() and raw[end:end + 1] != b'#':
-                end += 1
-            tokens.append(raw[pos:end])
-            pos = end
-    if len(tokens) < 4 or tokens[0] not in (b'P2', b'P5'):
-        raise DCError(f'image {path!r} is not a PGM file (expected P2 or P5 header)')
-    try:
-        width, height, maxval = (int(t) for t in tokens[1:4])
-    except ValueError as exc:
-        raise DCError(f'image {path!r}: malformed PGM header {tokens[1:4]}') from exc
-    if tokens[0] == b'P5':
-        dtype = np.uint8 if maxval < 256 else np.dtype('>u2')
-        data = np.frombuffer(raw[pos + 1:], dtype=dtype)
-    else:
-        data = np.array(raw[pos:].split(), dtype=np.int64)
-    if data.size < width * height:
-        raise DCError(f'image {path!r}: {data.size} pixels for a {width} x {height} image')
-    return data[:width * height].reshape(height, width).astype(np.float64) / max(maxval, 1)
-
-
 def image_dc(path: str, shape: tuple[int, int]) -> np.ndarray:
-    """A DC from a PGM the size of the map: dark pixels (< 50 %) are in the DC.
+    """A DC from an image the size of the map (PGM, PNG, any format Pillow reads): dark pixels
+    (mean of the colour channels < 50 %) are in the DC.
 
     Dark = in DC follows map_server, where dark means occupied (100): a DC grid is 100 in the DC.
     The image's top row is the map's top row (y = Y - 1), as in map_server.
     """
-    pixels = read_pgm(path)
+    try:
+        value, _alpha = read_image(path)
+    except MapError as exc:
+        raise DCError(str(exc).replace('map image', 'image')) from exc
+    pixels = value / 255.0
     if pixels.shape != (shape[1], shape[0]):
         raise DCError(f'image {path!r} is {pixels.shape[1]} x {pixels.shape[0]} pixels; the map '
                       f'is {shape[0]} x {shape[1]} cells')

@@ -468,3 +468,46 @@ def build_model(config: Config, grid_shape: tuple[int, int], n_local_channels: i
     adc_scale = config.model.adc_scale or max(1, config.game.n_agents - 1)
     return SfdaNet(config.model, n_local_channels, config.game.view_size, grid_shape,
                    n_members, adc_scale)
+
+
+def adapt_weights(weights: dict[str, torch.Tensor], source_channels: str, source_n_agents: int,
+                  target: SfdaNet, target_channels: str,
+                  member: int = 0) -> dict[str, torch.Tensor]:
+    """Weights of a trained SfdaNet reshaped to start a network of another layout.
+
+    Two changes are supported, alone or together: independent learners (G = N) to one
+    shared network (G = 1), which takes learner `member`'s weights; and the paper's
+    'per_agent' local view (C = N + 2: self, each other agent, walls, objects) to the
+    N-independent 'self_others' view (C = 4: self, all others, walls, objects), whose
+    "others" input weights are the mean of the N - 1 per-agent ones (the patch embedding is
+    linear, so this keeps the layer's response to one other agent in any slot).
+
+    Args:
+        weights: state dict of the source net; every tensor is (G_src, ...).
+        source_channels / target_channels: 'per_agent' or 'self_others'.
+        source_n_agents: N of the source, which sets its channel count.
+        target: a net of the wanted layout (its shapes are the contract).
+    Returns:
+        a state dict that target.load_state_dict accepts.
+    """
+    wanted = target.state_dict()
+    out = {}
+    for name, want in wanted.items():
+        have = weights[name]
+        if have.shape[0] != want.shape[0]:
+            if want.shape[0] != 1 or not 0 <= member < have.shape[0]:
+                raise ValueError(f'{name}: cannot take {tuple(want.shape)} from '
+                                 f'{tuple(have.shape)} (member {member})')
+            have = have[member:member + 1]
+        if name == 'local_embed.weight' and source_channels != target_channels:
+            if (source_channels, target_channels) != ('per_agent', 'self_others'):
+                raise ValueError(f'cannot adapt a {source_channels!r} view to {target_channels!r}')
+            g, _, d = have.shape
+            per_channel = have.reshape(g, source_n_agents + 2, -1, d)      # (G, C, p*p, d)
+            others = per_channel[:, 1:source_n_agents].mean(dim=1, keepdim=True)
+            have = torch.cat([per_channel[:, :1], others, per_channel[:, -2:]], dim=1)
+            have = have.reshape(g, -1, d)
+        if have.shape != want.shape:
+            raise ValueError(f'{name}: {tuple(have.shape)} does not fit {tuple(want.shape)}')
+        out[name] = have.clone()
+    return out

@@ -1,6 +1,7 @@
 """The static world: walls, the area where objects may appear, and the agents' start cells.
 
-Maps live in config/maps/<name>.yaml as ASCII rows a person can edit::
+Maps live in config/maps/<name>.yaml as ASCII rows a person can edit (a nav2 map_server YAML
+with an `image` is read by core/maps.py at a chosen cell size instead)::
 
     name: central_room
     start_cells: [[22, 14], [26, 14], ...]   # agent i starts at start_cells[i], [x, y]
@@ -14,11 +15,13 @@ Every array here is indexed [x, y] with shape (X, Y) = (width, height).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import os
 
 import numpy as np
 
+from sfda_ros.core import maps
 from sfda_ros.core.config import load_data_yaml
 
 WALL, OBJECT_CELL, FREE_CELL = '#', '.', '_'
@@ -30,12 +33,18 @@ class WorldError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """A grid map. `walls` and `object_area` are (X, Y) bool; `start_cells` is (S, 2) [x, y]."""
+    """A grid map. `walls` and `object_area` are (X, Y) bool; `start_cells` is (S, 2) [x, y].
+
+    `resolution` (metres per cell) and `origin` (map-frame x, y of the corner of cell (0, 0))
+    place it in the world: 1.0 and (0, 0) for ASCII maps, the map's for map_server maps.
+    """
 
     name: str
     walls: np.ndarray
     object_area: np.ndarray
     start_cells: np.ndarray
+    resolution: float = 1.0
+    origin: tuple[float, float] = (0.0, 0.0)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -93,10 +102,30 @@ class World:
         return [''.join(chars[:, y]) for y in range(self.height - 1, -1, -1)]
 
 
-def load_world(name_or_path: str = 'central_room') -> World:
-    """Load config/maps/<name>.yaml (or a map file path) into a validated World."""
+def load_world(name_or_path: str = 'central_room', cell_size: float = 0.0) -> World:
+    """Load config/maps/<name>.yaml (or a map file path) into a validated World.
+
+    A map_server YAML (it has `image`) is tiled with cells of `cell_size` metres (0: one cell
+    per pixel); every free cell may hold objects and the start cells are spread over the
+    largest free region (core/maps.py). ASCII maps have fixed cells: cell_size must be 0.
+    """
     path, data = load_data_yaml(name_or_path, 'maps', WorldError, 'map')
+    name = os.path.splitext(os.path.basename(path))[0]
+    if isinstance(data, dict) and 'image' in data:
+        try:
+            walls, resolution, origin = maps.map_server_grid(path, data, cell_size)
+            starts = maps.spread_start_cells(walls)
+        except maps.MapError as exc:
+            raise WorldError(str(exc)) from exc
+        chars = np.where(walls, WALL, OBJECT_CELL)
+        rows = [''.join(chars[:, y]) for y in range(walls.shape[1] - 1, -1, -1)]
+        world = World.from_ascii(rows, starts, name=name)
+        return dataclasses.replace(world, resolution=resolution, origin=origin)
     if not isinstance(data, dict) or 'rows' not in data or 'start_cells' not in data:
-        raise WorldError(f"map file {path!r} must be a mapping with 'rows' and 'start_cells'")
-    name = str(data.get('name', os.path.splitext(os.path.basename(path))[0]))
+        raise WorldError(f"map file {path!r} must be a mapping with 'rows' and 'start_cells' "
+                         "(an ASCII map) or 'image' (a map_server map)")
+    if cell_size:
+        raise WorldError(f'map file {path!r} is an ASCII map with fixed cells; cell_size '
+                         f'({cell_size}) applies to map_server maps only')
+    name = str(data.get('name', name))
     return World.from_ascii(data['rows'], data['start_cells'], name=name)

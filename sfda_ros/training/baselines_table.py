@@ -30,7 +30,7 @@ def scripted_act(name: str, seed: int):
 def evaluate_scripted(name: str, scenario: str, episodes: int, seed: int) -> RolloutStats:
     """Pool `episodes` episodes of every case of `scenario` played by policy `name`."""
     config = GameConfig()
-    world = load_world(config.map)
+    world = load_world(config.map, config.cell_size)
     cases = load_scenario(scenario, world.shape, config.n_agents).cases
     return RolloutStats.concatenate([
         run_episodes(world, config, case.dcs, scripted_act(name, seed + k), episodes, seed,
@@ -57,7 +57,7 @@ def table(episodes: int, seed: int) -> str:
 def _instructed_compliance(stats: RolloutStats, scenario: str) -> float:
     """Share of the collections of agents with a non-entire DC that fell inside their DC."""
     config = GameConfig()
-    world = load_world(config.map)
+    world = load_world(config.map, config.cell_size)
     cases = load_scenario(scenario, world.shape, config.n_agents).cases
     episodes = len(stats.team_objects) // len(cases)
     instructed = np.concatenate([np.broadcast_to(

@@ -330,7 +330,7 @@ def main(argv=None) -> int:
             if args.map:
                 game_config = config.with_overrides([f'game.map={args.map}']).game
             net = build_net(data, args.checkpoint, args.device)
-            world = load_world(game_config.map)
+            world = load_world(game_config.map, game_config.cell_size)
             if tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
                                       f'{tuple(net.grid_shape)} map, not {world.shape}')
@@ -346,7 +346,7 @@ def main(argv=None) -> int:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:
                 game_config = dataclasses.replace(game_config, map=args.map)
-            world = load_world(game_config.map)
+            world = load_world(game_config.map, game_config.cell_size)
             act_fn = scripted_policy(args.policy, args.seed)
             policy = args.policy
         records = []

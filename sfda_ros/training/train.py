@@ -41,11 +41,11 @@ from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_c
                                       save_checkpoint)
 from sfda_ros.core.config import Config, load_config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
-from sfda_ros.core.game import Game
-from sfda_ros.core.model import Planes
+from sfda_ros.core.game import Game, GameError
+from sfda_ros.core.model import adapt_weights, Planes
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
-from sfda_ros.core.world import load_world
+from sfda_ros.core.world import load_world, WorldError
 
 # Compact the plane tables when they hold more planes than this (only the 'rich' sampler
 # gets there: the paper's DC set gives at most 5 DCs and a few dozen ADCs).
@@ -69,7 +69,7 @@ class Trainer:
             torch.set_num_threads(t.threads)
         torch.manual_seed(t.seed)                       # network initialisation
         self.rng = np.random.default_rng([t.seed, 1])   # DC draws, exploration, replay sampling
-        self.world = load_world(config.game.map)
+        self.world = load_world(config.game.map, config.game.cell_size)
         g = config.game
         self.n_envs = t.n_envs
         self.game = Game(self.world, g, n_envs=t.n_envs, seed=t.seed)
@@ -279,18 +279,31 @@ class Trainer:
         self.learner.forget_target_planes()
 
     def _warm_start(self, path: str) -> None:
-        """Online and target networks start from the weights of checkpoint `path`."""
+        """Online and target networks start from the weights of checkpoint `path`.
+
+        The source may be independent learners with the paper's per-agent view while this run
+        trains one shared network on the N-independent 'self_others' view: its weights are
+        adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
+        the per-agent ones). Everything else (model, team size) must match.
+        """
         data = load_checkpoint(path, self.device)
         source = data['config_object']
         mine = self.config
-        if source.model != mine.model or source.game.n_agents != mine.game.n_agents or \
-                source.game.agent_channels != mine.game.agent_channels or \
-                source.learner.shared_params != mine.learner.shared_params:
-            raise CheckpointError(f'train.init_from {path!r}: its model, team size or learner '
-                                  'layout differs from this config')
+        layout_change = (source.game.agent_channels, source.learner.shared_params) != \
+            (mine.game.agent_channels, mine.learner.shared_params)
+        if source.model != mine.model or source.game.n_agents != mine.game.n_agents:
+            raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
+                                  'from this config')
+        weights = data['weights']
         try:
-            self.learner.online.load_state_dict(data['weights'])
-        except RuntimeError as exc:
+            if layout_change:
+                if source.learner.shared_params and not mine.learner.shared_params:
+                    raise ValueError('a shared network cannot start independent learners')
+                weights = adapt_weights(weights, source.game.agent_channels,
+                                        source.game.n_agents, self.learner.online,
+                                        mine.game.agent_channels)
+            self.learner.online.load_state_dict(weights)
+        except (RuntimeError, ValueError, KeyError) as exc:
             raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
                 from exc
         self.learner.sync_target()
@@ -347,6 +360,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='SECTION.KEY=VALUE', help='override a config value (repeatable)')
     parser.add_argument('--device', choices=('cpu', 'cuda'), help='overrides train.device')
+    parser.add_argument('--map', help='overrides game.map: a map name, an ASCII map YAML or a '
+                        'nav2 map_server YAML (PGM / PNG image)')
+    parser.add_argument('--cell-size', type=float, metavar='METRES',
+                        help='overrides game.cell_size (map_server maps: metres per cell)')
     parser.add_argument('--resume', metavar='CKPT', help='resume from a checkpoint (its config '
                         'is used; --set may change e.g. train.episodes)')
     parser.add_argument('--run-dir', help='run directory (default: <train.run_dir>/<name>, or '
@@ -355,6 +372,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if not args.config and not args.resume:
         parser.error('one of --config or --resume is required')
+    if args.map is not None:
+        args.overrides.append(f'game.map={args.map}')
+    if args.cell_size is not None:
+        args.overrides.append(f'game.cell_size={args.cell_size}')
     return args
 
 
@@ -384,7 +405,7 @@ def main(argv=None) -> int:
     os.makedirs(run_dir, exist_ok=True)
     try:
         trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
-    except CheckpointError as exc:
+    except (CheckpointError, GameError, WorldError) as exc:
         print(f'train: {exc}', file=sys.stderr)
         return 2
     print(f'train: run directory {run_dir}', file=sys.stderr)

@@ -120,9 +120,18 @@ def test_pgm_image_dark_is_in_dc_top_row_is_top(tmp_path):
     small.write_bytes(b'P5\n3 3\n255\n' + bytes(9))
     with pytest.raises(DCError, match='3 x 3 pixels'):
         image_dc(str(small), SHAPE)
-    with pytest.raises(DCError, match='not a PGM'):
+    with pytest.raises(DCError, match='not an image'):
         (tmp_path / 'x.pgm').write_bytes(b'GIF89a')
         image_dc(str(tmp_path / 'x.pgm'), SHAPE)
+    with pytest.raises(DCError, match='does not exist'):
+        image_dc(str(tmp_path / 'none.png'), SHAPE)
+    # PNG (colour, via Pillow) reads the same way: the mean of the channels decides.
+    from PIL import Image
+    rgb = np.full((25, 49, 3), 255, dtype=np.uint8)
+    rgb[24, 0] = (0, 0, 90)                          # bottom-left, mean 30 -> dark
+    Image.fromarray(rgb).save(tmp_path / 'area.png')
+    png = image_dc(str(tmp_path / 'area.png'), SHAPE)
+    assert png.sum() == 1 and png[0, 0]
 
 
 def test_schedule_reassigns_from_its_step_on():

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 
@@ -199,3 +200,43 @@ def test_conditional_cache_equals_forward(kind):
     if kind == 'sfda7':
         with pytest.raises(ValueError, match='ADC'):
             cache(local_view, positions.numpy(), dc.numpy(), None, taus)
+
+
+def test_adapt_weights_to_one_shared_n_independent_network():
+    from sfda_ros.core.model import adapt_weights
+    from sfda_ros.core.observation import local_views
+    torch.manual_seed(1)
+    source = SfdaNet(ModelConfig(kind='sfda7'), 6, 7, GRID, n_members=4, adc_scale=3.0)
+    with torch.no_grad():
+        # Learner 2 sees every other agent alike: the adapted net must then act exactly as it.
+        w = source.local_embed.weight                                   # (G, C, d), patch 1
+        w[2, 2] = w[2, 1]
+        w[2, 3] = w[2, 1]
+    target = SfdaNet(ModelConfig(kind='sfda7'), 4, 7, GRID, n_members=1, adc_scale=3.0)
+    target.load_state_dict(adapt_weights(source.state_dict(), 'per_agent', 4, target,
+                                         'self_others', member=2))
+    rng = np.random.default_rng(0)
+    walls = np.zeros(GRID, dtype=bool)
+    walls[0], walls[-1], walls[:, 0], walls[:, -1] = True, True, True, True
+    objects = rng.random((1, *GRID)) < 0.1
+    positions = np.array([[[10, 10], [11, 10], [10, 12], [13, 9]]])   # distinct cells
+    per_agent = torch.as_tensor(local_views(walls, objects, positions, 7, 'per_agent'))
+    self_others = torch.as_tensor(local_views(walls, objects, positions, 7, 'self_others'))
+    pos = torch.as_tensor(positions[:, 2:3])                            # (1, 1, 2) agent 2
+    dc = (torch.rand(1, 1, *GRID) < 0.5).float()
+    adc = torch.randint(0, 4, (1, 1, *GRID)).float()
+    taus = torch.rand(1, 1, 8)
+    with torch.no_grad():
+        member = SfdaNet(ModelConfig(kind='sfda7'), 6, 7, GRID, n_members=1, adc_scale=3.0)
+        member.load_state_dict({k: v[2:3] for k, v in source.state_dict().items()})
+        expected = member(per_agent[:, 2:3].float(), pos, dc, adc, taus)
+        got = target(self_others[:, 2:3].float(), pos, dc, adc, taus)
+    assert torch.allclose(expected, got, atol=1e-5)
+    with pytest.raises(ValueError, match='cannot adapt'):
+        adapt_weights(target.state_dict(), 'self_others', 4, member, 'per_agent')
+    with pytest.raises(ValueError, match='cannot take'):
+        adapt_weights(target.state_dict(), 'self_others', 4, source, 'self_others')
+    wrong = SfdaNet(ModelConfig(kind='sfda7', embed_dim=32), 4, 7, GRID, n_members=1,
+                    adc_scale=3.0)
+    with pytest.raises(ValueError, match='does not fit'):
+        adapt_weights(source.state_dict(), 'per_agent', 4, wrong, 'self_others')

@@ -165,3 +165,35 @@ def test_init_from_warm_starts_online_and_target(tmp_path, capsys):
     assert main(['--config', TINY, '--set', 'train.init_from=/no/such.pt', '--run-dir',
                  str(tmp_path / 'bad2')]) == 2
     assert 'no/such.pt' in capsys.readouterr().err
+
+
+def test_init_from_adapts_independent_learners_to_a_shared_n_independent_net(tmp_path, capsys):
+    source = run(tmp_path, 'source')
+    path = str(tmp_path / 'source' / 'last.pt')
+    fleet = ['game.agent_channels=self_others', 'learner.shared_params=true']
+    config = load_config(TINY, QUICK + fleet + [f'train.init_from={path}'])
+    warm = Trainer(config, str(tmp_path / 'warm'), progress=False)
+    mine = weights(warm)
+    theirs = weights(source)
+    assert mine['local_embed.weight'].shape[:2] == (1, 4)
+    assert torch.equal(mine['phi.weight'], theirs['phi.weight'][:1])
+    assert torch.allclose(mine['local_embed.weight'][0, 1],
+                          theirs['local_embed.weight'][0, 1:-2].mean(0))
+    warm.run()                                       # trains on from there
+    shared = str(tmp_path / 'warm' / 'last.pt')
+    assert main(['--config', TINY, '--set', f'train.init_from={shared}', '--set', 'game.agent_channels=self_others', '--run-dir',
+                 str(tmp_path / 'back')]) == 2
+    assert 'shared network cannot start independent learners' in capsys.readouterr().err
+
+
+def test_train_on_a_map_server_map(tmp_path):
+    from test_maps import room, write_map
+    path = write_map(tmp_path, room(90, 70), resolution=0.05)           # 4.5 m x 3.5 m
+    assert main(['--config', TINY, '--map', path, '--cell-size', '0.25', '--run-dir',
+                 str(tmp_path / 'run'), '--no-progress'] + sum(
+                     (['--set', o] for o in QUICK), [])) == 0
+    data = load_checkpoint(str(tmp_path / 'run' / 'last.pt'))
+    assert data['config_object'].game.cell_size == 0.25
+    assert tuple(data['model']['grid_shape']) == (18, 14)
+    assert main(['--config', TINY, '--map', str(tmp_path / 'none.yaml'), '--run-dir',
+                 str(tmp_path / 'bad')]) == 2
