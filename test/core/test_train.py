@@ -181,8 +181,8 @@ def test_init_from_adapts_independent_learners_to_a_shared_n_independent_net(tmp
                           theirs['local_embed.weight'][0, 1:-2].mean(0))
     warm.run()                                       # trains on from there
     shared = str(tmp_path / 'warm' / 'last.pt')
-    assert main(['--config', TINY, '--set', f'train.init_from={shared}', '--set', 'game.agent_channels=self_others', '--run-dir',
-                 str(tmp_path / 'back')]) == 2
+    assert main(['--config', TINY, '--set', f'train.init_from={shared}', '--set',
+                 'game.agent_channels=self_others', '--run-dir', str(tmp_path / 'back')]) == 2
     assert 'shared network cannot start independent learners' in capsys.readouterr().err
 
 
