@@ -39,6 +39,8 @@ setup(
             'manager = sfda_ros.launcher:manager',
             'policy = sfda_ros.launcher:policy',
             'dc = sfda_ros.launcher:dc',
+            'fleet_bridge = sfda_ros.launcher:fleet_bridge',
+            'standin_robot = sfda_ros.launcher:standin_robot',
             'bringup = sfda_ros.launcher:bringup',
             'train = sfda_ros.launcher:train',
             'evaluate = sfda_ros.launcher:evaluate',

@@ -23,6 +23,8 @@ EXECUTABLES = {
     'manager': 'sfda_ros.ros.manager_node',
     'policy': 'sfda_ros.ros.policy_node',
     'dc': 'sfda_ros.ros.dc_cli',
+    'fleet_bridge': 'sfda_ros.ros.fleet_bridge_node',
+    'standin_robot': 'sfda_ros.ros.standin_robot_node',
     'bringup': 'sfda_ros.ros.bringup',
     'train': 'sfda_ros.training.train',
     'evaluate': 'sfda_ros.training.evaluate',

@@ -137,6 +137,36 @@ def load_policy(path: str | os.PathLike, device='cpu') -> tuple[Config, list[Sfd
     return config, [net.member(i).to(device).eval() for i in range(n_agents)]
 
 
+def team_adc_scale(config: Config, n_agents: int) -> float:
+    """What a network of `config` divides the ADC by when it plays in a team of n_agents.
+
+    The paper's per-agent networks keep the scale they were trained with (model.adc_scale,
+    default N - 1). An N-independent network ('self_others' view, model.adc_scale 0) reads the
+    ADC as the fraction of the *other* agents that cover a cell: ADC / (n_agents - 1) for the
+    team it plays in, which is the same input range as in training.
+    """
+    if config.model.adc_scale:
+        return float(config.model.adc_scale)
+    if config.game.agent_channels == 'self_others':
+        return float(max(1, n_agents - 1))
+    return float(max(1, config.game.n_agents - 1))
+
+
+def check_team(config: Config, n_members: int, n_agents: int, path: str = '<checkpoint>'):
+    """Raise CheckpointError (one line, naming the file) unless a checkpoint trained with
+    `config` (n_members networks) can drive a team of n_agents."""
+    trained = config.game.n_agents
+    if config.game.agent_channels == 'per_agent' and n_agents != trained:
+        raise CheckpointError(
+            f'checkpoint {path!r} was trained for {trained} agents with the per-agent view '
+            f'of the paper ({trained} + 2 channels) and cannot drive a team of {n_agents}: use '
+            'an N-independent policy (game.agent_channels: self_others, learner.shared_params: '
+            'true; models/sfda7_fleet.pt)')
+    if n_members not in (1, n_agents):
+        raise CheckpointError(f'checkpoint {path!r} holds {n_members} independent networks; '
+                              f'a team of {n_agents} needs one shared network')
+
+
 SHIPPED_POLICIES = ('sfda7_rich.pt', 'sfda7_iqn.pt')
 """The shipped models/ files a node or `make demo` takes when no checkpoint is named, in order:
 the users' policy (rich DCs, any DC shape), then the faithful sfDA7."""

@@ -97,6 +97,92 @@ def image_dc(path: str, shape: tuple[int, int]) -> np.ndarray:
     return (pixels < 0.5)[::-1].T.copy()
 
 
+# World-coordinate DCs (a grid of another resolution / origin, or a polygon in metres) are
+# sampled onto the game grid: SAMPLES x SAMPLES points evenly inside each game cell, and the
+# cell is in the DC when at least half of them are (so a cell goes in when the DC covers at
+# least about half of its area).
+SAMPLES = 4
+
+
+def cell_sample_points(shape: tuple[int, int], resolution: float,
+                       origin: tuple[float, float]) -> np.ndarray:
+    """(X, Y, SAMPLES ** 2, 2) map-frame [x, y] sample points of every game cell."""
+    offsets = (np.arange(SAMPLES) + 0.5) / SAMPLES
+    sub_x, sub_y = np.meshgrid(offsets, offsets, indexing='ij')
+    sub = np.stack([sub_x.ravel(), sub_y.ravel()], axis=-1)                # (S*S, 2)
+    cells = np.stack(np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing='ij'),
+                     axis=-1)                                             # (X, Y, 2)
+    return (cells[:, :, None, :] + sub) * resolution + np.asarray(origin, dtype=np.float64)
+
+
+def _majority(inside: np.ndarray) -> np.ndarray:
+    """(X, Y, S*S) bool -> (X, Y) bool: at least half of a cell's samples are inside."""
+    return inside.sum(axis=-1) * 2 >= inside.shape[-1]
+
+
+def resample_dc(dc_grid: np.ndarray, dc_resolution: float, dc_origin: tuple[float, float],
+                shape: tuple[int, int], resolution: float,
+                origin: tuple[float, float]) -> np.ndarray:
+    """A DC drawn on another grid, onto the game grid (rule above).
+
+    Args:
+        dc_grid: (W, H) bool, indexed [x, y], cell (0, 0) with its corner at dc_origin.
+        dc_resolution: metres per DC cell; shape / resolution / origin: the game grid's.
+    Returns:
+        (X, Y) bool. Samples outside the DC grid count as outside the DC.
+    """
+    if not (np.isfinite(dc_resolution) and dc_resolution > 0):
+        raise DCError(f'DC resolution {dc_resolution!r}: expected metres per cell > 0')
+    points = cell_sample_points(shape, resolution, origin)
+    index = np.floor((points - np.asarray(dc_origin)) / dc_resolution).astype(np.int64)
+    width, height = dc_grid.shape
+    valid = (index[..., 0] >= 0) & (index[..., 0] < width) & (index[..., 1] >= 0) & \
+        (index[..., 1] < height)
+    ix, iy = np.clip(index[..., 0], 0, width - 1), np.clip(index[..., 1], 0, height - 1)
+    return _majority(valid & dc_grid[ix, iy])
+
+
+def parse_polygon(points) -> np.ndarray:
+    """(P, 2) float vertices from ['x1,y1', 'x2,y2', ...] or [[x1, y1], ...] (P >= 3)."""
+    vertices = []
+    for point in points:
+        try:
+            xy = [float(v) for v in (point.split(',') if isinstance(point, str) else point)]
+        except (TypeError, ValueError) as exc:
+            raise DCError(f'polygon vertex {point!r}: expected x,y in metres') from exc
+        if len(xy) != 2 or not all(np.isfinite(xy)):
+            raise DCError(f'polygon vertex {point!r}: expected two finite numbers x,y')
+        vertices.append(xy)
+    if len(vertices) < 3:
+        raise DCError(f'a polygon needs at least 3 vertices, got {len(vertices)}')
+    return np.asarray(vertices, dtype=np.float64)
+
+
+def polygon_dc(vertices, shape: tuple[int, int], resolution: float,
+               origin: tuple[float, float]) -> np.ndarray:
+    """The DC of a map-frame polygon (metres; even-odd rule), on the game grid (rule above).
+
+    Raises DCError when the polygon covers no cell of the map.
+    """
+    poly = parse_polygon(vertices)
+    points = cell_sample_points(shape, resolution, origin)
+    px, py = points[..., 0, None], points[..., 1, None]                   # (X, Y, S*S, 1)
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    crosses = (y0 > py) != (y1 > py)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        x_at = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+    inside = (crosses & (px < x_at)).sum(axis=-1) % 2 == 1
+    dc = _majority(inside)
+    if not dc.any():
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        extent = np.asarray(shape) * resolution
+        raise DCError(f'polygon spanning x [{lo[0]:g}, {hi[0]:g}], y [{lo[1]:g}, {hi[1]:g}] m '
+                      f'covers no cell of the map (x [{origin[0]:g}, {origin[0] + extent[0]:g}]'
+                      f', y [{origin[1]:g}, {origin[1] + extent[1]:g}] m)')
+    return dc
+
+
 def validate_dc(array, shape: tuple[int, int]) -> np.ndarray:
     """Check a DC: shape (X, Y) and only 0/1 (or bool) values; return it as (X, Y) bool."""
     dc = np.asarray(array)

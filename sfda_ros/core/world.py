@@ -36,7 +36,8 @@ class World:
     """A grid map. `walls` and `object_area` are (X, Y) bool; `start_cells` is (S, 2) [x, y].
 
     `resolution` (metres per cell) and `origin` (map-frame x, y of the corner of cell (0, 0))
-    place it in the world: 1.0 and (0, 0) for ASCII maps, the map's for map_server maps.
+    place it in the world: 1.0 and (0, 0) for ASCII maps, the map's for map_server maps
+    (`from_map_server`).
     """
 
     name: str
@@ -45,6 +46,7 @@ class World:
     start_cells: np.ndarray
     resolution: float = 1.0
     origin: tuple[float, float] = (0.0, 0.0)
+    from_map_server: bool = False
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -120,7 +122,8 @@ def load_world(name_or_path: str = 'central_room', cell_size: float = 0.0) -> Wo
         chars = np.where(walls, WALL, OBJECT_CELL)
         rows = [''.join(chars[:, y]) for y in range(walls.shape[1] - 1, -1, -1)]
         world = World.from_ascii(rows, starts, name=name)
-        return dataclasses.replace(world, resolution=resolution, origin=origin)
+        return dataclasses.replace(world, resolution=resolution, origin=origin,
+                                   from_map_server=True)
     if not isinstance(data, dict) or 'rows' not in data or 'start_cells' not in data:
         raise WorldError(f"map file {path!r} must be a mapping with 'rows' and 'start_cells' "
                          "(an ASCII map) or 'image' (a map_server map)")

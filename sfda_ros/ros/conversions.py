@@ -26,6 +26,8 @@ from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 import numpy as np
 from std_msgs.msg import String
 
+from sfda_ros.core.dc import DCError, resample_dc
+
 MAP_FRAME = 'map'
 WALL = 100
 FREE = 0
@@ -205,24 +207,64 @@ def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
               allow_none: bool = True, frame_id: str | None = None) -> np.ndarray:
     """(X, Y) bool DC of a received OccupancyGrid: value > 0 means "in DC".
 
+    A DC with the map's resolution and origin must have the map's size. A DC drawn on another
+    grid (another resolution or origin, e.g. on the 0.05 m map in an image editor or RViz;
+    axis-aligned) is resampled onto the game grid by core.dc.resample_dc: a game cell is in the
+    DC when at least half of its 4 x 4 sample points fall in DC cells.
+
     Raises ConversionError on a frame other than `frame_id` (when given; an empty frame is
-    read as the map's), a size / resolution / origin other than the map's, empty data,
-    values outside [0, 100] (e.g. -1 unknown or 127), or, unless `allow_none` (the core's
-    'none' DC: the agent earns nothing), a DC with no cell in it.
+    read as the map's), a wrong size on the map's own grid, a rotated or non-finite grid,
+    empty data, values outside [0, 100] (e.g. -1 unknown or 127), a resampled DC that covers
+    no game cell while it has cells, or, unless `allow_none` (the core's 'none' DC: the agent
+    earns nothing), a DC with no cell in it.
     """
     if frame_id is not None and msg.header.frame_id not in ('', frame_id):
         raise ConversionError(f'{what} is in frame {msg.header.frame_id!r}: expected the '
                               f"map's {frame_id!r}")
-    grid = msg_to_grid(msg, expected, what)
+    resample = not _same_placement(msg.info, expected)
+    grid = msg_to_grid(msg, None if resample else expected, what)
     lo, hi = int(grid.min()), int(grid.max())
     if lo < 0 or hi > 100:
         bad = lo if lo < 0 else hi
         raise ConversionError(f'{what} has value {bad}: expected 0 (outside) or 1..100 '
                               '(in DC; canonical 100)')
     dc = grid > 0
+    if resample:
+        check_info(msg.info, _with_placement(expected, msg.info), what)  # finite, not rotated
+        o, e = msg.info.origin.position, expected.origin.position
+        try:
+            dc_on_map = resample_dc(dc, msg.info.resolution, (o.x, o.y), info_shape(expected),
+                                    expected.resolution, (e.x, e.y))
+        except DCError as exc:
+            raise ConversionError(f'{what}: {exc}') from exc
+        if dc.any() and not dc_on_map.any():
+            raise ConversionError(
+                f'{what} ({msg.info.width} x {msg.info.height} cells of '
+                f'{msg.info.resolution:g} m at ({o.x:g}, {o.y:g})) covers no cell of the map')
+        dc = dc_on_map
     if not allow_none and not dc.any():
         raise ConversionError(f'{what} has no cell > 0: a DC must contain at least one cell')
     return dc
+
+
+def _same_placement(info: MapMetaData, expected: MapMetaData) -> bool:
+    """The same resolution and origin position (the size may still differ)."""
+    tol = 1e-3 * max(expected.resolution, 1e-6)
+    a, b = info.origin.position, expected.origin.position
+    return math.isclose(info.resolution, expected.resolution, rel_tol=1e-4, abs_tol=1e-6) and \
+        all(abs(u - v) <= tol for u, v in ((a.x, b.x), (a.y, b.y), (a.z, b.z)))
+
+
+def _with_placement(expected: MapMetaData, info: MapMetaData) -> MapMetaData:
+    """`expected`'s orientation with `info`'s size, resolution and origin position: what
+    check_info compares a resampled DC with (finite numbers, the map's orientation)."""
+    reference = copy_info(expected)
+    reference.width, reference.height, reference.resolution = info.width, info.height, \
+        info.resolution
+    reference.origin.position.x = info.origin.position.x
+    reference.origin.position.y = info.origin.position.y
+    reference.origin.position.z = info.origin.position.z
+    return reference
 
 
 def adc_to_msg(adc: np.ndarray, info: MapMetaData, stamp: Time | None = None,

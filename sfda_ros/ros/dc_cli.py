@@ -2,7 +2,12 @@
 
     ros2 run sfda_ros dc agent_2 lower          # entire | half0..3 | left | right | lower | upper
     ros2 run sfda_ros dc agent_2 --rect 0 0 23 11
-    ros2 run sfda_ros dc agent_2 --image area.pgm   # map-sized PGM, dark = in the DC
+    ros2 run sfda_ros dc agent_2 --image area.png   # map-sized PGM / PNG, dark = in the DC
+    ros2 run sfda_ros dc agent_2 --polygon 0,0 4.5,0 4.5,3 0,3      # map-frame metres
+    ros2 run sfda_ros dc robot_a upper --fleet config/fleet.yaml    # a robot name
+
+A polygon's cells are those with at least half of their 4 x 4 sample points inside it (the
+rule for any DC not drawn on the game grid); one that covers no cell of the map is refused.
 
 It waits for the latched /map (size, resolution, origin), builds the DC with the core's DC
 library, publishes it latched on /agent_i/dc (100 in the DC, 0 outside) and exits 0 once the
@@ -25,7 +30,8 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 
-from sfda_ros.core.dc import DC_NAMES, DCError, image_dc, named_dc, rect_dc
+from sfda_ros.core.dc import DC_NAMES, DCError, image_dc, named_dc, polygon_dc, rect_dc
+from sfda_ros.core.fleet import FleetError, load_fleet
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 
@@ -33,31 +39,64 @@ from sfda_ros.ros import qos
 def parse_args(argv):
     parser = argparse.ArgumentParser(
         prog='dc', description='Publish a destination channel (DC) for one agent.')
-    parser.add_argument('agent', help='agent_<i>, /agent_<i> or <i>')
+    parser.add_argument('agent', help='agent_<i>, /agent_<i>, <i>, or a robot name of --fleet')
     parser.add_argument('name', nargs='?', help=f'named DC: {", ".join(DC_NAMES)}')
     parser.add_argument('--rect', nargs=4, type=int, metavar=('X0', 'Y0', 'X1', 'Y1'),
                         help='rectangle of cells, inclusive')
-    parser.add_argument('--image', help='PGM image the size of the map; dark pixels are in')
+    parser.add_argument('--image', help='PGM / PNG image the size of the map; dark pixels are '
+                        'in')
+    parser.add_argument('--polygon', nargs='+', metavar='X,Y',
+                        help='polygon vertices in map-frame metres (at least 3)')
+    parser.add_argument('--fleet', help='fleet YAML: resolves a robot name to its agent id')
     parser.add_argument('--timeout', type=float, default=10.0,
                         help='seconds to wait for /map and for delivery (default 10)')
     parser.add_argument('--linger', type=float, default=1.0,
                         help='seconds to stay after delivery for late subscribers (default 1)')
-    args = parser.parse_args(argv)
-    given = [args.name is not None, args.rect is not None, args.image is not None]
+    args = parser.parse_args(_protect_vertices(argv))
+    if args.polygon:
+        args.polygon = [v.strip() for v in args.polygon]
+    given = [args.name is not None, args.rect is not None, args.image is not None,
+             args.polygon is not None]
     if sum(given) != 1:
-        parser.error('give exactly one of: a DC name, --rect X0 Y0 X1 Y1, --image FILE')
+        parser.error('give exactly one of: a DC name, --rect X0 Y0 X1 Y1, --image FILE, '
+                     '--polygon X,Y X,Y X,Y ...')
     match = re.fullmatch(r'/?(?:agent_)?(\d+)', args.agent)
-    if not match:
-        parser.error(f'agent {args.agent!r}: expected agent_<i> (e.g. agent_2)')
-    args.agent_id = int(match.group(1))
+    if match:
+        args.agent_id = int(match.group(1))
+    elif args.fleet:
+        try:
+            args.agent_id = load_fleet(args.fleet).agent_of(args.agent)
+        except FleetError as exc:
+            parser.error(str(exc))
+    else:
+        parser.error(f'agent {args.agent!r}: expected agent_<i> (e.g. agent_2), or a robot '
+                     'name with --fleet FILE')
     return args
 
 
-def build_dc(args, shape):
+def _protect_vertices(argv):
+    """Let `--polygon -1.5,2 ...` through argparse (a leading '-' reads as an option): the
+    vertices after --polygon get a leading space, stripped again after parsing."""
+    out, in_polygon = [], False
+    for token in argv:
+        if in_polygon and re.fullmatch(r'-[\d.]+,\s*-?[\d.]+', token):
+            token = ' ' + token
+        elif token.startswith('-') and not re.fullmatch(r'-?[\d.]+,\s*-?[\d.]+', token):
+            in_polygon = token == '--polygon'
+        out.append(token)
+    return out
+
+
+def build_dc(args, info):
+    """(X, Y) bool DC for the map described by MapMetaData `info`."""
+    shape = cv.info_shape(info)
     if args.name is not None:
         return named_dc(args.name, shape)
     if args.rect is not None:
         return rect_dc(shape, *args.rect)
+    if args.polygon is not None:
+        origin = (info.origin.position.x, info.origin.position.y)
+        return polygon_dc(args.polygon, shape, info.resolution, origin)
     return image_dc(args.image, shape)
 
 
@@ -66,6 +105,8 @@ def describe(args) -> str:
         return args.name
     if args.rect is not None:
         return 'rect ' + ' '.join(map(str, args.rect))
+    if args.polygon is not None:
+        return 'polygon ' + ' '.join(args.polygon)
     return f'image {args.image}'
 
 
@@ -106,7 +147,7 @@ def run(args) -> int:
             return 1
         info = got['map'].info
         try:
-            dc = build_dc(args, cv.info_shape(info))
+            dc = build_dc(args, info)
         except DCError as exc:
             print(f'dc: {exc}', file=sys.stderr)
             return 2

@@ -104,8 +104,8 @@ class ModelBrain:
         self.config = config
         self.device = device
         self.needs_adc = net.kind == 'sfda7'
-        self.n_agents = config.game.n_agents if config.game.agent_channels == 'per_agent' \
-            else None
+        self.team_size = None       # N of the team it plays in (set by fit_team)
+        self.adc_factor = 1.0       # ADC multiplier so the net sees its trained input range
         self.n_taus = config.learner.n_action_quantiles
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
@@ -125,8 +125,20 @@ class ModelBrain:
         if self.guard is not None:
             self.guard.record(np.array([[action]]))
 
+    def fit_team(self, n_agents: int, path: str) -> None:
+        """Check that this network can drive a team of n_agents (CheckpointError otherwise)
+        and set the ADC factor: an N-independent net reads ADC / (N - 1) of its team."""
+        if n_agents == self.team_size:
+            return
+        from sfda_ros.core.checkpoint import check_team, team_adc_scale
+        check_team(self.config, 1, n_agents, path)
+        self.adc_factor = self.net.adc_scale / team_adc_scale(self.config, n_agents)
+        self.team_size = n_agents
+
     def inputs(self, agent: int, walls, objects, positions, dc, adc):
         """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
+        if self.needs_adc and self.adc_factor != 1.0:
+            adc = adc * np.float32(self.adc_factor)
         from sfda_ros.core.observation import local_views
         game = self.config.game
         view = local_views(walls, objects[None], positions[None], game.view_size,
@@ -485,11 +497,8 @@ class PolicyNode(Node):
             self.count('unknown_agent', f'agent {self.agent} is not in the team of {n} '
                        f'(agents 0..{n - 1}): no goal sent')
             return
-        model_n = getattr(self.brain, 'n_agents', None)
-        if model_n is not None and model_n != n:
-            raise CheckpointError(
-                f"{self.p['checkpoint'] or self.p['policy']}: the model was built for "
-                f'{model_n} agents (per-agent local channels); /agents/poses has {n}')
+        if isinstance(self.brain, ModelBrain):
+            self.brain.fit_team(n, self.p['checkpoint'] or self.p['policy'])
         self.pending = (stamp, self.objects[1], positions)
         self.flush_pending()
 

@@ -46,7 +46,9 @@ from sfda_ros.ros.params import spin_single_node
 _DEFAULT_GAME = GameConfig()
 
 PARAMETERS = {
-    'map': (_DEFAULT_GAME.map, 'map name in config/maps/ or a map YAML path'),
+    'map': (_DEFAULT_GAME.map, 'map name in config/maps/, an ASCII map YAML path or a nav2 '
+                               'map_server YAML (PGM / PNG image)'),
+    'cell_size': (0.0, 'map_server maps: metres per game cell (0: one cell per image pixel)'),
     'n_agents': (_DEFAULT_GAME.n_agents, 'N, number of agents (namespaces agent_0..agent_{N-1})'),
     'n_objects': (_DEFAULT_GAME.n_objects, 'objects kept in the world'),
     'episode_steps': (_DEFAULT_GAME.episode_steps, 'H, steps per episode'),
@@ -65,9 +67,11 @@ PARAMETERS = {
     'mode': ('lockstep', "'lockstep' (reproducible) or 'realtime' (steps at rate_hz)"),
     'rate_hz': (10.0, 'realtime: steps per wall second'),
     'max_rate_hz': (0.0, 'lockstep: at most this many steps per wall second (0: no limit)'),
-    'resolution': (1.0, 'metres per cell of /map'),
-    'origin_x': (0.0, 'map frame x of the corner of cell (0, 0)'),
-    'origin_y': (0.0, 'map frame y of the corner of cell (0, 0)'),
+    'resolution': (0.0, 'ASCII maps: metres per cell of /map (0: 1.0); map_server maps: the '
+                        'cell size'),
+    'origin_x': (0.0, 'ASCII maps: map frame x of the corner of cell (0, 0); map_server maps: '
+                      "the map's origin"),
+    'origin_y': (0.0, 'ASCII maps: map frame y of the corner of cell (0, 0)'),
     'frame_id': (cv.MAP_FRAME, 'frame of every grid and pose'),
     'publish_odom': (True, 'publish /agent_i/odom every step'),
     'record_trajectory': (False, "add every step's positions and actions to /sim/episode"),
@@ -100,7 +104,8 @@ class SimNode(Node):
         check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
         check(p['n_objects'] >= 0, 'n_objects', p['n_objects'], '>= 0')
         check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
-        check(p['resolution'] > 0, 'resolution', p['resolution'], '> 0')
+        check(p['resolution'] >= 0, 'resolution', p['resolution'], '>= 0')
+        check(p['cell_size'] >= 0, 'cell_size', p['cell_size'], '>= 0')
         check(p['episode_steps'] >= 1, 'episode_steps', p['episode_steps'], '>= 1')
         check(p['step_period'] > 0, 'step_period', p['step_period'], '> 0')
         check(p['action_timeout'] > 0, 'action_timeout', p['action_timeout'], '> 0')
@@ -114,18 +119,18 @@ class SimNode(Node):
               '>= 0')
         self.p = p
         try:
-            self.world = load_world(p['map'])
+            self.world = load_world(p['map'], p['cell_size'])
         except WorldError as exc:
             raise ParameterError(f"parameter 'map' = {p['map']!r}: {exc}") from exc
-        self.config = GameConfig(map=p['map'], n_agents=p['n_agents'], n_objects=p['n_objects'],
-                                 episode_steps=p['episode_steps'])
+        resolution, origin = self._placement(p)
+        self.config = GameConfig(map=p['map'], cell_size=p['cell_size'], n_agents=p['n_agents'],
+                                 n_objects=p['n_objects'], episode_steps=p['episode_steps'])
         try:
             self.game = core_game.Game(self.world, self.config, n_envs=1, seed=p['seed'])
         except ValueError as exc:
             raise ParameterError(f'game parameters rejected: {exc}') from exc
         self.n = p['n_agents']
-        self.info = cv.make_info(self.world.shape, p['resolution'],
-                                 (p['origin_x'], p['origin_y']))
+        self.info = cv.make_info(self.world.shape, resolution, origin)
         self.frame = p['frame_id']
         self.period_ns = cv.step_to_ns(1, p['step_period'])
         self.dcs = np.ones((self.n,) + self.world.shape, dtype=bool)
@@ -178,6 +183,19 @@ class SimNode(Node):
             f"{self.n} agents, seed {p['seed']}, {p['mode']}, waiting for policies and DCs")
 
     # -- start-up --------------------------------------------------------------------------
+
+    def _placement(self, p) -> tuple[float, tuple[float, float]]:
+        """(resolution, origin) of /map: the parameters for ASCII maps, the map's otherwise."""
+        world = self.world
+        if not world.from_map_server:
+            return p['resolution'] or 1.0, (p['origin_x'], p['origin_y'])
+        if p['resolution'] and abs(p['resolution'] - world.resolution) > 1e-9:
+            raise ParameterError(f"parameter 'resolution' = {p['resolution']}: a map_server map's "
+                                 f'cells are cell_size = {world.resolution} m')
+        if (p['origin_x'], p['origin_y']) != (0.0, 0.0):
+            raise ParameterError(f"parameters 'origin_x' / 'origin_y': a map_server map's "
+                                 f'origin is its own ({world.origin[0]}, {world.origin[1]})')
+        return world.resolution, world.origin
 
     def missing(self) -> list[str]:
         """What state 0 still waits for: a matched policy and a DC per agent."""

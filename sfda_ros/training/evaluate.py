@@ -27,7 +27,8 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
-from sfda_ros.core.checkpoint import build_net, CheckpointError, load_checkpoint
+from sfda_ros.core.checkpoint import (build_net, check_team, CheckpointError, load_checkpoint,
+                                      team_adc_scale)
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
@@ -302,6 +303,9 @@ def main(argv=None) -> int:
     parser.add_argument('--map', help="map (default: the checkpoint's or config's, else "
                         'central_room)')
     parser.add_argument('--n-envs', type=int, default=None, help='episodes played together')
+    parser.add_argument('--n-agents', type=int, default=None, metavar='N',
+                        help="team size (default: the checkpoint's or config's); another size "
+                             'than the trained one needs an N-independent checkpoint')
     parser.add_argument('--json', help='write the results as JSON here')
     parser.add_argument('--heatmaps', metavar='DIR', help='write per-agent heatmap PNGs here')
     parser.add_argument('--zero-adc', action='store_true',
@@ -330,6 +334,10 @@ def main(argv=None) -> int:
             if args.map:
                 game_config = config.with_overrides([f'game.map={args.map}']).game
             net = build_net(data, args.checkpoint, args.device)
+            if args.n_agents is not None:
+                check_team(config, net.n_members, args.n_agents, args.checkpoint)
+                game_config = dataclasses.replace(game_config, n_agents=args.n_agents)
+                net.adc_scale = team_adc_scale(config, args.n_agents)
             world = load_world(game_config.map, game_config.cell_size)
             if tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
@@ -346,6 +354,8 @@ def main(argv=None) -> int:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:
                 game_config = dataclasses.replace(game_config, map=args.map)
+            if args.n_agents is not None:
+                game_config = dataclasses.replace(game_config, n_agents=args.n_agents)
             world = load_world(game_config.map, game_config.cell_size)
             act_fn = scripted_policy(args.policy, args.seed)
             policy = args.policy

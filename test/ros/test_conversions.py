@@ -66,17 +66,34 @@ def test_dc_canonical_and_any_positive_value_means_in_dc():
 @pytest.mark.parametrize('field,value,match', [
     ('width', 48, '48 x 25'),
     ('height', 26, '49 x 26'),
-    ('resolution', 0.5, 'resolution'),
-    ('origin', 1.0, 'origin'),
 ])
-def test_dc_with_wrong_info_is_rejected(field, value, match):
+def test_dc_of_the_wrong_size_on_the_maps_grid_is_rejected(field, value, match):
     msg = cv.dc_to_msg(np.ones(SHAPE, bool), info())
-    if field == 'origin':
-        msg.info.origin.position.x = value
-    else:
-        setattr(msg.info, field, type(getattr(msg.info, field))(value))
+    setattr(msg.info, field, type(getattr(msg.info, field))(value))
     with pytest.raises(cv.ConversionError, match=match):
         cv.msg_to_dc(msg, info())
+
+
+def test_dc_drawn_on_a_finer_shifted_grid_is_resampled():
+    game = info(resolution=0.5, origin=(-3.0, 2.0))          # 49 x 25 cells of 0.5 m
+    # Drawn at 0.05 m from (-3.5, 1.5): the rectangle x in [-1.0, 0.02) m, y in [2.0, 2.5) m.
+    fine = np.zeros((300, 200), dtype=bool)
+    fine[50:70, 10:20] = True             # x: -3.5 + [2.5, 3.5) = [-1.0, 0.0); y: [2.0, 2.5)
+    fine[70, 10:20] = True                # a 0.05 m sliver into cell x = 6: under half of it
+    drawn = cv.dc_to_msg(fine, cv.make_info(fine.shape, 0.05, (-3.5, 1.5)))
+    dc = cv.msg_to_dc(drawn, game)
+    assert dc.shape == SHAPE
+    assert np.argwhere(dc).tolist() == [[4, 0], [5, 0]]      # x cells [-1, -0.5), [-0.5, 0)
+    # A coarser grid: one 2 m cell at the game origin covers 4 x 4 game cells.
+    coarse = np.zeros((3, 3), dtype=bool)
+    coarse[0, 0] = True
+    dc = cv.msg_to_dc(cv.dc_to_msg(coarse, cv.make_info((3, 3), 2.0, (-3.0, 2.0))), game)
+    assert dc.sum() == 16 and dc[:4, :4].all()
+    far = cv.dc_to_msg(coarse, cv.make_info((3, 3), 2.0, (100.0, 100.0)))
+    with pytest.raises(cv.ConversionError, match='covers no cell of the map'):
+        cv.msg_to_dc(far, game)
+    assert not cv.msg_to_dc(cv.dc_to_msg(np.zeros((3, 3), bool),
+                                         cv.make_info((3, 3), 2.0, (100.0, 100.0))), game).any()
 
 
 def test_dc_data_length_and_empty_data_rejected():

@@ -1,0 +1,290 @@
+"""The fleet file (config/fleet.yaml): which robot is which agent, and where its topics are.
+
+    map_frame: map               # frame of the poses the bridge accepts and of the goals it sends
+    tasks_topic: /tasks          # geometry_msgs/PoseArray of task locations (map frame)
+    goal_timeout: 30.0           # s: a goal not reached by then is given up (a new one is sent)
+    pose_timeout: 5.0            # s: a robot without a pose for this long is marked stale
+    robots:
+      - name: robot_a            # any ROS name; the agent id is its index unless `agent` is set
+        namespace: /robot_a      # default /<name>; topics below are relative to it
+        pose_topic: odom         # nav_msgs/Odometry, or with pose_type: amcl
+        pose_type: odometry      # odometry | amcl (geometry_msgs/PoseWithCovarianceStamped)
+        goal_topic: goal_pose    # geometry_msgs/PoseStamped, what nav2's bt_navigator takes
+
+ROS-free: the bridge node (ros/fleet_bridge_node.py) and the `dc` CLI (robot names) read it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import re
+
+from sfda_ros.core.config import load_data_yaml
+
+POSE_TYPES = ('odometry', 'amcl')
+_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+
+
+class FleetError(ValueError):
+    """A fleet file is malformed, or a robot name is not in it."""
+
+
+@dataclass(frozen=True)
+class Robot:
+    """One robot: its agent id and its fully qualified topics."""
+
+    name: str
+    agent: int
+    pose_topic: str
+    pose_type: str
+    goal_topic: str
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """A validated fleet file; robots are ordered by agent id (0..N-1, each once)."""
+
+    robots: tuple[Robot, ...]
+    map_frame: str = 'map'
+    tasks_topic: str = '/tasks'
+    goal_timeout: float = 30.0
+    pose_timeout: float = 5.0
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.robots)
+
+    def agent_of(self, name: str) -> int:
+        """The agent id of robot `name` (FleetError naming the known robots otherwise)."""
+        for robot in self.robots:
+            if robot.name == name.strip('/'):
+                return robot.agent
+        raise FleetError(f'robot {name!r} is not in the fleet file; its robots are '
+                         f'{[r.name for r in self.robots]}')
+
+
+def _topic(namespace: str, topic: str) -> str:
+    return topic if topic.startswith('/') else f"{namespace.rstrip('/')}/{topic}"
+
+
+def parse_fleet(data, where: str = 'fleet file') -> Fleet:
+    """A Fleet from the YAML mapping above; FleetError names the first problem."""
+    if not isinstance(data, dict) or not isinstance(data.get('robots'), list) or \
+            not data['robots']:
+        raise FleetError(f"{where}: expected a mapping with a non-empty list 'robots'")
+    known = {'map_frame', 'tasks_topic', 'goal_timeout', 'pose_timeout', 'robots'}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise FleetError(f'{where}: unknown key(s) {unknown}; expected {sorted(known)}')
+    timeouts = {}
+    for key, default in (('goal_timeout', 30.0), ('pose_timeout', 5.0)):
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value) or value <= 0:
+            raise FleetError(f'{where}: {key} = {value!r}; expected seconds > 0')
+        timeouts[key] = float(value)
+    robots = []
+    for k, entry in enumerate(data['robots']):
+        if not isinstance(entry, dict) or not isinstance(entry.get('name'), str):
+            raise FleetError(f"{where}: robots[{k}] must be a mapping with a 'name'")
+        name = entry['name'].strip('/')
+        if not _NAME.fullmatch(name):
+            raise FleetError(f'{where}: robot name {entry["name"]!r} is not a valid ROS name')
+        extra = sorted(set(entry) - {'name', 'agent', 'namespace', 'pose_topic', 'pose_type',
+                                     'goal_topic'})
+        if extra:
+            raise FleetError(f'{where}: robot {name!r}: unknown key(s) {extra}')
+        agent = entry.get('agent', k)
+        if isinstance(agent, bool) or not isinstance(agent, int) or agent < 0:
+            raise FleetError(f'{where}: robot {name!r}: agent = {agent!r}; expected an id >= 0')
+        pose_type = entry.get('pose_type', 'odometry')
+        if pose_type not in POSE_TYPES:
+            raise FleetError(f'{where}: robot {name!r}: pose_type {pose_type!r}; expected one '
+                             f'of {list(POSE_TYPES)}')
+        namespace = str(entry.get('namespace', f'/{name}'))
+        if not namespace.startswith('/'):
+            namespace = '/' + namespace
+        default_pose = 'odom' if pose_type == 'odometry' else 'amcl_pose'
+        robots.append(Robot(name, agent,
+                            _topic(namespace, str(entry.get('pose_topic', default_pose))),
+                            pose_type, _topic(namespace, str(entry.get('goal_topic',
+                                                                       'goal_pose')))))
+    names = [r.name for r in robots]
+    if len(set(names)) != len(names):
+        raise FleetError(f'{where}: robot names repeat: {names}')
+    agents = sorted(r.agent for r in robots)
+    if agents != list(range(len(robots))):
+        raise FleetError(f'{where}: agent ids {agents}: expected each of 0..{len(robots) - 1} '
+                         'once (the policies are agent_0..agent_{N-1})')
+    return Fleet(robots=tuple(sorted(robots, key=lambda r: r.agent)),
+                 map_frame=str(data.get('map_frame', 'map')),
+                 tasks_topic=str(data.get('tasks_topic', '/tasks')), **timeouts)
+
+
+def load_fleet(path: str) -> Fleet:
+    """Read and validate a fleet YAML file (FleetError on any problem)."""
+    path, data = load_data_yaml(path, '.', FleetError, 'fleet')
+    return parse_fleet(data, f'fleet file {path!r}')
+
+
+# ------------------------------------------------------------------ the bridge's bookkeeping
+
+@dataclass
+class RobotState:
+    """What the bridge knows of one robot (times are the caller's clock, in seconds)."""
+
+    cell: tuple[int, int] | None = None     # game cell of its last pose
+    pose_time: float = -math.inf            # when that pose arrived
+    goal: tuple[int, int] | None = None     # the cell it is driving to
+    goal_time: float = 0.0                  # when that goal was sent
+    awaiting_since: float | None = None     # wants a decision since then (None: it has a goal)
+    covered_by: int | None = None           # stamp of the first state published while awaiting
+    hold_until: float = -math.inf           # after a hold / blocked answer: ask again then
+    stale: bool = False
+    collected: int = 0
+    collected_in_dc: int = 0
+    goals: int = 0
+    timeouts: int = 0
+
+
+class FleetTracker:
+    """The fleet bridge's logic without ROS: robot cells, open tasks, goals and their timeouts.
+
+    The node feeds it poses (as game cells), task cells, DCs, the stamps of the states it
+    publishes and the goals the policies answer with; it says which goal to forward to which
+    robot. A robot needs a decision when it has no goal, reached its goal (its pose is in the
+    goal cell) or its goal timed out; a state is published for it once, and the first answer
+    for a state published after it began waiting is forwarded. A robot whose pose is older than
+    `pose_timeout` is stale: skipped (no decision, no wait) until it reports again; it keeps its
+    last cell in the published state, where the others see it. A goal onto another robot's cell
+    or goal, or a hold, is not forwarded: the robot asks again after `retry` seconds.
+    """
+
+    def __init__(self, fleet: Fleet, walls, retry: float = 0.2):
+        import numpy as np
+        self.fleet = fleet
+        self.n = fleet.n_agents
+        self.shape = tuple(walls.shape)
+        self.walls = walls
+        self.retry = retry
+        self.robots = [RobotState() for _ in range(self.n)]
+        self.objects = np.zeros(self.shape, dtype=bool)
+        self.dcs = np.ones((self.n,) + self.shape, dtype=bool)
+        self.last_state: tuple[int, float] | None = None     # (stamp, time published)
+
+    # -- inputs ------------------------------------------------------------------------------
+    def inside(self, cell) -> bool:
+        return 0 <= cell[0] < self.shape[0] and 0 <= cell[1] < self.shape[1]
+
+    def on_pose(self, agent: int, cell: tuple[int, int], now: float) -> list[str]:
+        """A robot's pose, as a cell inside the grid. Returns events: 'back' (it was stale),
+        'collected' / 'collected_in_dc' (a task at its cell), 'reached' (its goal)."""
+        robot, events = self.robots[agent], []
+        if robot.stale:
+            robot.stale = False
+            events.append('back')
+        robot.cell, robot.pose_time = (int(cell[0]), int(cell[1])), now
+        if self.objects[robot.cell]:
+            self.objects[robot.cell] = False
+            robot.collected += 1
+            in_dc = bool(self.dcs[agent][robot.cell])
+            robot.collected_in_dc += in_dc
+            events.append('collected_in_dc' if in_dc else 'collected')
+        if robot.goal is not None and robot.cell == robot.goal:
+            robot.goal = None
+            events.append('reached')
+        if robot.goal is None and robot.awaiting_since is None:
+            robot.awaiting_since, robot.covered_by = now, None
+        return events
+
+    def set_tasks(self, cells) -> list[tuple[int, int]]:
+        """Replace the open tasks by these cells; returns the cells refused (outside the grid
+        or on a wall: no robot can be seen there)."""
+        self.objects[:] = False
+        refused = []
+        for cell in cells:
+            cell = (int(cell[0]), int(cell[1]))
+            if not self.inside(cell) or self.walls[cell]:
+                refused.append(cell)
+            else:
+                self.objects[cell] = True
+        return refused
+
+    def set_dc(self, agent: int, dc) -> None:
+        self.dcs[agent] = dc
+
+    # -- time ------------------------------------------------------------------------------
+    def tick(self, now: float, pose_timeout: float, goal_timeout: float) -> list[tuple]:
+        """Stale robots and timed-out goals: [(agent, 'stale' | 'timeout')]."""
+        events = []
+        for agent, robot in enumerate(self.robots):
+            if robot.cell is None:
+                continue
+            if not robot.stale and now - robot.pose_time > pose_timeout:
+                robot.stale = True
+                robot.goal, robot.awaiting_since = None, None
+                events.append((agent, 'stale'))
+                continue
+            if robot.goal is not None and now - robot.goal_time > goal_timeout:
+                robot.goal = None
+                robot.timeouts += 1
+                robot.awaiting_since, robot.covered_by = now, None
+                events.append((agent, 'timeout'))
+        return events
+
+    @property
+    def ready(self) -> bool:
+        """Every robot reported a pose once (the state needs all N positions)."""
+        return all(r.cell is not None for r in self.robots)
+
+    def waiting(self, now: float) -> list[int]:
+        """Agents that want a decision now."""
+        return [a for a, r in enumerate(self.robots) if not r.stale and
+                r.awaiting_since is not None and now >= r.hold_until]
+
+    def wants_state(self, now: float, resend: float) -> bool:
+        """Publish a state now? For a waiting robot no state covers yet, or to re-ask the
+        waiting ones every `resend` s (a lost message, a restarted policy)."""
+        if not self.ready:
+            return False
+        waiting = self.waiting(now)
+        if any(self.robots[a].covered_by is None for a in waiting):
+            return True
+        return bool(waiting) and self.last_state is not None and \
+            now - self.last_state[1] >= resend
+
+    def positions(self):
+        """(N, 2) int cells of every robot (its last known cell)."""
+        import numpy as np
+        return np.array([r.cell for r in self.robots], dtype=np.int64)
+
+    def on_state(self, stamp: int, now: float) -> None:
+        self.last_state = (stamp, now)
+        for agent in self.waiting(now):
+            if self.robots[agent].covered_by is None:
+                self.robots[agent].covered_by = stamp
+
+    def on_goal(self, agent: int, stamp: int, cell: tuple[int, int], now: float) -> str:
+        """A policy's answer. Returns 'forward' (send `cell` to the robot), 'hold', 'blocked',
+        or why it is ignored: 'stale_robot', 'not_waiting', 'old_state'."""
+        robot = self.robots[agent]
+        if robot.stale:
+            return 'stale_robot'
+        if robot.awaiting_since is None:
+            return 'not_waiting'
+        if robot.covered_by is None or stamp < robot.covered_by:
+            return 'old_state'
+        cell = (int(cell[0]), int(cell[1]))
+        if cell == robot.cell:
+            robot.hold_until, robot.covered_by = now + self.retry, None
+            return 'hold'
+        taken = {r.cell for k, r in enumerate(self.robots) if k != agent} | \
+            {r.goal for k, r in enumerate(self.robots) if k != agent and r.goal is not None}
+        if cell in taken:
+            robot.hold_until, robot.covered_by = now + self.retry, None
+            return 'blocked'
+        robot.goal, robot.goal_time = cell, now
+        robot.awaiting_since, robot.covered_by = None, None
+        robot.goals += 1
+        return 'forward'

@@ -1,0 +1,105 @@
+"""The fleet file: robot names to agent ids, topics, and clear errors."""
+
+import pytest
+
+from sfda_ros.core.fleet import FleetError, load_fleet, parse_fleet
+
+
+def test_example_fleet_file():
+    fleet = load_fleet('fleet')                      # config/fleet.yaml
+    assert fleet.n_agents == 4
+    assert [r.name for r in fleet.robots] == ['robot_a', 'robot_b', 'robot_c', 'robot_d']
+    a, _, c, d = fleet.robots
+    assert (a.pose_topic, a.pose_type, a.goal_topic) == ('/robot_a/amcl_pose', 'amcl',
+                                                         '/robot_a/goal_pose')
+    assert c.pose_topic == '/robot_c/odom' and c.pose_type == 'odometry'
+    assert d.pose_topic == '/warehouse/robot_d/odom'
+    assert fleet.agent_of('robot_c') == 2 and fleet.agent_of('/robot_d') == 3
+    with pytest.raises(FleetError, match="robot 'robot_z' is not in the fleet file"):
+        fleet.agent_of('robot_z')
+
+
+def test_explicit_agent_ids_order_the_robots():
+    fleet = parse_fleet({'robots': [{'name': 'b', 'agent': 1},
+                                    {'name': 'a', 'agent': 0, 'pose_topic': '/abs/pose'}]})
+    assert [r.name for r in fleet.robots] == ['a', 'b']
+    assert fleet.robots[0].pose_topic == '/abs/pose'
+
+
+@pytest.mark.parametrize('data, message', [
+    ({}, "non-empty list 'robots'"),
+    ({'robots': []}, "non-empty list 'robots'"),
+    ({'robots': [{'name': 'a'}], 'speed': 1}, 'unknown key'),
+    ({'robots': [{'name': 'a b'}]}, 'not a valid ROS name'),
+    ({'robots': [{'name': 'a'}, {'name': 'a'}]}, 'names repeat'),
+    ({'robots': [{'name': 'a', 'agent': 1}]}, 'expected each of 0..0 once'),
+    ({'robots': [{'name': 'a', 'pose_type': 'gps'}]}, 'pose_type'),
+    ({'robots': [{'name': 'a', 'colour': 'red'}]}, 'unknown key'),
+    ({'robots': [{'name': 'a'}], 'goal_timeout': 0}, 'goal_timeout'),
+    ({'robots': ['a']}, "mapping with a 'name'"),
+])
+def test_bad_fleet_files(data, message):
+    with pytest.raises(FleetError, match=message):
+        parse_fleet(data)
+
+
+def test_missing_fleet_file(tmp_path):
+    with pytest.raises(FleetError, match='does not exist'):
+        load_fleet(str(tmp_path / 'none.yaml'))
+
+
+def tracker(n=2):
+    import numpy as np
+    from sfda_ros.core.fleet import FleetTracker
+    walls = np.zeros((6, 4), dtype=bool)
+    walls[0], walls[-1], walls[:, 0], walls[:, -1] = True, True, True, True
+    fleet = parse_fleet({'robots': [{'name': f'r{k}'} for k in range(n)]})
+    return FleetTracker(fleet, walls, retry=0.2)
+
+
+def test_tracker_asks_once_per_robot_and_forwards_the_answer_to_a_newer_state():
+    t = tracker()
+    t.on_pose(0, (1, 1), now=0.0)
+    assert not t.ready and not t.wants_state(0.0, 0.5)      # every robot must report first
+    t.on_pose(1, (4, 2), now=0.0)
+    assert t.ready and t.waiting(0.0) == [0, 1] and t.wants_state(0.0, 0.5)
+    t.on_state(100, now=0.0)
+    assert not t.wants_state(0.1, 0.5)                      # covered, not yet resent
+    assert t.wants_state(0.6, 0.5)                          # re-ask after resend_period
+    assert t.on_goal(0, 99, (2, 1), now=0.1) == 'old_state'
+    assert t.on_goal(0, 100, (2, 1), now=0.1) == 'forward'
+    assert t.on_goal(0, 100, (2, 1), now=0.1) == 'not_waiting'
+    assert t.robots[0].goal == (2, 1) and t.waiting(0.1) == [1]
+    assert t.on_pose(0, (2, 1), now=0.3) == ['reached']
+    assert t.waiting(0.3) == [0, 1] and t.wants_state(0.3, 0.5)
+
+
+def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
+    import numpy as np
+    t = tracker()
+    assert t.set_tasks([(2, 1), (0, 0), (9, 9)]) == [(0, 0), (9, 9)]   # wall, off the map
+    t.set_dc(1, np.zeros((6, 4), dtype=bool))          # robot 1 earns nowhere
+    t.on_pose(0, (1, 1), 0.0)
+    t.on_pose(1, (3, 1), 0.0)
+    t.on_state(1, 0.0)
+    assert t.on_goal(0, 1, (1, 1), 0.0) == 'hold'            # its own cell: ask again later
+    assert t.waiting(0.1) == [1] and t.waiting(0.25) == [0, 1]
+    assert t.on_goal(1, 1, (2, 1), 0.0) == 'forward'
+    t.on_state(2, 0.3)
+    assert t.on_goal(0, 2, (2, 1), 0.3) == 'blocked'         # robot 1's goal cell
+    assert t.on_pose(1, (2, 1), 0.4) == ['collected', 'reached']   # outside its DC
+    assert t.robots[1].collected == 1 and t.robots[1].collected_in_dc == 0
+    assert not t.objects.any()
+    t.on_state(3, 0.5)
+    assert t.on_goal(1, 3, (2, 2), 0.5) == 'forward'
+    assert t.tick(0.6, pose_timeout=1.0, goal_timeout=5.0) == []
+    # robot 0 keeps reporting, robot 1 goes silent: stale at 1.5 s; its goal is dropped.
+    t.on_pose(0, (1, 1), 1.2)
+    assert t.tick(1.5, pose_timeout=1.0, goal_timeout=5.0) == [(1, 'stale')]
+    assert t.robots[1].stale and t.robots[1].goal is None and t.waiting(1.5) == [0]
+    assert t.on_goal(1, 4, (3, 2), 1.5) == 'stale_robot'
+    assert t.on_pose(1, (2, 2), 1.6) == ['back'] and 1 in t.waiting(1.6)
+    t.on_state(5, 1.6)
+    assert t.on_goal(0, 5, (1, 2), 1.6) == 'forward'
+    assert t.tick(7.0, pose_timeout=100.0, goal_timeout=5.0) == [(0, 'timeout')]
+    assert t.robots[0].timeouts == 1 and 0 in t.waiting(7.0)

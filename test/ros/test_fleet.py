@@ -1,0 +1,180 @@
+"""fleet_bridge with stand-in robots over loopback DDS: a map_server map at 0.05 m, robots that
+collect tasks inside their DCs, a DC change that re-directs one, a robot that stops
+responding skipped without stalling the others, and bad input that leaves it serving."""
+
+import json
+import os
+import signal
+import sys
+
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from std_msgs.msg import String
+import yaml
+
+from sfda_ros.ros import qos
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'core'))
+from test_maps import room, write_map  # noqa: E402, I100 - the map writer of the core tests
+
+CELL = 0.5
+ORIGIN = (-2.0, -1.0)         # the map's lower-left corner in the map frame
+
+
+def facility(tmp_path):
+    """An 8 m x 4 m room at 0.05 m (160 x 80 px): 16 x 8 cells of 0.5 m, walls on the border."""
+    return write_map(tmp_path, room(160, 80, wall=3), resolution=0.05,
+                     origin=(*ORIGIN, 0.0))
+
+
+def centre(x, y):
+    return ORIGIN[0] + (x + 0.5) * CELL, ORIGIN[1] + (y + 0.5) * CELL
+
+
+def fleet_file(tmp_path, names=('r0', 'r1', 'r2'), **fields):
+    robots = [{'name': n, 'pose_type': 'amcl' if k == 1 else 'odometry'}
+              for k, n in enumerate(names)]
+    data = {'robots': robots, 'goal_timeout': 4.0, 'pose_timeout': 1.5, **fields}
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def scenario_file(tmp_path, dcs):
+    path = tmp_path / 'team.yaml'
+    path.write_text(yaml.safe_dump({'name': 'team', 'cases': [{'name': 'team', 'dcs': dcs}]}))
+    return str(path)
+
+
+def tasks_msg(cells):
+    msg = PoseArray()
+    msg.header.frame_id = 'map'
+    for x, y in cells:
+        pose = Pose()
+        pose.position.x, pose.position.y = centre(x, y)
+        msg.poses.append(pose)
+    return msg
+
+
+class Status:
+    def __init__(self, ros):
+        self.last = None
+        ros.node.create_subscription(String, '/fleet/status', self.store, qos.STATE)
+
+    def store(self, msg):
+        self.last = json.loads(msg.data)
+
+    def robot(self, name):
+        return next(r for r in self.last['robots'] if r['name'] == name) if self.last else None
+
+
+def start_fleet(ros, tmp_path, starts, dcs, tasks_pub=None):
+    ros.start('fleet_bridge_node', params={'fleet': fleet_file(tmp_path),
+                                           'map': facility(tmp_path), 'cell_size': CELL})
+    robots = {}
+    for k, (x, y) in enumerate(starts):
+        px, py = centre(x, y)
+        robots[f'r{k}'] = ros.start('standin_robot_node', ns=f'/r{k}', params={
+            'x': px, 'y': py, 'speed': 2.0, 'pose_type': 'amcl' if k == 1 else 'odometry'})
+    ros.start('manager_node', params={'scenario': scenario_file(tmp_path, dcs),
+                                      'n_agents': len(starts)})
+    ros.start('policy_node', extra=['--agents', ','.join(str(k) for k in range(len(starts)))])
+    return robots
+
+
+def test_standin_robots_collect_in_their_dcs_follow_a_dc_change_and_survive_a_dead_robot(
+        ros, tmp_path):
+    status = Status(ros)
+    pub = ros.node.create_publisher(PoseArray, '/tasks', qos.LATCHED)
+    left = [(x, y) for x in (2, 4, 6) for y in (2, 5)]
+    right = [(x, y) for x in (9, 11, 13) for y in (2, 5)]
+    pub.publish(tasks_msg(left + right))
+    robots = start_fleet(ros, tmp_path, [(3, 3), (12, 3), (7, 4)],
+                         ['half0', 'half1', 'entire'])
+
+    def done(name, key='tasks_done_in_dc'):
+        robot = status.robot(name)
+        return robot[key] if robot else 0
+
+    assert ros.spin_until(lambda: done('r0') >= 2 and done('r1') >= 2, 60), \
+        (status.last, ros.logs())
+    for name in ('r0', 'r1'):
+        robot = status.robot(name)
+        assert robot['tasks_done'] == robot['tasks_done_in_dc'], robot   # only in their DCs
+        assert robot['goals'] > 0
+
+    # Re-direct r0 (by robot name) to the right half: it drives there.
+    code, out = ros.run('dc_cli', ['r0', 'right', '--fleet', fleet_file(tmp_path),
+                                   '--timeout', '20'], timeout=60)
+    assert code == 0, out
+    assert ros.spin_until(lambda: status.robot('r0')['cell'][0] >= 8, 40), \
+        (status.last, ros.logs())
+
+    # r2 stops responding (its process frozen): the bridge marks it stale, the others go on.
+    os.killpg(robots['r2'].popen.pid, signal.SIGSTOP)
+    try:
+        assert ros.spin_until(lambda: status.robot('r2')['state'] == 'stale', 20), status.last
+        before = done('r0') + done('r1')
+        pub.publish(tasks_msg(right + [(x, 6) for x in range(8, 15)]))
+        assert ros.spin_until(lambda: done('r0') + done('r1') >= before + 2, 60), \
+            (status.last, ros.logs())
+    finally:
+        os.killpg(robots['r2'].popen.pid, signal.SIGCONT)
+    assert ros.spin_until(lambda: status.robot('r2')['state'] != 'stale', 20), status.last
+
+
+def test_bad_input_gets_a_line_and_the_bridge_keeps_serving(ros, tmp_path):
+    status = Status(ros)
+    bridge = ros.start('fleet_bridge_node', params={
+        'fleet': fleet_file(tmp_path, names=('r0',)), 'map': facility(tmp_path),
+        'cell_size': CELL})
+    px, py = centre(3, 3)
+    ros.start('standin_robot_node', ns='/r0', params={'x': px, 'y': py, 'speed': 2.0})
+    ros.start('manager_node', params={'scenario': scenario_file(tmp_path, ['entire']),
+                                      'n_agents': 1})
+    ros.start('policy_node', extra=['--agents', '0'])
+    assert ros.spin_until(lambda: status.last is not None and
+                          status.robot('r0')['state'] != 'no_pose', 30), ros.logs()
+    # A pose in another frame, a task off the map, a goal for an agent not in the fleet.
+    from nav_msgs.msg import Odometry
+    odom = ros.node.create_publisher(Odometry, '/r0/odom', qos.STATE)
+    wrong = Odometry()
+    wrong.header.frame_id = 'odom'
+    tasks = ros.node.create_publisher(PoseArray, '/tasks', qos.LATCHED)
+    far = tasks_msg([(4, 4)])
+    far.poses[0].position.x = 100.0
+    foreign = ros.node.create_publisher(PoseStamped, '/agent_5/goal_pose', qos.STATE)
+    ros.spin_until(lambda: odom.get_subscription_count() > 0 and
+                   foreign.get_subscription_count() >= 0, 10)
+    for _ in range(3):
+        odom.publish(wrong)
+        ros.spin_for(0.1)
+    tasks.publish(far)
+    foreign.publish(PoseStamped())
+    assert bridge.wait_for_output("pose in frame 'odom'", 15), bridge.output()
+    assert bridge.wait_for_output('off the map or on a wall', 15), bridge.output()
+    assert bridge.wait_for_output('/agent_5/goal_pose', 15), bridge.output()
+    # ... and it still serves r0: a good task gets collected.
+    tasks.publish(tasks_msg([(6, 5)]))
+    assert ros.spin_until(lambda: status.robot('r0')['tasks_done'] >= 1, 40), \
+        (status.last, ros.logs())
+    assert bridge.popen.poll() is None
+
+
+def test_bad_files_stop_the_bridge_with_one_line(ros, tmp_path):
+    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p', 'fleet:=/no/fleet.yaml',
+                                              '-p', f'map:={facility(tmp_path)}'])
+    assert code == 2 and 'does not exist' in out, out
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text(yaml.safe_dump({'image': 'none.pgm', 'resolution': 0.05,
+                                      'origin': [0, 0, 0]}))
+    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p',
+                                              f'fleet:={fleet_file(tmp_path)}', '-p',
+                                              f'map:={broken}'])
+    assert code == 2 and 'does not exist' in out, out
+    bad = tmp_path / 'zero.yaml'
+    bad.write_text(yaml.safe_dump({'image': 'facility.pgm', 'resolution': 0,
+                                   'origin': [0, 0, 0]}))
+    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p',
+                                              f'fleet:={fleet_file(tmp_path)}', '-p',
+                                              f'map:={bad}'])
+    assert code == 2 and 'resolution = 0' in out, out
