@@ -23,7 +23,7 @@ import os
 import numpy as np
 
 from sfda_ros.core.config import load_data_yaml
-from sfda_ros.core.maps import MapError, read_image
+from sfda_ros.core.maps import load_map_server_yaml, MapError, read_image
 
 TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')
 # Quadrants (not in the paper's training set): quad0 = lower left, quad1 = lower right,
@@ -178,8 +178,29 @@ def polygon_dc(vertices, shape: tuple[int, int], resolution: float,
         lo, hi = poly.min(axis=0), poly.max(axis=0)
         extent = np.asarray(shape) * resolution
         raise DCError(f'polygon spanning x [{lo[0]:g}, {hi[0]:g}], y [{lo[1]:g}, {hi[1]:g}] m '
-                      f'covers no cell of the map (x [{origin[0]:g}, {origin[0] + extent[0]:g}]'
+                      f'covers no cell of the map by half or more (the map spans x '
+                      f'[{origin[0]:g}, {origin[0] + extent[0]:g}]'
                       f', y [{origin[1]:g}, {origin[1] + extent[1]:g}] m)')
+    return dc
+
+
+def world_image_dc(yaml_path: str, shape: tuple[int, int], resolution: float,
+                   origin: tuple[float, float]) -> np.ndarray:
+    """A DC drawn as an image on another grid, e.g. over the 0.05 m facility map: a map_server
+    style YAML (image, resolution, origin) whose dark pixels (< 50 %) are in the DC, resampled
+    onto the game grid (shape, resolution, origin) by the rule of resample_dc."""
+    import yaml
+    try:
+        with open(yaml_path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+        fields = load_map_server_yaml(yaml_path, data if isinstance(data, dict) else {})
+        value, _alpha = read_image(fields['image'])
+    except (OSError, yaml.YAMLError, MapError) as exc:
+        raise DCError(f'DC image file {yaml_path!r}: {exc}') from exc
+    dark = (value / 255.0 < 0.5)[::-1].T                  # (W, H) indexed [x, y], y up
+    dc = resample_dc(dark, fields['resolution'], fields['origin'], shape, resolution, origin)
+    if dark.any() and not dc.any():
+        raise DCError(f'DC image file {yaml_path!r} covers no cell of the map')
     return dc
 
 

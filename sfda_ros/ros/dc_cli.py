@@ -3,6 +3,7 @@
     ros2 run sfda_ros dc agent_2 lower          # entire | half0..3 | left | right | lower | upper
     ros2 run sfda_ros dc agent_2 --rect 0 0 23 11
     ros2 run sfda_ros dc agent_2 --image area.png   # map-sized PGM / PNG, dark = in the DC
+    ros2 run sfda_ros dc agent_2 --image area.yaml  # drawn over the 0.05 m map: map_server YAML
     ros2 run sfda_ros dc agent_2 --polygon 0,0 4.5,0 4.5,3 0,3      # map-frame metres
     ros2 run sfda_ros dc robot_a upper --fleet config/fleet.yaml    # a robot name
 
@@ -30,7 +31,8 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 
-from sfda_ros.core.dc import DC_NAMES, DCError, image_dc, named_dc, polygon_dc, rect_dc
+from sfda_ros.core.dc import (DC_NAMES, DCError, image_dc, named_dc, polygon_dc, rect_dc,
+                              world_image_dc)
 from sfda_ros.core.fleet import FleetError, load_fleet
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
@@ -43,8 +45,9 @@ def parse_args(argv):
     parser.add_argument('name', nargs='?', help=f'named DC: {", ".join(DC_NAMES)}')
     parser.add_argument('--rect', nargs=4, type=int, metavar=('X0', 'Y0', 'X1', 'Y1'),
                         help='rectangle of cells, inclusive')
-    parser.add_argument('--image', help='PGM / PNG image the size of the map; dark pixels are '
-                        'in')
+    parser.add_argument('--image', help='PGM / PNG image the size of the map, or a map_server '
+                        'YAML (image, resolution, origin) of one drawn on another grid; dark '
+                        'pixels are in')
     parser.add_argument('--polygon', nargs='+', metavar='X,Y',
                         help='polygon vertices in map-frame metres (at least 3)')
     parser.add_argument('--fleet', help='fleet YAML: resolves a robot name to its agent id')
@@ -97,6 +100,9 @@ def build_dc(args, info):
     if args.polygon is not None:
         origin = (info.origin.position.x, info.origin.position.y)
         return polygon_dc(args.polygon, shape, info.resolution, origin)
+    if args.image.endswith(('.yaml', '.yml')):
+        return world_image_dc(args.image, shape, info.resolution,
+                              (info.origin.position.x, info.origin.position.y))
     return image_dc(args.image, shape)
 
 

@@ -171,3 +171,42 @@ def test_rollout_applies_the_schedule_at_its_step():
     run_episodes(world, GameConfig(episode_steps=120), case.dcs, act, 1, schedule=case.schedule)
     for t, dc in seen:
         assert np.array_equal(dc, named_dc('half2' if t < 100 else 'half3', world.shape)), t
+
+
+def test_polygon_dc_takes_cells_at_least_half_inside():
+    from sfda_ros.core.dc import polygon_dc
+    shape, res, origin = (10, 6), 0.5, (-1.0, 2.0)       # x in [-1, 4), y in [2, 5)
+    # Square x in [0, 1.0], y in [2.5, 3.5]: exactly cells x 2..3, y 1..2.
+    dc = polygon_dc(['0,2.5', '1.0,2.5', '1.0,3.5', '0,3.5'], shape, res, origin)
+    assert np.argwhere(dc).tolist() == [[2, 1], [2, 2], [3, 1], [3, 2]]
+    # A right triangle: cell (2, 1) lies wholly inside; its hypotenuse cuts cells (3, 1) and
+    # (2, 2), which keep 6 of their 16 samples inside (under half): out.
+    tri = polygon_dc([[0, 2.5], [1.0, 2.5], [0, 3.5]], shape, res, origin)
+    assert np.argwhere(tri).tolist() == [[2, 1]]
+    with pytest.raises(DCError, match='covers no cell of the map by half'):     # a sliver
+        polygon_dc([[0, 2.5], [0.1, 2.5], [0.1, 3.5], [0, 3.5]], shape, res, origin)
+    with pytest.raises(DCError, match='covers no cell of the map'):
+        polygon_dc([[50, 50], [51, 50], [51, 51]], shape, res, origin)
+    with pytest.raises(DCError, match='at least 3 vertices'):
+        polygon_dc(['0,0', '1,1'], shape, res, origin)
+    with pytest.raises(DCError, match='expected x,y'):
+        polygon_dc(['0,0', '1,a', '2,2'], shape, res, origin)
+
+
+def test_dc_image_drawn_over_a_finer_map_is_resampled(tmp_path):
+    from PIL import Image
+    import yaml
+    from sfda_ros.core.dc import world_image_dc
+    pixels = np.full((40, 60), 255, dtype=np.uint8)        # 3 m x 2 m at 0.05 m
+    pixels[-20:, :20] = 0                                  # lower-left 1 m x 1 m is dark
+    Image.fromarray(pixels).save(tmp_path / 'area.png')
+    (tmp_path / 'area.yaml').write_text(yaml.safe_dump(
+        {'image': 'area.png', 'resolution': 0.05, 'origin': [0.0, 0.0, 0.0]}))
+    dc = world_image_dc(str(tmp_path / 'area.yaml'), (6, 4), 0.5, (0.0, 0.0))
+    assert np.argwhere(dc).tolist() == [[0, 0], [0, 1], [1, 0], [1, 1]]
+    with pytest.raises(DCError, match='covers no cell'):
+        world_image_dc(str(tmp_path / 'area.yaml'), (6, 4), 0.5, (100.0, 0.0))
+    with pytest.raises(DCError, match='does not exist'):
+        (tmp_path / 'bad.yaml').write_text(yaml.safe_dump(
+            {'image': 'none.png', 'resolution': 0.05, 'origin': [0, 0, 0]}))
+        world_image_dc(str(tmp_path / 'bad.yaml'), (6, 4), 0.5, (0.0, 0.0))

@@ -16,6 +16,7 @@ from sfda_ros.ros import qos
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'core'))
 from test_maps import room, write_map  # noqa: E402, I100 - the map writer of the core tests
 
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CELL = 0.5
 ORIGIN = (-2.0, -1.0)         # the map's lower-left corner in the map frame
 
@@ -178,3 +179,66 @@ def test_bad_files_stop_the_bridge_with_one_line(ros, tmp_path):
                                               f'fleet:={fleet_file(tmp_path)}', '-p',
                                               f'map:={bad}'])
     assert code == 2 and 'resolution = 0' in out, out
+
+
+def test_sim_plays_on_a_map_server_map_and_takes_a_polygon_dc(ros, tmp_path):
+    from nav_msgs.msg import OccupancyGrid
+    import numpy as np
+    from sfda_ros.ros import conversions as cv
+    got = {}
+    ros.node.create_subscription(OccupancyGrid, '/map', lambda m: got.setdefault('map', m),
+                                 qos.LATCHED)
+    ros.node.create_subscription(OccupancyGrid, '/agent_1/dc',
+                                 lambda m: got.__setitem__('dc', m), qos.LATCHED)
+    ros.start('sim_node', params={'map': facility(tmp_path), 'cell_size': CELL, 'n_agents': 2,
+                                  'action_timeout': 1.0, 'max_rate_hz': 20.0})
+    ros.start('policy_node', extra=['--agents', '0,1'])
+    assert ros.spin_until(lambda: 'map' in got, 20), ros.logs()
+    info = got['map'].info
+    assert (info.width, info.height) == (16, 8) and abs(info.resolution - CELL) < 1e-6
+    assert (info.origin.position.x, info.origin.position.y) == ORIGIN
+    walls = cv.msg_to_walls(got['map'])
+    assert walls[0].all() and (np.argwhere(walls[1:-1, 1:-1]) + 1).tolist() == [[2, 1]]  # pillar
+    # The room's right half, x in [2, 6) m, y in [-1, 3) m: cells x 8..15 (walls included).
+    code, out = ros.run('dc_cli', ['agent_1', '--polygon', '2,-1', '6,-1', '6,3', '2,3',
+                                   '--timeout', '5'], timeout=40)
+    assert code == 0, out
+    assert ros.spin_until(lambda: 'dc' in got, 10)
+    dc = cv.msg_to_dc(got['dc'], info)
+    assert dc[8:].all() and not dc[:8].any()
+    code, out = ros.run('dc_cli', ['agent_1', '--polygon', '50,50', '51,50', '51,51',
+                                   '--timeout', '5'], timeout=40)
+    assert code == 2 and 'covers no cell of the map' in out, out
+    code, out = ros.run('dc_cli', ['robot_z', 'left', '--fleet', fleet_file(tmp_path)],
+                        timeout=40)
+    assert code == 2 and "robot 'robot_z' is not in the fleet file" in out, out
+
+
+def test_bridge_tiles_a_live_map_topic(ros, tmp_path):
+    from nav_msgs.msg import OccupancyGrid
+    import numpy as np
+    from sfda_ros.ros import conversions as cv
+    fine = np.zeros((160, 80), dtype=np.int8)            # [x, y] at 0.05 m
+    fine[:3], fine[-3:], fine[:, :3], fine[:, -3:] = 100, 100, 100, 100
+    fine[40:45, 40:45] = -1                              # unknown -> wall at cell (4, 4)
+    live = cv.grid_to_msg(fine, cv.make_info(fine.shape, 0.05, ORIGIN))
+    pub = ros.node.create_publisher(OccupancyGrid, '/facility_map', qos.LATCHED)
+    pub.publish(live)
+    got = {}
+    ros.node.create_subscription(OccupancyGrid, '/map', lambda m: got.setdefault('map', m),
+                                 qos.LATCHED)
+    ros.start('fleet_bridge_node', params={'fleet': fleet_file(tmp_path),
+                                           'map_topic': '/facility_map', 'cell_size': CELL})
+    assert ros.spin_until(lambda: 'map' in got, 20), ros.logs()
+    walls = cv.msg_to_walls(got['map'])
+    assert walls.shape == (16, 8) and walls[4, 4] and not walls[5, 5]
+    assert abs(got['map'].info.origin.position.x - ORIGIN[0]) < 1e-9
+
+
+def test_a_per_agent_checkpoint_refuses_another_team_size_in_one_line(ros):
+    ros.start('sim_node', params={'n_agents': 3, 'action_timeout': 1.0})
+    policy = ros.start('policy_node', ns='/agent_0', params={
+        'policy': 'checkpoint',
+        'checkpoint': os.path.join(REPO_ROOT, 'models', 'sfda7_iqn.pt')})
+    assert policy.popen.wait(60) == 3, policy.output()
+    assert 'cannot drive a team of 3' in policy.output(), policy.output()
