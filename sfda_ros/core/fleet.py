@@ -157,8 +157,9 @@ class FleetTracker:
     goal cell) or its goal timed out; a state is published for it once, and the first answer
     for a state published after it began waiting is forwarded. A robot whose pose is older than
     `pose_timeout` is stale: skipped (no decision, no wait) until it reports again; it keeps its
-    last cell in the published state, where the others see it. A goal onto another robot's cell
-    or goal, or a hold, is not forwarded: the robot asks again after `retry` seconds.
+    last cell in the published state, where the others see it. A goal onto a wall, another
+    robot's cell or goal, or a hold, is not forwarded (the game's rule: that move does not
+    happen): the robot asks again after `retry` seconds.
     """
 
     def __init__(self, fleet: Fleet, walls, retry: float = 0.2):
@@ -172,6 +173,7 @@ class FleetTracker:
         self.objects = np.zeros(self.shape, dtype=bool)
         self.dcs = np.ones((self.n,) + self.shape, dtype=bool)
         self.last_state: tuple[int, float] | None = None     # (stamp, time published)
+        self.in_flight: set[int] = set()     # agents the last state asked, not answered yet
 
     # -- inputs ------------------------------------------------------------------------------
     def inside(self, cell) -> bool:
@@ -243,16 +245,19 @@ class FleetTracker:
         return [a for a, r in enumerate(self.robots) if not r.stale and
                 r.awaiting_since is not None and now >= r.hold_until]
 
-    def wants_state(self, now: float, resend: float) -> bool:
-        """Publish a state now? For a waiting robot no state covers yet, or to re-ask the
-        waiting ones every `resend` s (a lost message, a restarted policy)."""
+    def wants_state(self, now: float, resend: float, in_flight_wait: float = 0.1) -> bool:
+        """Publish a state now? For a waiting robot no state covers yet - once the robots of
+        the last state have their answers (or `in_flight_wait` s passed): every state costs
+        each policy a forward pass, so robots that arrive meanwhile share the next one - or to
+        re-ask the waiting ones every `resend` s (a lost message, a restarted policy)."""
         if not self.ready:
             return False
         waiting = self.waiting(now)
+        since = math.inf if self.last_state is None else now - self.last_state[1]
         if any(self.robots[a].covered_by is None for a in waiting):
-            return True
-        return bool(waiting) and self.last_state is not None and \
-            now - self.last_state[1] >= resend
+            self.in_flight &= set(waiting)
+            return not self.in_flight or since >= in_flight_wait
+        return bool(waiting) and since >= resend
 
     def positions(self):
         """(N, 2) int cells of every robot (its last known cell)."""
@@ -261,13 +266,15 @@ class FleetTracker:
 
     def on_state(self, stamp: int, now: float) -> None:
         self.last_state = (stamp, now)
-        for agent in self.waiting(now):
+        self.in_flight = set(self.waiting(now))
+        for agent in self.in_flight:
             if self.robots[agent].covered_by is None:
                 self.robots[agent].covered_by = stamp
 
     def on_goal(self, agent: int, stamp: int, cell: tuple[int, int], now: float) -> str:
-        """A policy's answer. Returns 'forward' (send `cell` to the robot), 'hold', 'blocked',
-        or why it is ignored: 'stale_robot', 'not_waiting', 'old_state'."""
+        """A policy's answer (a cell inside the grid). Returns 'forward' (send `cell` to the
+        robot); 'hold', 'blocked' (another robot's cell or goal) or 'wall' (the robot asks again
+        after `retry`); or why it is ignored: 'stale_robot', 'not_waiting', 'old_state'."""
         robot = self.robots[agent]
         if robot.stale:
             return 'stale_robot'
@@ -275,7 +282,11 @@ class FleetTracker:
             return 'not_waiting'
         if robot.covered_by is None or stamp < robot.covered_by:
             return 'old_state'
+        self.in_flight.discard(agent)
         cell = (int(cell[0]), int(cell[1]))
+        if self.walls[cell]:
+            robot.hold_until, robot.covered_by = now + self.retry, None
+            return 'wall'
         if cell == robot.cell:
             robot.hold_until, robot.covered_by = now + self.retry, None
             return 'hold'

@@ -204,6 +204,7 @@ class FleetBridge(Node):
         verdict = self.tracker.on_goal(agent, cv.stamp_to_ns(msg.header.stamp), cell, now)
         self.counters[f'goal_{verdict}'] += 1
         if verdict != 'forward':
+            self.publish_state_if_needed()     # the state in flight may be answered now
             return
         robot = self.tracker.robots[agent]
         goal = cv.goal_to_msg(cell, self.info, self.get_clock().now().to_msg(), self.frame)
@@ -215,6 +216,7 @@ class FleetBridge(Node):
         if self.reached_at[agent] is not None:
             self.latency_ms.append((time.perf_counter() - self.reached_at[agent]) * 1e3)
             self.reached_at[agent] = None
+        self.publish_state_if_needed()         # robots that reached meanwhile: the next state
 
     def on_dc(self, agent: int, msg: OccupancyGrid) -> None:
         if self.tracker is None:

@@ -287,6 +287,8 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
 def _load_with_core(load_policy, path: str, agent: int, device: str):
     """(single-member net, Config) of `agent` through core checkpoint.load_policy."""
     config, nets = load_policy(path, device)
+    if config.learner.shared_params:
+        return nets[0], config          # one network for every agent, of any team size
     if agent >= len(nets):
         raise CheckpointError(f'checkpoint {path!r} was trained for {len(nets)} agents; there '
                               f'is no network for agent {agent}')
@@ -298,7 +300,9 @@ def _load_with_core(load_policy, path: str, agent: int, device: str):
 class PolicyNode(Node):
     """One agent's policy: answers every state with a goal stamped like the state."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe_state: bool = True, **kwargs):
+        """subscribe_state False: /objects and /agents/poses come from share_state() (nodes
+        composed in one process take each state message once, not once per node)."""
         super().__init__('policy', **kwargs)
         p = declare(self, PARAMETERS)
         agent = p['agent_id']
@@ -354,8 +358,9 @@ class PolicyNode(Node):
         qos.subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
                                      lambda msg, _gid: self.on_dc(msg))
         self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
-        self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
-        self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
+        if subscribe_state:
+            self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
+            self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
         self.wait_timer = self.create_timer(0.1, self.on_wait_timer)
         self.get_logger().info(f"{self.ns}: policy {p['policy']}"
                                + (f" ({p['checkpoint']})" if p['checkpoint'] else ''))
@@ -548,6 +553,23 @@ class PolicyNode(Node):
 
 # ------------------------------------------------------------------------------ mains
 
+def share_state(nodes) -> None:
+    """One /objects and one /agents/poses subscription (on the first node) feeding every
+    composed node: each state is taken and deserialised once per process instead of once per
+    node (with 16 agents that was most of a state's CPU: rclpy takes and builds every Pose)."""
+    host = nodes[0]
+
+    def on_objects(msg):
+        for node in nodes:
+            node.on_objects(msg)
+
+    def on_poses(msg, info):
+        for node in nodes:
+            node.on_poses(msg, info)
+    host.create_subscription(OccupancyGrid, '/objects', on_objects, qos.STATE)
+    host.create_subscription(PoseArray, '/agents/poses', on_poses, qos.STATE)
+
+
 def _spin(nodes, executor=None) -> None:
     executor = executor or make_executor()
     for node in nodes:
@@ -576,8 +598,10 @@ def main(args=None):
         if ours.agents:
             ids = [int(a) for a in ours.agents.split(',') if a.strip()]
             for agent in ids:
-                nodes.append(PolicyNode(namespace=f'agent_{agent}', parameter_overrides=[
-                    Parameter('agent_id', value=agent)]))
+                nodes.append(PolicyNode(subscribe_state=False, namespace=f'agent_{agent}',
+                                        parameter_overrides=[Parameter('agent_id',
+                                                                       value=agent)]))
+            share_state(nodes)
             if len(nodes) > 1 and not ours.no_batch and \
                     nodes[0].p['policy'] in MODEL_POLICIES:
                 batch = TeamBatch(nodes)

@@ -87,19 +87,21 @@ def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
     assert t.on_goal(1, 1, (2, 1), 0.0) == 'forward'
     t.on_state(2, 0.3)
     assert t.on_goal(0, 2, (2, 1), 0.3) == 'blocked'         # robot 1's goal cell
+    t.on_state(3, 0.6)
+    assert t.on_goal(0, 3, (0, 1), 0.6) == 'wall'
     assert t.on_pose(1, (2, 1), 0.4) == ['collected', 'reached']   # outside its DC
     assert t.robots[1].collected == 1 and t.robots[1].collected_in_dc == 0
     assert not t.objects.any()
-    t.on_state(3, 0.5)
-    assert t.on_goal(1, 3, (2, 2), 0.5) == 'forward'
+    t.on_state(4, 0.5)
+    assert t.on_goal(1, 4, (2, 2), 0.5) == 'forward'
     assert t.tick(0.6, pose_timeout=1.0, goal_timeout=5.0) == []
     # robot 0 keeps reporting, robot 1 goes silent: stale at 1.5 s; its goal is dropped.
     t.on_pose(0, (1, 1), 1.2)
     assert t.tick(1.5, pose_timeout=1.0, goal_timeout=5.0) == [(1, 'stale')]
     assert t.robots[1].stale and t.robots[1].goal is None and t.waiting(1.5) == [0]
-    assert t.on_goal(1, 4, (3, 2), 1.5) == 'stale_robot'
+    assert t.on_goal(1, 5, (3, 2), 1.5) == 'stale_robot'
     assert t.on_pose(1, (2, 2), 1.6) == ['back'] and 1 in t.waiting(1.6)
-    t.on_state(5, 1.6)
-    assert t.on_goal(0, 5, (1, 2), 1.6) == 'forward'
+    t.on_state(6, 1.6)
+    assert t.on_goal(0, 6, (1, 2), 1.6) == 'forward'
     assert t.tick(7.0, pose_timeout=100.0, goal_timeout=5.0) == [(0, 'timeout')]
     assert t.robots[0].timeouts == 1 and 0 in t.waiting(7.0)

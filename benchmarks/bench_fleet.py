@@ -1,0 +1,234 @@
+"""Goal latency and decisions per second of fleet_bridge with 4 and 16 robots (real processes).
+
+Per configuration, on its own ROS_DOMAIN_ID: fleet_bridge on the game's central_room written as
+a map_server map (0.5 m cells: 49 x 25), the manager, and the policies composed in one process
+(one batched forward pass per state) with the N-independent fleet policy (`--checkpoint`;
+without it, sfDA7 networks with untrained weights: the same compute, but they pick many moves
+into walls, which the bridge refuses and re-asks after 0.2 s, so their tail is not the
+system's). This script plays the robots in one node: it
+publishes every robot's pose at 10 Hz, and `--drive` seconds after a goal arrives it publishes
+the robot's pose in the goal cell (the robot got there). Goal latency = that pose published
+-> the robot's next goal received (pose in -> bridge -> state -> policy -> bridge -> goal out),
+per goal; decisions/s = goals received / measured seconds.
+
+The last two lines are `fleet_goal_latency_p95_ms_16: <x>` and `fleet_decisions_per_s_16: <x>`.
+
+    .venv/bin/python benchmarks/bench_fleet.py [--seconds 20] [--drive 0.2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+CELL = 0.5
+
+
+def write_map(folder: str) -> str:
+    """The game's central_room as a map_server map (one 0.5 m pixel per cell) in `folder`, so
+    a policy trained on it fits the bridge's grid (49 x 25 cells of 0.5 m)."""
+    from PIL import Image
+    import yaml
+    from sfda_ros.core.world import load_world
+    walls = load_world('central_room').walls                    # (X, Y), y up
+    pixels = np.where(walls, 0, 254).astype(np.uint8)[:, ::-1].T  # rows top first
+    Image.fromarray(pixels).save(os.path.join(folder, 'hall.pgm'))
+    path = os.path.join(folder, 'hall.yaml')
+    with open(path, 'w') as stream:
+        yaml.safe_dump({'image': 'hall.pgm', 'resolution': CELL, 'origin': [0.0, 0.0, 0.0],
+                        'negate': 0, 'occupied_thresh': 0.65, 'free_thresh': 0.25}, stream)
+    return path
+
+
+def write_fleet(folder: str, n: int) -> str:
+    import yaml
+    path = os.path.join(folder, f'fleet_{n}.yaml')
+    with open(path, 'w') as stream:
+        yaml.safe_dump({'robots': [{'name': f'robot_{k}'} for k in range(n)],
+                        'goal_timeout': 10.0, 'pose_timeout': 5.0}, stream)
+    return path
+
+
+def write_scenario(folder: str, n: int) -> str:
+    import yaml
+    names = ['half0', 'half1', 'half2', 'half3', 'entire']
+    path = os.path.join(folder, f'team_{n}.yaml')
+    with open(path, 'w') as stream:
+        yaml.safe_dump({'name': 'team', 'cases': [
+            {'name': 'team', 'dcs': [names[k % len(names)] for k in range(n)]}]}, stream)
+    return path
+
+
+def env_for(domain: int) -> dict:
+    env = dict(os.environ)
+    env.setdefault('AMENT_PREFIX_PATH', os.path.dirname(os.path.dirname(sys.executable)))
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=REPO + os.pathsep + env.get('PYTHONPATH', ''), OMP_NUM_THREADS='1')
+    return env
+
+
+def start(module: str, env: dict, log, *args) -> subprocess.Popen:
+    profile = os.environ.get('BENCH_FLEET_PROFILE', '')     # a folder: cProfile each process
+    prefix = ['-m', 'cProfile', '-o', os.path.join(profile, f'{module}.prof')] if profile else []
+    return subprocess.Popen([sys.executable, *prefix, '-m', 'sfda_ros.launcher', module, *args],
+                            cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def start_cells(n: int) -> list[tuple[int, int]]:
+    """n free cells in the middle of central_room (two rows of 8)."""
+    cells = [(x, y) for y in (13, 11) for x in range(21, 29)]
+    return cells[:n]
+
+
+def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
+            policy: list[str]) -> dict:
+    """Run one configuration; returns {'latency_ms': [...], 'goals': int, 'seconds': float}."""
+    import rclpy
+    import rclpy.executors
+    from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: F401
+    from nav_msgs.msg import Odometry
+    from sfda_ros.ros import qos
+
+    env = env_for(domain)
+    log = open(os.path.join(folder, f'bench_fleet_{n}.log'), 'w')
+    procs = [
+        start('fleet_bridge', env, log, '--ros-args', '-p', f'fleet:={write_fleet(folder, n)}',
+              '-p', f'map:={write_map(folder)}', '-p', f'cell_size:={CELL}'),
+        start('manager', env, log, '--ros-args', '-p',
+              f'scenario:={write_scenario(folder, n)}', '-p', f'n_agents:={n}'),
+        start('policy', env, log, '--agents', ','.join(map(str, range(n))), '--ros-args',
+              *policy, '-p', f'n_agents:={n}'),
+    ]
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('bench_fleet_robots', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    cells = start_cells(n)
+    position = [((x + 0.5) * CELL, (y + 0.5) * CELL) for x, y in cells]
+    pubs = [node.create_publisher(Odometry, f'/robot_{k}/odom', qos.STATE) for k in range(n)]
+    arrive_at = [None] * n          # when to publish the pose at the goal
+    target = list(position)         # the goal each robot drives to
+    reached_sent = [None] * n       # perf time of the pose that reached the previous goal
+    latencies, goals = [], [0]
+    measuring = [False]
+
+    def publish(k):
+        msg = Odometry()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.pose.pose.position.x, msg.pose.pose.position.y = position[k]
+        msg.pose.pose.orientation.w = 1.0
+        pubs[k].publish(msg)
+
+    def on_goal(k, msg):
+        now = time.perf_counter()
+        if measuring[0]:
+            goals[0] += 1
+            if reached_sent[k] is not None:
+                latencies.append((now - reached_sent[k]) * 1e3)
+        reached_sent[k] = None
+        target[k] = (msg.pose.position.x, msg.pose.position.y)
+        arrive_at[k] = now + drive
+
+    from std_msgs.msg import String
+    status = {}
+    node.create_subscription(String, '/fleet/status',
+                             lambda msg: status.__setitem__('last', msg.data), qos.STATE)
+    for k in range(n):
+        node.create_subscription(PoseStamped, f'/robot_{k}/goal_pose',
+                                 lambda msg, k=k: on_goal(k, msg), qos.STATE)
+    try:
+        def spin(duration):
+            end = time.perf_counter() + duration
+            next_all = 0.0
+            while time.perf_counter() < end:
+                now = time.perf_counter()
+                for k in range(n):
+                    if arrive_at[k] is not None and now >= arrive_at[k]:
+                        arrive_at[k] = None
+                        position[k] = target[k]
+                        publish(k)
+                        reached_sent[k] = time.perf_counter()
+                if now >= next_all:
+                    for k in range(n):
+                        publish(k)
+                    next_all = now + 0.1
+                executor.spin_once(timeout_sec=0.002)
+        spin(20.0)                                  # start-up, discovery, first passes
+        measuring[0] = True
+        started = time.perf_counter()
+        spin(seconds)
+        elapsed = time.perf_counter() - started
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for proc in procs:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
+    return {'latency_ms': latencies, 'goals': goals[0], 'seconds': elapsed,
+            'status': status.get('last')}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=20.0, help='measured seconds per run')
+    parser.add_argument('--drive', type=float, default=0.2,
+                        help='seconds a robot takes to reach its goal cell')
+    parser.add_argument('--domain', type=int, default=77, help='first ROS_DOMAIN_ID')
+    parser.add_argument('--checkpoint', default=os.path.join(REPO, 'models', 'sfda7_fleet.pt'),
+                        help='an N-independent checkpoint (default: the shipped fleet policy; '
+                             'missing: sfDA7 with untrained weights, the same compute)')
+    args = parser.parse_args()
+    if os.path.isfile(args.checkpoint):
+        policy = ['-p', 'policy:=checkpoint', '-p', f'checkpoint:={args.checkpoint}']
+        print(f'policy: {args.checkpoint}', flush=True)
+    else:
+        policy = ['-p', 'policy:=untrained_sfda7']
+        print(f'policy: untrained sfDA7 ({args.checkpoint} not found)', flush=True)
+    results = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for k, n in enumerate((4, 16)):
+            r = measure(n, args.seconds, args.drive, folder, args.domain + k, policy)
+            lat = np.asarray(r['latency_ms'])
+            if lat.size == 0:
+                with open(os.path.join(folder, f'bench_fleet_{n}.log')) as log:
+                    print(log.read()[-3000:], file=sys.stderr)
+                print(f"{n} robots: no goal measured; bridge status {r['status']}",
+                      file=sys.stderr)
+                return 1
+            p50, p95, p99 = np.percentile(lat, [50, 95, 99])
+            results[n] = (p95, r['goals'] / r['seconds'])
+            print(f'{n:2d} robots: {r["goals"]} goals in {r["seconds"]:.1f} s = '
+                  f'{r["goals"] / r["seconds"]:.1f} decisions/s; goal latency p50 {p50:.1f} ms, '
+                  f'p95 {p95:.1f} ms, p99 {p99:.1f} ms, max {lat.max():.1f} ms '
+                  f'({lat.size} samples, drive {args.drive:g} s)', flush=True)
+    print(f'fleet_goal_latency_p95_ms_16: {results[16][0]:.1f}')
+    print(f'fleet_decisions_per_s_16: {results[16][1]:.1f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
