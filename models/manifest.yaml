@@ -6,6 +6,8 @@
 #                    DC, pooled over the checked cases (loop guard on, as the policy node runs)
 #   min_vs_random:   team objects at least this many times the random policy's on the same
 #                    episodes, and the team reward above zero
+#   team_sizes:      (N-independent policies) other team sizes it must drive, each at
+#                    min_vs_random times the random policy's objects
 sfda7_iqn.pt:
   kind: sfda7
   min_compliance: 0.9

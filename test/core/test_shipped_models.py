@@ -28,6 +28,7 @@ EPISODES, SEED = 2, 20261215
 
 
 def play(world, game_config, act_fn):
+    """The checked paper_biased cases with the checkpoint's own team (N = 4)."""
     scenario = load_scenario('paper_biased', world.shape, game_config.n_agents)
     cases = [c for c in scenario.cases if c.name in CASES]
     parts = [run_episodes(world, game_config, case.dcs, act_fn, EPISODES, seed=SEED)
@@ -60,6 +61,32 @@ def test_shipped_policy_obeys_its_dc_and_beats_random(name):
     in_dc = np.stack([p.agent_in_dc.sum(axis=0) for p in parts])
     compliance = in_dc[instructed].sum() / max(1, objects[instructed].sum())
     assert compliance >= promise['min_compliance'], compliance
+
+
+TEAMED = sorted(name for name, promise in MANIFEST.items() if promise.get('team_sizes'))
+
+
+@pytest.mark.parametrize('name', TEAMED)
+def test_n_independent_policy_drives_other_team_sizes(name):
+    """team_sizes: the policy drives teams of these sizes (everyone `entire`, one seeded
+    episode) at min_vs_random times the random policy's objects."""
+    import dataclasses
+    from sfda_ros.core.checkpoint import check_team, team_adc_scale
+    torch.set_num_threads(1)
+    promise = MANIFEST[name]
+    data = load_checkpoint(os.path.join(MODELS, name))
+    config = data['config_object']
+    world = load_world(config.game.map)
+    for n in promise['team_sizes']:
+        net = build_net(data, name)
+        check_team(config, net.n_members, n, name)
+        net.adc_scale = team_adc_scale(config, n)
+        game = dataclasses.replace(config.game, n_agents=n)
+        dcs = np.ones((n,) + world.shape, dtype=bool)
+        ours = run_episodes(world, game, dcs, network_policy(net, config, SEED, loop_guard=True,
+                                                             loop_memory=8), 1, seed=SEED)
+        rand = run_episodes(world, game, dcs, scripted_policy('random', SEED), 1, seed=SEED)
+        assert ours.team_objects.mean() >= promise['min_vs_random'] * rand.team_objects.mean(), n
 
 
 def test_the_check_rejects_an_untrained_network():
