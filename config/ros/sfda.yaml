@@ -3,7 +3,8 @@
 # Parameters given on the command line (-p name:=value) after the file override it.
 sim:
   ros__parameters:
-    map: central_room        # config/maps/<name>.yaml or a path
+    map: central_room        # config/maps/<name>.yaml, an ASCII map path or a map_server YAML
+    cell_size: 0.0           # map_server maps: m per game cell (0: one cell per pixel)
     n_agents: 4              # N: namespaces agent_0 .. agent_{N-1}
     n_objects: 80
     episode_steps: 200       # H
@@ -21,7 +22,7 @@ sim:
     startup_timeout: 10.0    # wall s to wait for every policy and DC before state 0
     rate_hz: 10.0            # realtime: steps per wall second
     max_rate_hz: 0.0         # lockstep: at most this many steps per wall second (0: no limit)
-    resolution: 1.0          # m per cell
+    resolution: 0.0          # ASCII maps: m per cell of /map (0: 1.0); map_server: the cell size
     origin_x: 0.0
     origin_y: 0.0
     frame_id: map

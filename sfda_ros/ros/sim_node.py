@@ -205,9 +205,11 @@ class SimNode(Node):
                 out.append(f'{agent_ns(i)} policy')
             if not self.dc_received[i]:
                 out.append(f'{agent_ns(i)} DC')
+        # Policies composed in one process share one subscription per state topic, so one
+        # matched reader may serve every agent; a policy matched later gets the re-sent state.
         for pub, topic in ((self.pub_objects, '/objects'), (self.pub_poses, '/agents/poses')):
-            if pub.get_subscription_count() < self.n:
-                out.append(f'{self.n} subscribers of {topic}')
+            if pub.get_subscription_count() == 0:
+                out.append(f'a subscriber of {topic}')
         return out
 
     def check_startup(self) -> None:

@@ -157,7 +157,7 @@ def test_checkpoint_for_another_team_size_exits(ros, tmp_path):
                      params={'policy': 'checkpoint', 'checkpoint': str(path)})
     assert ros.spin_until(lambda: proc.popen.poll() is not None, 40), proc.output()
     assert proc.popen.returncode == 3
-    assert str(path) in proc.output() and 'built for 2 agents' in proc.output()
+    assert str(path) in proc.output() and 'trained for 2 agents' in proc.output()
 
 
 class _FakeTimer:

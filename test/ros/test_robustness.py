@@ -33,6 +33,8 @@ def bad_dcs():
         for key, value in change.items():
             if key == 'origin_x':
                 msg.info.origin.position.x = value
+            elif key == 'yaw':
+                msg.info.origin.orientation.z, msg.info.origin.orientation.w = value
             elif key == 'frame':
                 msg.header.frame_id = value
             elif key == 'data':
@@ -48,8 +50,9 @@ def bad_dcs():
     return [
         ('width', variant(width=48, data=array.array('b', bytes(48 * 25)))),
         ('height', variant(height=26, data=array.array('b', bytes(49 * 26)))),
-        ('resolution', variant(resolution=0.5)),
-        ('origin', variant(origin_x=2.0)),
+        # On another grid (resolution or origin) a DC is resampled; these still fail there:
+        ('rotated', variant(resolution=0.5, yaw=(0.7071068, 0.7071068))),
+        ('off_the_map', variant(resolution=0.5, origin_x=500.0)),
         ('empty', variant(data=array.array('b'))),
         ('short', variant(data=array.array('b', bytes(cells - 1)))),
         ('minus_one', variant(data=array.array('b', minus_one.tobytes()))),
@@ -79,7 +82,7 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
                 assert proc.wait_for_output(f'bad_dc #{k})', 10), (_label, proc.output())
         ros.spin_for(0.2)
     out = manager.output()
-    for text in ('48 x 25 cells', '49 x 26 cells', 'resolution 0.5', 'origin (2.0',
+    for text in ('48 x 25 cells', '49 x 26 cells', 'origin orientation', 'covers no cell',
                  'empty data'):
         assert text in out, (text, out)
     # A flood of bad DCs (keep-last depth 1: a reader may miss some): every one that arrives
