@@ -18,14 +18,20 @@ DEMO_ARGS ?= --scenario pattern1 --episodes 3
 
 all: test
 
-$(STAMP): $(REQS)
+$(STAMP): $(REQS) scripts/fix_rosidl_cmake.py
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	@# msg/ is built by CMake + a C compiler; without a system CMake take the PyPI one.
+	@command -v cmake >/dev/null || $(PY) -m pip install --quiet --disable-pip-version-check cmake==4.5.1
+	@command -v cc >/dev/null || { echo 'a C compiler (cc) is needed to build msg/' >&2; exit 1; }
+	$(PY) scripts/fix_rosidl_cmake.py $(VENV)
 	@rm -f $(VENV)/.installed-* && touch $@
 
 venv: $(STAMP)
 
-install/setup.bash: $(STAMP) setup.py setup.cfg package.xml $(shell find sfda_ros config launch models resource -type f -not -name '*.pyc' 2>/dev/null)
+install/setup.bash: $(STAMP) CMakeLists.txt package.xml $(shell find sfda_ros msg config launch models -type f -not -name '*.pyc' 2>/dev/null)
+	@# a build/ left by the earlier ament_python layout has no CMake cache: start it afresh
+	@test ! -d build/sfda_ros -o -f build/sfda_ros/CMakeCache.txt || rm -rf build/sfda_ros install/sfda_ros
 	source $(VENV)/bin/activate && colcon build --base-paths . --event-handlers console_cohesion- summary- 2>&1 | grep -v -e 'byte-compiling is disabled' -e '^$$' || true
 	@test -x install/sfda_ros/lib/sfda_ros/sim || { echo 'colcon build failed: see log/latest_build' >&2; exit 1; }
 	@touch $@

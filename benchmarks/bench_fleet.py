@@ -144,10 +144,10 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
         target[k] = (msg.pose.position.x, msg.pose.position.y)
         arrive_at[k] = now + drive
 
-    from std_msgs.msg import String
+    from sfda_ros.msg import FleetStatus
     status = {}
-    node.create_subscription(String, '/fleet/status',
-                             lambda msg: status.__setitem__('last', msg.data), qos.STATE)
+    node.create_subscription(FleetStatus, '/fleet/status',
+                             lambda msg: status.__setitem__('last', msg), qos.STATE)
     for k in range(n):
         node.create_subscription(PoseStamped, f'/robot_{k}/goal_pose',
                                  lambda msg, k=k: on_goal(k, msg), qos.STATE)

@@ -20,6 +20,13 @@ def test_every_console_script_goes_through_the_launcher():
                for name, attr in scripts.items())
 
 
+def test_the_colcon_build_installs_the_same_executables():
+    """CMakeLists.txt writes lib/sfda_ros/<exe> wrappers (what `ros2 run` finds)."""
+    with open(os.path.join(ROOT, 'CMakeLists.txt')) as stream:
+        listed = re.search(r'set\(SFDA_EXECUTABLES([^)]*)\)', stream.read()).group(1).split()
+    assert sorted(listed) == sorted(launcher.EXECUTABLES)
+
+
 def test_module_names_resolve_and_unknown_names_are_refused():
     assert launcher.module_of('sim') == launcher.module_of('sim_node') == 'sfda_ros.ros.sim_node'
     with pytest.raises(KeyError, match='unknown executable'):

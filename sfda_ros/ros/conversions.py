@@ -386,6 +386,31 @@ def odometry_msg(cell: Iterable[int], info: MapMetaData, stamp: Time, child_fram
 
 # ---------------------------------------------------------------- episode summary
 
+def episode_summary_msg(summary: Mapping[str, Any], stamp: Time | None = None):
+    """sfda_ros/EpisodeSummary of a sim episode summary (the dict /sim/episode carries)."""
+    from sfda_ros.msg import AgentEpisode, EpisodeSummary
+    msg = EpisodeSummary()
+    if stamp is not None:
+        msg.stamp = stamp
+    msg.episode, msg.steps, msg.seed = (int(summary[k]) for k in ('episode', 'steps', 'seed'))
+    msg.map = str(summary['map'])
+    msg.objects = int(np.sum(summary['objects']))
+    msg.objects_in_dc = int(np.sum(summary['objects_in_dc']))
+    msg.reward = float(np.sum(summary['reward']))
+    msg.wall_s = float(summary.get('wall_s', 0.0))
+    latency = summary.get('decision_latency_ms') or {}
+    msg.decision_latency_p50_ms = float(latency.get('p50', 0.0))
+    msg.decision_latency_p99_ms = float(latency.get('p99', 0.0))
+    fields = ('objects', 'objects_in_dc', 'reward', 'collisions', 'late', 'rejected', 'holds',
+              'dc_changes')
+    for values in zip(*(summary[f] for f in fields)):
+        agent = AgentEpisode()
+        for name, value in zip(fields, values):
+            setattr(agent, name, float(value) if name == 'reward' else int(value))
+        msg.agents.append(agent)
+    return msg
+
+
 EPISODE_KEYS = ('episode', 'objects', 'reward')
 
 

@@ -16,9 +16,9 @@
   until it reports again; the others go on.
 - Tasks: the latest geometry_msgs/PoseArray on `tasks_topic` is the set of open tasks (one
   per cell); a task is done when a robot's pose is in its cell. /objects shows the open ones.
-- /fleet/status (std_msgs/String, JSON, every `status_period` s): per robot its cell, state,
+- /fleet/status (sfda_ros/FleetStatus, every `status_period` s): per robot its cell, state,
   tasks done (inside its DC), goals sent and timed out; open tasks; the goal latency (pose that
-  reached a goal in -> next goal out, ms).
+  reached a goal in -> next goal out, ms); the counters of refused input.
 
 Bad input gets a rate-limited log line and a counter and is dropped: a pose in another frame
 or outside the map, a task off the map or on a wall, a malformed goal or DC; a missing or
@@ -28,7 +28,6 @@ broken fleet / map file stops the node at start with one line (exit 2).
 from __future__ import annotations
 
 import collections
-import json
 import math
 import time
 
@@ -36,11 +35,11 @@ from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import String
 
 from sfda_ros.core import maps
 from sfda_ros.core.fleet import FleetError, FleetTracker, load_fleet
 from sfda_ros.core.world import load_world, WorldError
+from sfda_ros.msg import FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import (accept_dc, agent_ns, check, declare, log_limited,
@@ -97,7 +96,7 @@ class FleetBridge(Node):
         self.pub_map = self.create_publisher(OccupancyGrid, 'map', qos.LATCHED)
         self.pub_objects = self.create_publisher(OccupancyGrid, 'objects', qos.STATE)
         self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
-        self.pub_status = self.create_publisher(String, 'fleet/status', qos.STATE)
+        self.pub_status = self.create_publisher(FleetStatus, 'fleet/status', qos.STATE)
         self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE)
                          for r in self.fleet.robots]
         for robot in self.fleet.robots:
@@ -284,25 +283,29 @@ class FleetBridge(Node):
     def publish_status(self) -> None:
         if self.tracker is None:
             return
-        robots = []
+        msg = FleetStatus()
+        msg.stamp = self.get_clock().now().to_msg()
         now = time.monotonic()
         for robot, state in zip(self.fleet.robots, self.tracker.robots):
-            robots.append({
-                'name': robot.name, 'agent': robot.agent,
-                'cell': list(state.cell) if state.cell is not None else None,
-                'state': 'no_pose' if state.cell is None else 'stale' if state.stale else
+            known = state.cell is not None
+            msg.robots.append(RobotStatus(
+                name=robot.name, agent=robot.agent,
+                state='no_pose' if not known else 'stale' if state.stale else
                 'driving' if state.goal is not None else 'waiting',
-                'age_s': None if state.cell is None else round(now - state.pose_time, 2),
-                'tasks_done': state.collected, 'tasks_done_in_dc': state.collected_in_dc,
-                'goals': state.goals, 'goal_timeouts': state.timeouts})
+                cell_x=state.cell[0] if known else -1, cell_y=state.cell[1] if known else -1,
+                pose_age_s=round(now - state.pose_time, 3) if known else -1.0,
+                tasks_done=state.collected, tasks_done_in_dc=state.collected_in_dc,
+                goals=state.goals, goal_timeouts=state.timeouts))
+        msg.open_tasks = int(self.tracker.objects.sum())
         latency = np.asarray(self.latency_ms, dtype=np.float64)
-        summary = {'count': int(latency.size)}
+        msg.goal_latency_count = int(latency.size)
         if latency.size:
             p50, p95 = np.percentile(latency, [50, 95])
-            summary.update(p50_ms=round(float(p50), 2), p95_ms=round(float(p95), 2))
-        self.pub_status.publish(String(data=json.dumps({
-            'robots': robots, 'open_tasks': int(self.tracker.objects.sum()),
-            'goal_latency': summary, 'counters': dict(self.counters)})))
+            msg.goal_latency_p50_ms, msg.goal_latency_p95_ms = float(p50), float(p95)
+        names = sorted(self.counters)
+        msg.counter_names = names
+        msg.counter_values = [int(self.counters[k]) for k in names]
+        self.pub_status.publish(msg)
 
 
 def main(args=None):

@@ -1,6 +1,7 @@
 """`sim`: the object collection game (core Game, B = 1) as a ROS 2 node.
 
-Publishes /clock, latched /map, /objects, /agents/poses, /agent_i/odom and /sim/episode (JSON);
+Publishes /clock, latched /map, /objects, /agents/poses, /agent_i/odom, /sim/episode (JSON) and
+/sim/summary (sfda_ros/EpisodeSummary, the same episode as fields);
 consumes /agent_i/goal_pose and /agent_i/dc (the DC decides the reward). All game rules live in
 sfda_ros.core.game; this node only moves messages in and out.
 
@@ -37,6 +38,7 @@ from sfda_ros.core import game as core_game
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import aggregate_adc
 from sfda_ros.core.world import load_world, WorldError
+from sfda_ros.msg import EpisodeSummary
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_ns, check, declare, ParameterError
@@ -142,6 +144,7 @@ class SimNode(Node):
         self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
         self.pub_clock = self.create_publisher(Clock, 'clock', qos.CLOCK)
         self.pub_episode = self.create_publisher(String, 'sim/episode', qos.EPISODE)
+        self.pub_summary = self.create_publisher(EpisodeSummary, 'sim/summary', qos.EPISODE)
         self.pub_odom = [self.create_publisher(Odometry, f'{agent_ns(i)}/odom', qos.STATE)
                          for i in range(self.n)] if p['publish_odom'] else []
         self.goal_subs = [
@@ -289,6 +292,8 @@ class SimNode(Node):
         if self.p['record_latency']:
             summary['latency_ms'] = s['latency_ms']
         self.pub_episode.publish(cv.episode_to_msg(summary))
+        self.pub_summary.publish(cv.episode_summary_msg(
+            summary, cv.ns_to_stamp(summary['next_episode_stamp_ns'])))
         self.get_logger().info(
             f"episode {self.episodes_done}: objects {summary['objects_total']} "
             f"{s['objects'].tolist()}, reward {summary['reward_total']:.0f}, "

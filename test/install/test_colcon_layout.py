@@ -8,8 +8,8 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-EXECUTABLES = ('sim', 'manager', 'policy', 'dc', 'bringup', 'train', 'evaluate', 'baselines',
-               'reproduce')
+sys.path.insert(0, ROOT)
+from sfda_ros.launcher import EXECUTABLES  # noqa: E402 - the source tree's list
 
 
 @pytest.fixture(scope='module')
@@ -35,6 +35,9 @@ def test_every_executable_is_in_lib_sfda_ros(install_base):
 def test_config_launch_and_index_are_installed(install_base):
     share = install_base / 'sfda_ros' / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'sfda_ros').exists()
+    assert (share / 'ament_index' / 'resource_index' / 'rosidl_interfaces' / 'sfda_ros').exists()
+    for name in ('EpisodeSummary', 'AgentEpisode', 'FleetStatus', 'RobotStatus'):
+        assert (share / 'sfda_ros' / 'msg' / f'{name}.msg').exists(), name
     assert (share / 'sfda_ros' / 'package.xml').exists()
     assert (share / 'sfda_ros' / 'launch' / 'sfda.launch.py').exists()
     for relative in ('maps/central_room.yaml', 'scenarios/paper_biased.yaml',
@@ -48,6 +51,7 @@ def test_installed_package_finds_its_config_outside_the_source_tree(install_base
                AMENT_PREFIX_PATH=os.pathsep.join([str(install_base / 'sfda_ros'),
                                                   os.environ.get('AMENT_PREFIX_PATH', '')]))
     code = ('import sfda_ros.core.config as c, sfda_ros.core.world as w; '
+            'from sfda_ros.msg import EpisodeSummary, FleetStatus; '
             'print(c.package_share_dir()); print(w.load_world().shape)')
     out = subprocess.run([sys.executable, '-c', code], cwd=str(tmp_path), env=env,
                          capture_output=True, text=True)
@@ -56,10 +60,11 @@ def test_installed_package_finds_its_config_outside_the_source_tree(install_base
     assert share_dir.startswith(str(install_base)) and shape == '(49, 25)'
 
 
-def test_package_xml_is_format_3_ament_python_with_runtime_depends():
+def test_package_xml_is_format_3_ament_cmake_interfaces_with_runtime_depends():
     root = ElementTree.parse(os.path.join(ROOT, 'package.xml')).getroot()
     assert root.get('format') == '3' and root.findtext('name') == 'sfda_ros'
-    assert root.find('export/build_type').text == 'ament_python'
+    assert root.find('export/build_type').text == 'ament_cmake'
+    assert root.findtext('member_of_group') == 'rosidl_interface_packages'
     depends = {e.text for e in root.findall('exec_depend')}
     assert {'rclpy', 'std_msgs', 'nav_msgs', 'geometry_msgs', 'rosgraph_msgs', 'python3-numpy',
             'python3-yaml', 'python3-torch'} <= depends

@@ -7,6 +7,8 @@ spins it. Teardown sends SIGINT, then SIGTERM, then SIGKILL to every process gro
 leaves an orphan.
 """
 
+import ctypes
+import glob
 import itertools
 import os
 import signal
@@ -18,6 +20,32 @@ import time
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# The msg/ interfaces (sfda_ros.msg) exist only in the colcon install (`make build`); the
+# sources come first, the install supplies the generated module (sfda_ros/__init__.py).
+INSTALLED_SITE = sorted(glob.glob(os.path.join(REPO, 'install', 'sfda_ros', 'lib', 'python3*',
+                                               'site-packages')))[:1]
+# Their C typesupport needs install/sfda_ros/lib on the library path (install/setup.bash sets
+# it; for a bare `pytest` the child processes get it here and this process preloads them).
+INSTALLED_LIB = [os.path.join(REPO, 'install', 'sfda_ros', 'lib')] if INSTALLED_SITE else []
+_libs = sorted(glob.glob(os.path.join(*INSTALLED_LIB, 'libsfda_ros_*.so'))) if INSTALLED_LIB \
+    else []
+while _libs:                                # dependency order: retry until nothing loads
+    _left = []
+    for _lib in _libs:
+        try:
+            ctypes.CDLL(_lib, mode=ctypes.RTLD_GLOBAL)
+        except OSError:
+            _left.append(_lib)
+    if len(_left) == len(_libs):
+        break
+    _libs = _left
+for _site in INSTALLED_SITE:                # this process too (the probe node reads them)
+    if _site not in sys.path:
+        sys.path.append(_site)
+    if 'sfda_ros' in sys.modules:           # imported before (test/core ran first)
+        _generated = os.path.join(_site, 'sfda_ros')
+        if _generated not in sys.modules['sfda_ros'].__path__:
+            sys.modules['sfda_ros'].__path__.append(_generated)
 VENV = os.path.dirname(os.path.dirname(sys.executable))
 # Domains 0 (default) and a few popular ones stay free for whoever else runs ROS here.
 _DOMAINS = [d for d in range(1, 101) if d not in (0, 1, 2, 7, 10, 42, 100)]
@@ -55,7 +83,8 @@ def ros_env(domain: int) -> dict:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
-    env['PYTHONPATH'] = REPO + os.pathsep + env.get('PYTHONPATH', '')
+    env['PYTHONPATH'] = os.pathsep.join([REPO, *INSTALLED_SITE, env.get('PYTHONPATH', '')])
+    env['LD_LIBRARY_PATH'] = os.pathsep.join([*INSTALLED_LIB, env.get('LD_LIBRARY_PATH', '')])
     env['OMP_NUM_THREADS'] = '1'
     return env
 

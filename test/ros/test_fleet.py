@@ -2,13 +2,11 @@
 collect tasks inside their DCs, a DC change that re-directs one, a robot that stops
 responding skipped without stalling the others, and bad input that leaves it serving."""
 
-import json
 import os
 import signal
 import sys
 
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from std_msgs.msg import String
 import yaml
 
 from sfda_ros.ros import qos
@@ -57,15 +55,22 @@ def tasks_msg(cells):
 
 
 class Status:
+    """The latest /fleet/status (sfda_ros/FleetStatus)."""
+
     def __init__(self, ros):
+        from sfda_ros.msg import FleetStatus
         self.last = None
-        ros.node.create_subscription(String, '/fleet/status', self.store, qos.STATE)
+        ros.node.create_subscription(FleetStatus, '/fleet/status', self.store, qos.STATE)
 
     def store(self, msg):
-        self.last = json.loads(msg.data)
+        self.last = msg
 
     def robot(self, name):
-        return next(r for r in self.last['robots'] if r['name'] == name) if self.last else None
+        if self.last is None:
+            return None
+        r = next(r for r in self.last.robots if r.name == name)
+        return {'state': r.state, 'cell': [r.cell_x, r.cell_y], 'tasks_done': r.tasks_done,
+                'tasks_done_in_dc': r.tasks_done_in_dc, 'goals': r.goals}
 
 
 def start_fleet(ros, tmp_path, starts, dcs, tasks_pub=None):

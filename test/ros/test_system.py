@@ -218,3 +218,22 @@ def test_policy_without_dc_uses_entire_and_says_so_once(ros):
 def raw_grid(shape, fill=100):
     info = cv.make_info(shape)
     return cv.grid_to_msg(np.full(shape, fill, np.int8), info)
+
+
+def test_typed_episode_summary_matches_the_json(ros):
+    import json
+    from std_msgs.msg import String
+    from sfda_ros.msg import EpisodeSummary
+    typed, raw = [], []
+    ros.node.create_subscription(EpisodeSummary, '/sim/summary', typed.append, qos.EPISODE)
+    ros.node.create_subscription(String, '/sim/episode', lambda m: raw.append(json.loads(m.data)),
+                                 qos.EPISODE)
+    start_team(ros, steps=30, episodes=1)
+    assert ros.spin_until(lambda: typed and raw, 60), ros.logs()
+    msg, summary = typed[0], raw[0]
+    assert (msg.episode, msg.steps, msg.map) == (summary['episode'], 30, 'central_room')
+    assert msg.objects == summary['objects_total'] and len(msg.agents) == 4
+    assert [a.objects for a in msg.agents] == summary['objects']
+    assert [a.objects_in_dc for a in msg.agents] == summary['objects_in_dc']
+    assert abs(msg.reward - summary['reward_total']) < 1e-9
+    assert cv.stamp_to_ns(msg.stamp) == summary['next_episode_stamp_ns']

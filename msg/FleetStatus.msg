@@ -1,0 +1,9 @@
+# /fleet/status: fleet_bridge's report, every status_period seconds.
+builtin_interfaces/Time stamp
+RobotStatus[] robots              # index = agent id
+uint32 open_tasks
+uint32 goal_latency_count         # goals in the window the percentiles cover
+float64 goal_latency_p50_ms       # pose that reached a goal in -> next goal out
+float64 goal_latency_p95_ms
+string[] counter_names            # refused input and events (pose_frame, goal_wall, ...)
+uint32[] counter_values
