@@ -108,7 +108,9 @@ def test_standin_robots_collect_in_their_dcs_follow_a_dc_change_and_survive_a_de
         assert robot['tasks_done'] == robot['tasks_done_in_dc'], robot   # only in their DCs
         assert robot['goals'] > 0
 
-    # Re-direct r0 (by robot name) to the right half: it drives there.
+    # Re-direct r0 (by robot name) to the right half, where new tasks wait (r1 may have done
+    # the first ones): it drives there.
+    pub.publish(tasks_msg([(x, y) for x in range(8, 15) for y in range(1, 7)]))
     code, out = ros.run('dc_cli', ['r0', 'right', '--fleet', fleet_file(tmp_path),
                                    '--timeout', '20'], timeout=60)
     assert code == 0, out
