@@ -270,7 +270,10 @@ def test_scheduled_dcs_change_during_every_episode(ros, tmp_path):
     scenario.write_text('cases:\n  - name: switch\n    dcs: [entire, half2, half2, half2]\n'
                         '    schedule:\n      - {step: 10, dcs: [entire, half0, half0, half0]}\n')
     episodes = episodes_of(ros)
-    ros.start('sim_node', params={'episodes': 3, 'episode_steps': 30, 'episode_dcs': True})
+    # Paced at 20 steps/s: the change lands within 2 steps of its step while the manager
+    # reacts to /clock within 100 ms (unpaced, a loaded machine can make it later: docs/ROS.md).
+    ros.start('sim_node', params={'episodes': 3, 'episode_steps': 30, 'episode_dcs': True,
+                                  'max_rate_hz': 20.0})
     manager = ros.start('manager_node', params={'scenario': str(scenario)})
     ros.start('policy_node', extra=['--agents', '0,1,2,3'])
     assert ros.spin_until(lambda: len(episodes) >= 3, 60), ros.logs()
