@@ -54,7 +54,7 @@ baselines: build
 	$(ENV) && install/sfda_ros/lib/sfda_ros/baselines --episodes 20 --out docs/BASELINES.md
 
 bench: build
-	$(ENV) && $(PY) benchmarks/bench_game.py && $(PY) benchmarks/bench_learner.py && $(PY) benchmarks/bench_ros.py
+	$(ENV) && $(PY) benchmarks/bench_game.py && $(PY) benchmarks/bench_learner.py && $(PY) benchmarks/bench_ros.py && $(PY) benchmarks/bench_fleet.py
 
 lint: venv
 	$(PY) -m flake8 sfda_ros test benchmarks launch setup.py

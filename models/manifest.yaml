@@ -20,3 +20,8 @@ sfda7_rich.pt:
   kind: sfda7
   min_compliance: 0.8
   min_vs_random: 5.0
+sfda7_fleet.pt:
+  kind: sfda7
+  min_compliance: 0.9
+  min_vs_random: 5.0
+  team_sizes: [2, 6]

@@ -37,14 +37,15 @@ for who, label in (('fleet', os.path.basename(fleet)), ('n4', os.path.basename(n
         def stat(key):
             v = np.array([r[key] for r in per_seed], dtype=float)
             return f'{v.mean():.1f} ± {v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0:.1f}'
-        comp = [r.get('instructed_compliance') for r in per_seed]
-        comp = f'{np.mean([c for c in comp if c is not None]):.3f}' if any(
-            c is not None for c in comp) else '-'
+        # share of the team's collections inside the collector's own DC (DCs drawn per
+        # episode, `entire` among them, so this mixes instructed and free agents)
+        in_dc = np.mean([sum(a['objects_in_dc'] for a in r['agents']) /
+                         max(1e-9, sum(a['objects'] for a in r['agents'])) for r in per_seed])
         rows.append(f'| {label} | {n} | {len(files)} x 10 | {stat("objects_mean")} | '
-                    f'{stat("reward_mean")} | {comp} |')
+                    f'{stat("reward_mean")} | {in_dc:.3f} |')
 with open(os.path.join(out, '..', 'team_sizes.md'), 'w') as stream:
     stream.write('| policy | agents | seeds x episodes | objects / episode | reward / episode '
-                 '| instructed compliance |\n|---|---|---|---|---|---|\n')
+                 '| collections in own DC |\n|---|---|---|---|---|---|\n')
     stream.write('\n'.join(rows) + '\n')
 print(open(os.path.join(out, '..', 'team_sizes.md')).read())
 PY
