@@ -30,6 +30,7 @@ import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
+from bench_ros import env_for  # noqa: E402, I100, I202 - the same per-domain environment
 
 CELL = 0.5
 
@@ -67,14 +68,6 @@ def write_scenario(folder: str, n: int) -> str:
         yaml.safe_dump({'name': 'team', 'cases': [
             {'name': 'team', 'dcs': [names[k % len(names)] for k in range(n)]}]}, stream)
     return path
-
-
-def env_for(domain: int) -> dict:
-    env = dict(os.environ)
-    env.setdefault('AMENT_PREFIX_PATH', os.path.dirname(os.path.dirname(sys.executable)))
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=REPO + os.pathsep + env.get('PYTHONPATH', ''), OMP_NUM_THREADS='1')
-    return env
 
 
 def start(module: str, env: dict, log, *args) -> subprocess.Popen:

@@ -169,23 +169,23 @@ def test_bad_input_gets_a_line_and_the_bridge_keeps_serving(ros, tmp_path):
 
 
 def test_bad_files_stop_the_bridge_with_one_line(ros, tmp_path):
-    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p', 'fleet:=/no/fleet.yaml',
-                                              '-p', f'map:={facility(tmp_path)}'])
-    assert code == 2 and 'does not exist' in out, out
-    broken = tmp_path / 'broken.yaml'
-    broken.write_text(yaml.safe_dump({'image': 'none.pgm', 'resolution': 0.05,
-                                      'origin': [0, 0, 0]}))
-    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p',
-                                              f'fleet:={fleet_file(tmp_path)}', '-p',
-                                              f'map:={broken}'])
-    assert code == 2 and 'does not exist' in out, out
-    bad = tmp_path / 'zero.yaml'
-    bad.write_text(yaml.safe_dump({'image': 'facility.pgm', 'resolution': 0,
-                                   'origin': [0, 0, 0]}))
-    code, out = ros.run('fleet_bridge_node', ['--ros-args', '-p',
-                                              f'fleet:={fleet_file(tmp_path)}', '-p',
-                                              f'map:={bad}'])
-    assert code == 2 and 'resolution = 0' in out, out
+    def bridge(fleet, map_path):
+        return ros.run('fleet_bridge_node', ['--ros-args', '-p', f'fleet:={fleet}', '-p',
+                                             f'map:={map_path}'])
+
+    def map_file(name, **fields):
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump({'origin': [0, 0, 0], **fields}))
+        return path
+    good_map, good_fleet = facility(tmp_path), fleet_file(tmp_path)
+    for fleet, map_path, message in [
+            ('/no/fleet.yaml', good_map, 'does not exist'),
+            (good_fleet, map_file('broken.yaml', image='none.pgm', resolution=0.05),
+             'does not exist'),
+            (good_fleet, map_file('zero.yaml', image='facility.pgm', resolution=0),
+             'resolution = 0')]:
+        code, out = bridge(fleet, map_path)
+        assert code == 2 and message in out, (fleet, map_path, out)
 
 
 def test_sim_plays_on_a_map_server_map_and_takes_a_polygon_dc(ros, tmp_path):
