@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import math
 import re
 
+import numpy as np
+
 from sfda_ros.core.config import load_data_yaml
 
 POSE_TYPES = ('odometry', 'amcl')
@@ -163,7 +165,6 @@ class FleetTracker:
     """
 
     def __init__(self, fleet: Fleet, walls, retry: float = 0.2):
-        import numpy as np
         self.fleet = fleet
         self.n = fleet.n_agents
         self.shape = tuple(walls.shape)
@@ -261,7 +262,6 @@ class FleetTracker:
 
     def positions(self):
         """(N, 2) int cells of every robot (its last known cell)."""
-        import numpy as np
         return np.array([r.cell for r in self.robots], dtype=np.int64)
 
     def on_state(self, stamp: int, now: float) -> None:

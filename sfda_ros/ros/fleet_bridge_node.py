@@ -207,8 +207,8 @@ class FleetBridge(Node):
             return
         robot = self.tracker.robots[agent]
         goal = cv.goal_to_msg(cell, self.info, self.get_clock().now().to_msg(), self.frame)
-        here = cv.cell_to_point(*self.tracker.robots[agent].cell, self.info) \
-            if robot.cell is not None else (goal.pose.position.x, goal.pose.position.y)
+        here = cv.cell_to_point(*robot.cell, self.info) if robot.cell is not None \
+            else (goal.pose.position.x, goal.pose.position.y)
         z, w = yaw_quaternion(goal.pose.position.x - here[0], goal.pose.position.y - here[1])
         goal.pose.orientation.z, goal.pose.orientation.w = z, w
         self.pub_goal[agent].publish(goal)
