@@ -89,4 +89,5 @@ def test_a_dc_latched_before_the_map_arrives_is_taken_up(ros, tmp_path):
     world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
     # the outsider's sample and the manager's re-latched one agree: one DC per agent
     assert assignment_is(ros, ('entire', 'lower', 'half1', 'half2')), manager.output()
-    assert 're-directed by an external DC' in manager.output()
+    # the manager logs after it published (and saved): the line may trail the message
+    assert manager.wait_for_output('re-directed by an external DC', 10), manager.output()
