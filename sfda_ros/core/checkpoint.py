@@ -167,6 +167,15 @@ def check_team(config: Config, n_members: int, n_agents: int, path: str = '<chec
                               f'a team of {n_agents} needs one shared network')
 
 
+def fit_team(net: SfdaNet, config: Config, n_agents: int, path: str = '<checkpoint>') -> None:
+    """Make `net` (of a checkpoint trained with `config`) play a team of n_agents: check that
+    it can (check_team) and set the ADC scale it reads for that team. For acting with a plain
+    network (evaluation); the policy node scales its ADC input instead, since its cached and
+    batched networks outlive one team size."""
+    check_team(config, net.n_members, n_agents, path)
+    net.adc_scale = team_adc_scale(config, n_agents)
+
+
 SHIPPED_POLICIES = ('sfda7_rich.pt', 'sfda7_iqn.pt')
 """The shipped models/ files a node or `make demo` takes when no checkpoint is named, in order:
 the users' policy (rich DCs, any DC shape), then the faithful sfDA7."""

@@ -90,11 +90,16 @@ def image_dc(path: str, shape: tuple[int, int]) -> np.ndarray:
         value, _alpha = read_image(path)
     except MapError as exc:
         raise DCError(str(exc).replace('map image', 'image')) from exc
-    pixels = value / 255.0
-    if pixels.shape != (shape[1], shape[0]):
-        raise DCError(f'image {path!r} is {pixels.shape[1]} x {pixels.shape[0]} pixels; the map '
+    if value.shape != (shape[1], shape[0]):
+        raise DCError(f'image {path!r} is {value.shape[1]} x {value.shape[0]} pixels; the map '
                       f'is {shape[0]} x {shape[1]} cells')
-    return (pixels < 0.5)[::-1].T.copy()
+    return _dark_cells(value)
+
+
+def _dark_cells(value: np.ndarray) -> np.ndarray:
+    """Image pixels (H, W) 0..255, row 0 at the top -> (W, H) bool indexed [x, y] (y up):
+    True where the pixel is dark (< 50 %), i.e. in the DC."""
+    return (value / 255.0 < 0.5)[::-1].T.copy()
 
 
 # World-coordinate DCs (a grid of another resolution / origin, or a polygon in metres) are
@@ -189,18 +194,16 @@ def world_image_dc(yaml_path: str, shape: tuple[int, int], resolution: float,
     """A DC drawn as an image on another grid, e.g. over the 0.05 m facility map: a map_server
     style YAML (image, resolution, origin) whose dark pixels (< 50 %) are in the DC, resampled
     onto the game grid (shape, resolution, origin) by the rule of resample_dc."""
-    import yaml
+    path, data = load_data_yaml(yaml_path, 'maps', DCError, 'DC image')
     try:
-        with open(yaml_path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-        fields = load_map_server_yaml(yaml_path, data if isinstance(data, dict) else {})
+        fields = load_map_server_yaml(path, data if isinstance(data, dict) else {})
         value, _alpha = read_image(fields['image'])
-    except (OSError, yaml.YAMLError, MapError) as exc:
-        raise DCError(f'DC image file {yaml_path!r}: {exc}') from exc
-    dark = (value / 255.0 < 0.5)[::-1].T                  # (W, H) indexed [x, y], y up
+    except MapError as exc:
+        raise DCError(f'DC image file {path!r}: {exc}') from exc
+    dark = _dark_cells(value)
     dc = resample_dc(dark, fields['resolution'], fields['origin'], shape, resolution, origin)
     if dark.any() and not dc.any():
-        raise DCError(f'DC image file {yaml_path!r} covers no cell of the map')
+        raise DCError(f'DC image file {path!r} covers no cell of the map')
     return dc
 
 

@@ -102,30 +102,48 @@ def info_shape(info: MapMetaData) -> tuple[int, int]:
 def check_info(info: MapMetaData, expected: MapMetaData, what: str = 'grid') -> None:
     """Raise ConversionError unless `info` has the expected size, resolution and origin (all
     finite: a NaN origin never compares unequal, so it is refused first)."""
+    _check_finite(info, what)
+    if (info.width, info.height) != (expected.width, expected.height):
+        raise ConversionError(
+            f"{what} is {info.width} x {info.height} cells: expected the map's "
+            f'{expected.width} x {expected.height}')
+    if not _same_resolution(info, expected):
+        raise ConversionError(f"{what} resolution {info.resolution!r}: expected the map's "
+                              f'{expected.resolution!r} m/cell')
+    if not _same_origin(info, expected):
+        got = (info.origin.position.x, info.origin.position.y, info.origin.position.z)
+        want = (expected.origin.position.x, expected.origin.position.y,
+                expected.origin.position.z)
+        raise ConversionError(f"{what} origin {got!r}: expected the map's origin {want!r}")
+    _check_orientation(info, expected, what)
+
+
+def _check_finite(info: MapMetaData, what: str) -> None:
     o = info.origin
     numbers = (info.resolution, o.position.x, o.position.y, o.position.z, o.orientation.x,
                o.orientation.y, o.orientation.z, o.orientation.w)
     if not all(math.isfinite(v) for v in numbers):
         raise ConversionError(f'{what} has a non-finite resolution or origin {numbers}')
-    if (info.width, info.height) != (expected.width, expected.height):
-        raise ConversionError(
-            f"{what} is {info.width} x {info.height} cells: expected the map's "
-            f'{expected.width} x {expected.height}')
-    if not math.isclose(info.resolution, expected.resolution, rel_tol=1e-4, abs_tol=1e-6):
-        raise ConversionError(f"{what} resolution {info.resolution!r}: expected the map's "
-                              f'{expected.resolution!r} m/cell')
-    got = (info.origin.position.x, info.origin.position.y, info.origin.position.z)
-    want = (expected.origin.position.x, expected.origin.position.y,
-            expected.origin.position.z)
-    tol = 1e-3 * max(expected.resolution, 1e-6)
-    if any(abs(a - b) > tol for a, b in zip(got, want)):
-        raise ConversionError(f"{what} origin {got!r}: expected the map's origin {want!r}")
+
+
+def _check_orientation(info: MapMetaData, expected: MapMetaData, what: str) -> None:
     q, e = info.origin.orientation, expected.origin.orientation
     # A zero quaternion (message default) is read as identity, as many tools publish it.
     qv = (q.x, q.y, q.z, q.w) if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0) else (0, 0, 0, 1)
     ev = (e.x, e.y, e.z, e.w) if (e.x, e.y, e.z, e.w) != (0, 0, 0, 0) else (0, 0, 0, 1)
     if any(abs(a - b) > 1e-6 for a, b in zip(qv, ev)):
         raise ConversionError(f'{what} origin orientation {qv!r}: expected {ev!r}')
+
+
+def _same_resolution(info: MapMetaData, expected: MapMetaData) -> bool:
+    return math.isclose(info.resolution, expected.resolution, rel_tol=1e-4, abs_tol=1e-6)
+
+
+def _same_origin(info: MapMetaData, expected: MapMetaData) -> bool:
+    """The same origin position, to a thousandth of the map's cell."""
+    tol = 1e-3 * max(expected.resolution, 1e-6)
+    a, b = info.origin.position, expected.origin.position
+    return all(abs(u - v) <= tol for u, v in ((a.x, b.x), (a.y, b.y), (a.z, b.z)))
 
 
 # ---------------------------------------------------------------- grids
@@ -221,7 +239,7 @@ def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
     if frame_id is not None and msg.header.frame_id not in ('', frame_id):
         raise ConversionError(f'{what} is in frame {msg.header.frame_id!r}: expected the '
                               f"map's {frame_id!r}")
-    resample = not _same_placement(msg.info, expected)
+    resample = not (_same_resolution(msg.info, expected) and _same_origin(msg.info, expected))
     grid = msg_to_grid(msg, None if resample else expected, what)
     lo, hi = int(grid.min()), int(grid.max())
     if lo < 0 or hi > 100:
@@ -230,7 +248,8 @@ def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
                               '(in DC; canonical 100)')
     dc = grid > 0
     if resample:
-        check_info(msg.info, _with_placement(expected, msg.info), what)  # finite, not rotated
+        _check_finite(msg.info, what)
+        _check_orientation(msg.info, expected, what)
         o, e = msg.info.origin.position, expected.origin.position
         try:
             dc_on_map = resample_dc(dc, msg.info.resolution, (o.x, o.y), info_shape(expected),
@@ -245,26 +264,6 @@ def msg_to_dc(msg: OccupancyGrid, expected: MapMetaData, what: str = 'DC',
     if not allow_none and not dc.any():
         raise ConversionError(f'{what} has no cell > 0: a DC must contain at least one cell')
     return dc
-
-
-def _same_placement(info: MapMetaData, expected: MapMetaData) -> bool:
-    """The same resolution and origin position (the size may still differ)."""
-    tol = 1e-3 * max(expected.resolution, 1e-6)
-    a, b = info.origin.position, expected.origin.position
-    return math.isclose(info.resolution, expected.resolution, rel_tol=1e-4, abs_tol=1e-6) and \
-        all(abs(u - v) <= tol for u, v in ((a.x, b.x), (a.y, b.y), (a.z, b.z)))
-
-
-def _with_placement(expected: MapMetaData, info: MapMetaData) -> MapMetaData:
-    """`expected`'s orientation with `info`'s size, resolution and origin position: what
-    check_info compares a resampled DC with (finite numbers, the map's orientation)."""
-    reference = copy_info(expected)
-    reference.width, reference.height, reference.resolution = info.width, info.height, \
-        info.resolution
-    reference.origin.position.x = info.origin.position.x
-    reference.origin.position.y = info.origin.position.y
-    reference.origin.position.z = info.origin.position.z
-    return reference
 
 
 def adc_to_msg(adc: np.ndarray, info: MapMetaData, stamp: Time | None = None,

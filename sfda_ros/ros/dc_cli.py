@@ -97,12 +97,11 @@ def build_dc(args, info):
         return named_dc(args.name, shape)
     if args.rect is not None:
         return rect_dc(shape, *args.rect)
+    origin = (info.origin.position.x, info.origin.position.y)
     if args.polygon is not None:
-        origin = (info.origin.position.x, info.origin.position.y)
         return polygon_dc(args.polygon, shape, info.resolution, origin)
     if args.image.endswith(('.yaml', '.yml')):
-        return world_image_dc(args.image, shape, info.resolution,
-                              (info.origin.position.x, info.origin.position.y))
+        return world_image_dc(args.image, shape, info.resolution, origin)
     return image_dc(args.image, shape)
 
 

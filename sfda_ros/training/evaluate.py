@@ -27,8 +27,7 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
-from sfda_ros.core.checkpoint import (build_net, check_team, CheckpointError, load_checkpoint,
-                                      team_adc_scale)
+from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
@@ -335,9 +334,8 @@ def main(argv=None) -> int:
                 game_config = config.with_overrides([f'game.map={args.map}']).game
             net = build_net(data, args.checkpoint, args.device)
             if args.n_agents is not None:
-                check_team(config, net.n_members, args.n_agents, args.checkpoint)
+                fit_team(net, config, args.n_agents, args.checkpoint)
                 game_config = dataclasses.replace(game_config, n_agents=args.n_agents)
-                net.adc_scale = team_adc_scale(config, args.n_agents)
             world = load_world(game_config.map, game_config.cell_size)
             if tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '

@@ -71,7 +71,7 @@ def test_n_independent_policy_drives_other_team_sizes(name):
     """team_sizes: the policy drives teams of these sizes (everyone `entire`, one seeded
     episode) at min_vs_random times the random policy's objects."""
     import dataclasses
-    from sfda_ros.core.checkpoint import check_team, team_adc_scale
+    from sfda_ros.core.checkpoint import fit_team
     torch.set_num_threads(1)
     promise = MANIFEST[name]
     data = load_checkpoint(os.path.join(MODELS, name))
@@ -79,8 +79,7 @@ def test_n_independent_policy_drives_other_team_sizes(name):
     world = load_world(config.game.map)
     for n in promise['team_sizes']:
         net = build_net(data, name)
-        check_team(config, net.n_members, n, name)
-        net.adc_scale = team_adc_scale(config, n)
+        fit_team(net, config, n, name)
         game = dataclasses.replace(config.game, n_agents=n)
         dcs = np.ones((n,) + world.shape, dtype=bool)
         ours = run_episodes(world, game, dcs, network_policy(net, config, SEED, loop_guard=True,
