@@ -165,23 +165,26 @@ def report_unknown_agents(node, suffix: str, n_agents: int, reported: set) -> No
                 f' ignored (unknown_agent #{node.counters["unknown_agent"]})')
 
 
+def log_line(node, line) -> None:
+    """Log a core.protocol.Log line at its level."""
+    # One call line per severity: rclpy's logger refuses a call site whose severity changes
+    # between calls ("Logger severity cannot be changed between calls").
+    logger = node.get_logger()
+    if line.level == 'info':
+        logger.info(line.text)
+    elif line.level == 'warning':
+        logger.warning(line.text)
+    else:
+        logger.error(line.text)
+
+
 def log_limited(node, key: str, text: str, level: str = 'error') -> int:
-    """Count `key` in node.counters and log `text`: the first 5 times, then every 100th (a
-    1 kHz stream of bad input prints about 10 lines a second, not a thousand). Returns the
-    count."""
-    node.counters[key] += 1
-    n = node.counters[key]
-    if n <= 5 or n % 100 == 0:
-        # One call line per severity: rclpy's logger refuses a call site whose severity
-        # changes between calls ("Logger severity cannot be changed between calls").
-        logger, line = node.get_logger(), f'{text} ({key} #{n})'
-        if level == 'info':
-            logger.info(line)
-        elif level == 'warning':
-            logger.warning(line)
-        else:
-            logger.error(line)
-    return n
+    """Count `key` in node.counters and log `text` when core.protocol.log_due says so (the
+    first 5 times, then every 100th). Returns the count."""
+    from sfda_ros.core.protocol import limited
+    for line in limited(node.counters, key, text, level):
+        log_line(node, line)
+    return node.counters[key]
 
 
 def accept_dc(node, agent: int, msg, info, frame_id: str | None = None):

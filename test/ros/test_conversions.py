@@ -214,27 +214,34 @@ def test_episode_json_round_trip():
         cv.msg_to_episode(String(data='{"episode": 1}'))
 
 
-def test_no_rclpy_init_needed():
-    """The conversions are pure: a fresh process that never calls rclpy.init uses them."""
+def test_no_rclpy_context_or_node_is_used():
+    """The conversions are pure: they run in a process where creating an rclpy context, node,
+    clock or logger raises (a conversion that started to use one would fail here)."""
     import subprocess
     import sys
-    code = ('import numpy as np, rclpy\n'
-            'from sfda_ros.ros import conversions as cv\n'
-            'info = cv.make_info((49, 25))\n'
-            'grid = np.zeros((49, 25), bool); grid[3, 7] = True\n'
-            'back = cv.msg_to_dc(cv.dc_to_msg(grid, info), info)\n'
-            'assert (back == grid).all() and not rclpy.ok()\n'
-            'print("pure")\n')
+    code = (
+        'import numpy as np, rclpy, rclpy.node, rclpy.clock, rclpy.logging\n'
+        'def forbidden(*args, **kwargs):\n'
+        '    raise AssertionError("a conversion used rclpy state")\n'
+        'rclpy.init = rclpy.create_node = rclpy.logging.get_logger = forbidden\n'
+        'rclpy.node.Node.__init__ = rclpy.clock.Clock.__init__ = forbidden\n'
+        'from sfda_ros.ros import conversions as cv\n'
+        'info = cv.make_info((49, 25), 0.5, (-3.0, 2.0))\n'
+        'grid = np.zeros((49, 25), bool); grid[3, 7] = True\n'
+        'assert (cv.msg_to_dc(cv.dc_to_msg(grid, info), info) == grid).all()\n'
+        'assert (cv.msg_to_walls(cv.walls_to_msg(grid, info)) == grid).all()\n'
+        'adc = np.full((49, 25), 2.0, np.float32)\n'
+        'assert (cv.msg_to_adc(cv.adc_to_msg(adc, info), info) == adc).all()\n'
+        'cells = np.array([[3, 7], [10, 2]])\n'
+        'poses = cv.positions_to_pose_array(cells, info)\n'
+        'assert (cv.pose_array_to_positions(poses, info) == cells).all()\n'
+        'stamp = cv.ns_to_stamp(1_500_000_000)\n'
+        'assert cv.stamp_to_ns(stamp) == 1_500_000_000\n'
+        'assert tuple(cv.goal_to_cell(cv.goal_to_msg((4, 5), info, stamp), info)) == (4, 5)\n'
+        'print("pure")\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0 and 'pure' in out.stdout, out.stderr
-
-
-def test_decision_latency_summary():
-    from sfda_ros.ros.sim_node import latency_summary
-    assert latency_summary([]) == {'count': 0, 'p50': 0.0, 'p99': 0.0, 'max': 0.0}
-    summary = latency_summary(list(range(1, 101)))          # 1..100 ms
-    assert summary == {'count': 100, 'p50': 50.5, 'p99': 99.01, 'max': 100.0}
 
 
 @pytest.mark.parametrize('field', ['x', 'y', 'w', 'resolution'])

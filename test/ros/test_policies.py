@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from std_msgs.msg import String
 
+from sfda_ros.core.brains import checkpoint_brain
 from sfda_ros.core.checkpoint import save_checkpoint
 from sfda_ros.core.config import Config
 from sfda_ros.core.dc import named_dc
@@ -14,7 +15,6 @@ from sfda_ros.core.model import build_model
 from sfda_ros.core.world import load_world
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.policy_node import checkpoint_brain, untrained_brain
 
 WORLD = load_world('central_room')
 SHAPE = WORLD.shape
@@ -35,41 +35,6 @@ def episodes_of(ros):
     ros.node.create_subscription(String, '/sim/episode', lambda m: out.append(json.loads(m.data)),
                                  qos.EPISODE)
     return out
-
-
-def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
-    objects = np.zeros(SHAPE, bool)
-    objects[30:40, 3:20] = True
-    positions = WORLD.start_cells[:4].copy()
-    dc = named_dc('entire', SHAPE)
-    adcs = [np.zeros(SHAPE, np.float32), np.full(SHAPE, 3, np.float32)]
-    adcs[1][:, :12] = 0
-    for kind in ('sfda6', 'sfda7'):
-        brain = checkpoint_brain(str(write_checkpoint(tmp_path / f'{kind}.pt', kind)), 0, SHAPE,
-                                 0, 'cpu')
-        assert brain.needs_adc == (kind == 'sfda7')
-        calls = []
-        original = brain.cache
-
-        def spy(local_view, positions_, dc_, adc_, taus):
-            calls.append(adc_)
-            return original(local_view, positions_, dc_, adc_, taus)
-        brain.cache = spy
-        for adc in adcs:
-            brain.act(0, WORLD.walls, objects, positions, dc, adc)
-        if kind == 'sfda6':
-            assert calls == [None, None]
-        else:
-            assert all(c is not None for c in calls)
-            assert not np.array_equal(calls[0], calls[1])
-
-
-def test_untrained_brain_acts_for_16_agents():
-    positions = np.array([[x, y] for y in (13, 11) for x in range(21, 29)])
-    brain = untrained_brain('sfda7', 16, SHAPE, 5, 0, 'cpu')
-    action = brain.act(5, WORLD.walls, np.zeros(SHAPE, bool), positions,
-                       np.ones(SHAPE, bool), np.full(SHAPE, 15, np.float32))
-    assert action in range(4)
 
 
 def test_checkpoint_drives_an_episode(ros, tmp_path):
@@ -160,54 +125,6 @@ def test_checkpoint_for_another_team_size_exits(ros, tmp_path):
     assert str(path) in proc.output() and 'trained for 2 agents' in proc.output()
 
 
-class _FakeTimer:
-    def cancel(self):
-        pass
-
-
-class _FakeNode:
-    """What TeamBatch uses of a PolicyNode."""
-
-    def __init__(self, agent, brain):
-        self.agent, self.brain, self.walls, self.action = agent, brain, WORLD.walls, None
-
-    def publish_action(self, stamp, positions, action):
-        self.action = action
-
-    def create_timer(self, period, callback):
-        return _FakeTimer()
-
-    def destroy_timer(self, timer):
-        pass
-
-
-@pytest.mark.parametrize('kind, memory', [('sfda7', None), ('sfda6', None), ('sfda7', 8)])
-def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
-    """Also with the loop guard (memory 8): each member keeps its own guard state."""
-    from sfda_ros.core.config import GameConfig
-    from sfda_ros.core.game import Game
-    from sfda_ros.ros.policy_node import TeamBatch
-    n = 4
-    batched = [_FakeNode(i, untrained_brain(kind, n, SHAPE, i, 0, 'cpu')) for i in range(n)]
-    solo = [untrained_brain(kind, n, SHAPE, i, 0, 'cpu') for i in range(n)]
-    if memory is not None:
-        for brain in [node.brain for node in batched] + solo:
-            brain.enable_loop_guard(memory)
-    batch = TeamBatch(batched)
-    game = Game(WORLD, GameConfig(), 1, 0)
-    dc = np.ones(SHAPE, bool)
-    adc = np.full(SHAPE, 3, np.float32)
-    for step in range(20):
-        objects, positions = game.objects[0].copy(), game.positions[0].copy()
-        for node in batched:
-            assert batch.submit(node, step, objects, positions, dc, adc)
-        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
-        assert [node.action for node in batched] == want
-        game.step(np.array([want]))
-    if memory is not None:       # the guard did step in (an untrained net loops at once)
-        assert sum(brain.guard.guarded for brain in solo) > 0
-
-
 def test_policy_inputs_equal_the_core_observation(tmp_path):
     """What a policy node feeds its network is exactly the core's observation of that agent."""
     from sfda_ros.core.config import GameConfig
@@ -234,33 +151,6 @@ def test_policy_inputs_equal_the_core_observation(tmp_path):
         np.testing.assert_array_equal(position[0, 0], obs.positions[0, i])
         np.testing.assert_array_equal(dc[0, 0], obs.dc[0, i])
         np.testing.assert_array_equal(adc[0, 0], obs.adc[0, i])
-
-
-def test_model_brain_acts_as_the_network_forward(tmp_path):
-    """The node's cached conditional module gives the actions of the plain forward pass."""
-    import torch
-    from sfda_ros.core.config import GameConfig
-    from sfda_ros.core.game import Game
-    from sfda_ros.core.iqn import greedy_actions
-    path = str(write_checkpoint(tmp_path / 'sfda7.pt'))
-    game = Game(WORLD, GameConfig(), 1, 2)
-    brains = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]
-    twins = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]   # same tau seeds
-    for _ in range(30):
-        obs = game.observe()
-        objects, positions = game.objects[0], game.positions[0]
-        actions = []
-        for i, (brain, twin) in enumerate(zip(brains, twins)):
-            got = brain.act(i, WORLD.walls, objects, positions, game.dcs[0, i], game.adcs[0, i])
-            with torch.inference_mode():
-                quantiles = twin.net(
-                    torch.from_numpy(obs.local_view[:, i:i + 1]),
-                    torch.from_numpy(obs.positions[:, i:i + 1]),
-                    torch.from_numpy(obs.dc[:, i:i + 1].astype(np.float32)),
-                    torch.from_numpy(obs.adc[:, i:i + 1].astype(np.float32)), twin.taus())
-            assert got == int(greedy_actions(quantiles)[0, 0])
-            actions.append(got)
-        game.step(np.array([actions]))
 
 
 def test_scheduled_dcs_change_during_every_episode(ros, tmp_path):

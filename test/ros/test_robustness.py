@@ -5,7 +5,7 @@ import json
 import signal
 import time
 
-from geometry_msgs.msg import PoseArray
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
@@ -259,8 +259,11 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2'])
     victim = ros.start('policy_node', ns='/agent_3')
-    assert victim.wait_for_output('first state', 40), ros.logs()
-    time.sleep(0.3)
+    answers = []
+    ros.node.create_subscription(PoseStamped, '/agent_3/goal_pose', answers.append, qos.STATE)
+    # Killed once it has answered a few states ('first state' in its log only says a state
+    # arrived; on a busy machine its first decision may come later).
+    assert ros.spin_until(lambda: len(answers) >= 3, 40), ros.logs()
     victim.stop(signal.SIGKILL, 5)
     assert ros.spin_until(lambda: episodes, 60), ros.logs()
     summary = episodes[0]

@@ -97,7 +97,7 @@ def test_external_dc_redirects_agent_and_updates_every_adc_within_one_step(ros):
 
 def test_volatile_dc_publisher_works_like_ros2_topic_pub(ros):
     """`ros2 topic pub` publishes volatile by default: a transient-local reader alone would
-    never match it."""
+    never match it, and rclpy would print a DURABILITY warning in every node."""
     seen = Latest(ros)
     seen.watch('/agent_0/adc', OccupancyGrid, qos.LATCHED)
     seen.watch('/agent_1/dc', OccupancyGrid, qos.LATCHED)
@@ -116,6 +116,10 @@ def test_volatile_dc_publisher_works_like_ros2_topic_pub(ros):
     assert ros.spin_until(lambda: late.grid('/agent_1/dc') is not None and np.array_equal(
         late.grid('/agent_1/dc'), np.where(named_dc('upper', SHAPE), 100, 0)), 10)
     assert ros.procs[1].output().count('re-directed by an external DC') == 1
+    # No node warns that the volatile writer is incompatible with its latched reader: the
+    # live reader takes its messages, so the mismatch is by design.
+    for proc in ros.procs:
+        assert 'incompatible qos' not in proc.output().lower(), proc.output()
 
 
 def test_dc_command_delivers_and_exits_zero(ros):

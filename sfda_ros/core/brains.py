@@ -1,0 +1,247 @@
+"""The decision makers of a policy node, without ROS: scripted baselines and networks.
+
+- `ScriptedBrain`: a core scripted baseline (random, greedy, adc_greedy) for one agent.
+- `ModelBrain`: one sfDA6-X / sfDA7-X network, greedy over the IQN quantile means (with the
+  optional loop guard of core.loops).
+- `TeamBatch`: the model brains of several agents composed in one process, run as one ensemble
+  forward pass per state.
+- `checkpoint_brain` / `untrained_brain`: a ModelBrain from a checkpoint or with random weights.
+
+Every brain answers `act(agent, walls, objects, positions, dc, adc) -> action` with walls,
+objects, dc: (X, Y) bool, positions: (N, 2) int, adc: (X, Y) float32.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from sfda_ros.core.baselines import make_scripted_policy
+from sfda_ros.core.errors import CheckpointError
+from sfda_ros.core.game import ACTION_DELTAS
+
+
+class ScriptedBrain:
+    """A core scripted baseline (random, greedy, adc_greedy) deciding for one agent.
+
+    The core policy acts for all N agents from the full state; a policy node knows only its own
+    DC and ADC, so it passes them in every slot and keeps its own agent's action. Its random
+    stream (seeded like the core's) advances exactly as in a joint core call, so with the same
+    seed a team of nodes replays a core rollout.
+    """
+
+    def __init__(self, name: str, seed: int):
+        self.policy = make_scripted_policy(name, seed)
+        self.needs_adc = name == 'adc_greedy'
+        self.name = name
+        self.n_agents = None
+
+    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        n = len(positions)
+        dcs = np.broadcast_to(dc, (1, n) + dc.shape)
+        adcs = np.broadcast_to(adc, (1, n) + adc.shape)
+        actions = self.policy.act(walls, objects[None], positions[None], dcs, adcs)
+        return int(actions[0, agent])
+
+
+class ModelBrain:
+    """A single-agent sfDA6-X / sfDA7-X network (G = 1), greedy over the IQN quantile means.
+
+    It acts through the core's ConditionalCache: the conditional module of a frozen network is
+    a table lookup (every cell, each DC / ADC plane once), so a decision runs only phi, the
+    local encoder and the IQN head.
+    """
+
+    def __init__(self, net, config, seed: int, device: str):
+        import torch
+        from sfda_ros.core.model import ConditionalCache
+        self.torch = torch
+        self.net = net.to(device).eval()
+        self.cache = ConditionalCache(self.net)
+        self.config = config
+        self.device = device
+        self.needs_adc = net.kind == 'sfda7'
+        self.team_size = None       # N of the team it plays in (set by fit_team)
+        self.adc_factor = 1.0       # ADC multiplier so the net sees its trained input range
+        self.n_taus = config.learner.n_action_quantiles
+        self.generator = torch.Generator(device=device).manual_seed(seed)
+        self.name = net.kind
+        self.guard = None           # core.loops.LoopGuard of this agent, when enabled
+
+    def enable_loop_guard(self, memory: int) -> None:
+        from sfda_ros.core.loops import LoopGuard
+        self.guard = LoopGuard(1, 1, memory)
+
+    def avoid(self, agent: int, positions):
+        """(1, 1, A) bool tensor of the moves the loop guard forbids now, or None."""
+        if self.guard is None:
+            return None
+        return self.torch.as_tensor(self.guard.avoid(positions[agent][None, None]))
+
+    def record(self, action: int) -> None:
+        if self.guard is not None:
+            self.guard.record(np.array([[action]]))
+
+    def fit_team(self, n_agents: int, path: str) -> None:
+        """Check that this network can drive a team of n_agents (CheckpointError otherwise)
+        and set the ADC factor: an N-independent net reads ADC / (N - 1) of its team."""
+        if n_agents == self.team_size:
+            return
+        from sfda_ros.core.checkpoint import check_team, team_adc_scale
+        check_team(self.config, 1, n_agents, path)
+        self.adc_factor = self.net.adc_scale / team_adc_scale(self.config, n_agents)
+        self.team_size = n_agents
+
+    def inputs(self, agent: int, walls, objects, positions, dc, adc):
+        """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
+        if self.needs_adc and self.adc_factor != 1.0:
+            adc = adc * np.float32(self.adc_factor)
+        from sfda_ros.core.observation import local_views
+        game = self.config.game
+        view = local_views(walls, objects[None], positions[None], game.view_size,
+                           game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
+        return (view, positions[agent][None, None], dc[None, None],
+                adc[None, None] if self.needs_adc else None)
+
+    def taus(self):
+        """(1, 1, K) quantile fractions from this agent's own generator."""
+        return self.torch.rand((1, 1, self.n_taus), generator=self.generator,
+                               device=self.device)
+
+    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+        from sfda_ros.core.iqn import greedy_actions
+        quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
+                               self.taus())                                # (1, 1, T, A)
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions))[0, 0])
+        self.record(action)
+        return action
+
+
+class TeamBatch:
+    """Composition with one forward pass: the model brains of the nodes in this process become
+    the members of one ensemble network (the core's G axis), run once per state.
+
+    Each agent keeps its own tau generator, so the actions are those of the separate nodes.
+    A node that has not answered within `flush_after` s of the first one of a state (waiting for
+    its DC, say) is left out of that batch and acts on its own later.
+    """
+
+    def __init__(self, nodes, start_timer, flush_after: float = 0.02):
+        """nodes: the members, each with `.agent`, `.brain`, `.walls` and
+        `publish_action(stamp_ns, positions, action)`. start_timer(delay_s, callback): run
+        `callback` once after `delay_s`; returns a function that cancels it."""
+        self.nodes = nodes
+        self.start_timer = start_timer
+        self.flush_after = flush_after
+        self.cache = None           # of the ensemble; members in node order
+        self.pending = {}           # agent -> (node, stamp, inputs, positions, avoid)
+        self.stamp = None
+        self.cancel_timer = None
+
+    def ready(self) -> bool:
+        """Build the ensemble once every node has a model brain of the same kind."""
+        if self.cache is not None:
+            return True
+        brains = [n.brain for n in self.nodes]
+        if not all(isinstance(b, ModelBrain) for b in brains):
+            return False
+        if len({(b.net.kind, b.net.n_local_channels, b.net.grid_shape) for b in brains}) != 1:
+            return False
+        import torch
+        from sfda_ros.core.model import ConditionalCache, SfdaNet
+        first = brains[0].net
+        net = SfdaNet(first.config, first.n_local_channels, first.view_size, first.grid_shape,
+                      len(brains), first.adc_scale, first.n_actions)
+        states = [b.net.state_dict() for b in brains]
+        net.load_state_dict({k: torch.cat([s[k] for s in states], dim=0) for k in states[0]})
+        self.cache = ConditionalCache(net.to(brains[0].device).eval())
+        return True
+
+    def submit(self, node, stamp, objects, positions, dc, adc) -> bool:
+        """Queue one node's decision; False: the node must act on its own."""
+        if not self.ready():
+            return False
+        if self.stamp is not None and stamp != self.stamp:
+            self.run()                          # a new state: finish the previous batch
+        self.stamp = stamp
+        inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
+        avoid = node.brain.avoid(node.agent, positions)
+        self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
+        if len(self.pending) == len(self.nodes):
+            self.run()
+        elif self.cancel_timer is None:
+            self.cancel_timer = self.start_timer(self.flush_after, self.run)
+        return True
+
+    def run(self) -> None:
+        if self.cancel_timer is not None:
+            self.cancel_timer()
+            self.cancel_timer = None
+        if not self.pending:
+            return
+        import torch
+        from sfda_ros.core.iqn import greedy_actions
+        pending, self.pending, self.stamp = self.pending, {}, None
+        template = next(iter(pending.values()))[2]
+        stacked = [[] for _ in template]        # view, position, DC, ADC: one row per member
+        taus = []
+        avoid = torch.zeros(len(self.nodes), 1, len(ACTION_DELTAS), dtype=torch.bool)
+        for g, node in enumerate(self.nodes):
+            entry = pending.get(node.agent)
+            if entry and entry[4] is not None:
+                avoid[g] = entry[4][0]
+            for column, value, like in zip(stacked, entry[2] if entry else template, template):
+                column.append(value if entry or like is None else np.zeros_like(like))
+            node_taus = node.brain.taus()       # drawn for absent members too: one per state
+            taus.append(node_taus if entry else torch.zeros_like(node_taus))
+        view, position, dc, adc = (None if column[0] is None else np.concatenate(column)
+                                   for column in stacked)
+        quantiles = self.cache(view, position, dc, adc, torch.cat(taus))  # (G, 1, T, A)
+        actions = greedy_actions(quantiles, avoid)[:, 0].tolist()
+        for g, node in enumerate(self.nodes):
+            entry = pending.get(node.agent)
+            if entry:
+                node.brain.record(actions[g])
+                node.publish_action(entry[1], entry[3], actions[g])
+
+
+def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int, device: str):
+    """An sfDA6/7 network with random weights (timing, smoke tests)."""
+    import torch
+    from sfda_ros.core.config import Config
+    from sfda_ros.core.model import build_model
+    from sfda_ros.core.observation import n_local_channels
+    config = Config.from_dict({'game': {'n_agents': n_agents}, 'model': {'kind': kind}})
+    torch.manual_seed(seed + agent)
+    net = build_model(config, grid_shape, n_local_channels(n_agents, config.game.agent_channels),
+                      n_members=1)
+    return ModelBrain(net, config, seed + agent, device)
+
+
+def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
+    """The network of a checkpoint for `agent`; CheckpointError names the file and the problem."""
+    if not path:
+        raise CheckpointError("policy 'checkpoint': no checkpoint:=<file.pt> given and no "
+                              'shipped policy in models/')
+    if not os.path.isfile(path):
+        raise CheckpointError(f'checkpoint {path!r} does not exist')
+    from sfda_ros.core.checkpoint import load_policy
+    try:
+        config, nets = load_policy(path, device)
+    except CheckpointError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any loader failure is reported with the file
+        raise CheckpointError(f'checkpoint {path!r} cannot be loaded: '
+                              f'{type(exc).__name__}: {exc}') from exc
+    if config.learner.shared_params:
+        net = nets[0]                   # one network for every agent, of any team size
+    elif agent < len(nets):
+        net = nets[agent]
+    else:
+        raise CheckpointError(f'checkpoint {path!r} was trained for {len(nets)} agents; there '
+                              f'is no network for agent {agent}')
+    if grid_shape is not None and tuple(net.grid_shape) != tuple(grid_shape):
+        raise CheckpointError(f'checkpoint {path!r} was trained on a {net.grid_shape} map; '
+                              f'/map is {tuple(grid_shape)}')
+    return ModelBrain(net, config, seed + agent, device)

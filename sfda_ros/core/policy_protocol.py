@@ -1,0 +1,173 @@
+"""A policy node's protocol without ROS: which states it answers, with which DC, and when.
+
+`PolicyProtocol` pairs the two halves of a state (objects and poses, by stamp), follows each sim
+run (one publisher of /agents/poses) on its own, answers a re-sent state with the same goal,
+and holds a state until the agent's DC (and its ADC, when the network reads one) has arrived or
+`dc_wait` s have passed since /map, then decides with `entire` (ADC zeros) and says so once.
+A pair is used once: the two halves of a re-sent state give one `Resend`, not two.
+The policy node (sfda_ros.ros.policy_node) converts messages, calls the event methods with the
+wall time (`now`, monotonic seconds) and carries out the outputs: `Decide` (run the brain,
+publish the goal), `Resend` (publish the last goal again) and `Log` lines. Every case - a
+restarted sim whose stamps start again at 0, a foreign far-future stamp, a late DC - is a unit
+test with a fake clock.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sfda_ros.core.protocol import limited, Log
+
+MAX_RUNS = 8
+"""Sim runs remembered (their last answered stamp); older ones are forgotten."""
+
+
+@dataclass(frozen=True)
+class Decide:
+    """Decide for the state stamped `stamp_ns` and publish the goal, stamped like the state.
+
+    objects: (X, Y) bool; positions: (N, 2) int; dc: (X, Y) bool; adc: (X, Y) float32.
+    """
+
+    stamp_ns: int
+    objects: np.ndarray = field(hash=False, compare=False)
+    positions: np.ndarray = field(hash=False, compare=False)
+    dc: np.ndarray = field(hash=False, compare=False)
+    adc: np.ndarray = field(hash=False, compare=False)
+
+
+@dataclass(frozen=True)
+class Resend:
+    """The sim re-sent a state this agent already answered: publish the same goal again."""
+
+    stamp_ns: int
+
+
+class PolicyProtocol:
+    """One agent's side of the lockstep protocol; see the module docstring.
+
+    agent: the agent id. dc_wait: seconds after /map to wait for the DC (and the ADC when
+    `needs_adc`) before deciding with `entire`. topic_prefix: '/agent_i' for the log lines.
+    """
+
+    def __init__(self, agent: int, dc_wait: float, needs_adc: bool = False,
+                 topic_prefix: str | None = None):
+        self.agent = int(agent)
+        self.dc_wait = float(dc_wait)
+        self.needs_adc = needs_adc
+        self.prefix = topic_prefix or f'/agent_{self.agent}'
+        self.counters = collections.Counter()
+        self.shape = None           # (X, Y) of /map, once it arrived
+        self.map_at = None          # when /map arrived: dc_wait counts from here
+        self.dc = None              # (X, Y) bool
+        self.adc = None             # (X, Y) float32
+        self.objects = None         # (stamp_ns, (X, Y) bool)
+        self.poses = None           # (stamp_ns, (N, 2) int, run)
+        # Last state answered, per sim run (publisher of /agents/poses): a restarted sim is a
+        # new run and starts at stamp 0 again, and a foreign message with a far-future stamp
+        # only advances its own entry.
+        self.last_answered = collections.OrderedDict()
+        self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions)
+        self.said = set()
+
+    # -- latched inputs --------------------------------------------------------------------
+
+    def on_map(self, shape, now: float) -> None:
+        self.shape = tuple(int(v) for v in shape)
+        self.map_at = now
+
+    def on_dc(self, dc: np.ndarray, now: float) -> list:
+        self.dc = dc
+        return self.flush(now)
+
+    def on_adc(self, adc: np.ndarray, now: float) -> list:
+        self.adc = adc
+        return self.flush(now)
+
+    # -- state -----------------------------------------------------------------------------
+
+    def on_objects(self, stamp_ns: int, objects: np.ndarray, now: float) -> list:
+        self.objects = (stamp_ns, objects)
+        return self.try_act(now)
+
+    def on_poses(self, stamp_ns: int, positions: np.ndarray, run, now: float) -> list:
+        """A state's positions (N, 2); `run` identifies the sim run (its publisher)."""
+        self.poses = (stamp_ns, positions, run)
+        return self.try_act(now)
+
+    def try_act(self, now: float) -> list:
+        if self.objects is None or self.poses is None or self.shape is None:
+            return []
+        stamp, positions, run = self.poses
+        if stamp != self.objects[0]:
+            return []                               # the other half of the state is coming
+        objects = self.objects[1]
+        self.objects = self.poses = None            # each pair is used once
+        last = self.last_answered.get(run, -1)
+        if stamp < last:
+            return limited(self.counters, 'stale_state', (
+                f'dropped a state stamped {stamp * 1e-9:.3f} s: this sim run was already '
+                f'answered up to {last * 1e-9:.3f} s'))
+        if stamp == last:
+            self.counters['goal_resent'] += 1
+            return [Resend(stamp)]
+        out = []
+        if not self.last_answered:
+            out.append(Log('info', f'first state ({stamp * 1e-9:.3f} s) received'))
+        elif run not in self.last_answered:
+            out.append(Log('info', f'states from a new publisher of /agents/poses (a restarted '
+                                   f'sim?) from {stamp * 1e-9:.3f} s on: following them'))
+        self.last_answered[run] = stamp
+        self.last_answered.move_to_end(run)
+        while len(self.last_answered) > MAX_RUNS:     # forget long-gone runs
+            self.last_answered.popitem(last=False)
+        n = len(positions)
+        if self.agent >= n:
+            return out + limited(self.counters, 'unknown_agent', (
+                f'agent {self.agent} is not in the team of {n} (agents 0..{n - 1}): no goal '
+                'sent'))
+        self.pending = (stamp, objects, positions)
+        return out + self.flush(now)
+
+    # -- waiting for the DC ----------------------------------------------------------------
+
+    def waiting(self, now: float) -> bool:
+        """True while the DC (or a needed ADC) is missing and dc_wait has not passed."""
+        missing = self.dc is None or (self.needs_adc and self.adc is None)
+        return missing and now - self.map_at < self.dc_wait
+
+    def on_tick(self, now: float) -> list:
+        """The node's wait timer: decide a held state once dc_wait has passed."""
+        return self.flush(now)
+
+    def done_waiting(self, now: float) -> bool:
+        """True once nothing can be held any more (the wait timer may stop)."""
+        return self.map_at is not None and now - self.map_at > self.dc_wait and \
+            self.pending is None
+
+    def flush(self, now: float) -> list:
+        if self.pending is None or self.waiting(now):
+            return []
+        stamp, objects, positions = self.pending
+        self.pending = None
+        out = []
+        dc = self.dc
+        if dc is None:
+            out += self.say_once('no_dc', f'no DC on {self.prefix}/dc yet: using the entire '
+                                          'map')
+            dc = np.ones(self.shape, dtype=bool)
+        adc = self.adc
+        if adc is None:
+            if self.needs_adc:
+                out += self.say_once('no_adc', f'no ADC on {self.prefix}/adc yet: using zeros')
+            adc = np.zeros(self.shape, dtype=np.float32)
+        return out + [Decide(stamp, objects, positions, dc, adc)]
+
+    def say_once(self, key: str, text: str) -> list:
+        if key in self.said:
+            return []
+        self.said.add(key)
+        return [Log('warning', text)]

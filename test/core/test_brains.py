@@ -1,0 +1,170 @@
+"""The policy node's brains (core.brains) without ROS: scripted, model, batched, loaded."""
+
+import numpy as np
+import pytest
+import torch
+
+from sfda_ros.core.brains import checkpoint_brain, ModelBrain, TeamBatch, untrained_brain
+from sfda_ros.core.checkpoint import save_checkpoint
+from sfda_ros.core.config import Config, GameConfig
+from sfda_ros.core.dc import named_dc
+from sfda_ros.core.errors import CheckpointError
+from sfda_ros.core.game import Game
+from sfda_ros.core.iqn import greedy_actions
+from sfda_ros.core.model import build_model
+from sfda_ros.core.world import load_world
+
+WORLD = load_world('central_room')
+SHAPE = WORLD.shape
+
+
+def write_checkpoint(path, kind='sfda7', n_agents=4):
+    config = Config.from_dict({'game': {'n_agents': n_agents}, 'model': {'kind': kind}})
+    save_checkpoint(path, config, build_model(config, SHAPE, n_agents + 2))
+    return path
+
+
+def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
+    objects = np.zeros(SHAPE, bool)
+    objects[30:40, 3:20] = True
+    positions = WORLD.start_cells[:4].copy()
+    dc = named_dc('entire', SHAPE)
+    adcs = [np.zeros(SHAPE, np.float32), np.full(SHAPE, 3, np.float32)]
+    adcs[1][:, :12] = 0
+    for kind in ('sfda6', 'sfda7'):
+        brain = checkpoint_brain(str(write_checkpoint(tmp_path / f'{kind}.pt', kind)), 0, SHAPE,
+                                 0, 'cpu')
+        assert brain.needs_adc == (kind == 'sfda7')
+        calls = []
+        original = brain.cache
+
+        def spy(local_view, positions_, dc_, adc_, taus):
+            calls.append(adc_)
+            return original(local_view, positions_, dc_, adc_, taus)
+        brain.cache = spy
+        for adc in adcs:
+            brain.act(0, WORLD.walls, objects, positions, dc, adc)
+        if kind == 'sfda6':
+            assert calls == [None, None]
+        else:
+            assert all(c is not None for c in calls)
+            assert not np.array_equal(calls[0], calls[1])
+
+
+def test_untrained_brain_acts_for_16_agents():
+    positions = np.array([[x, y] for y in (13, 11) for x in range(21, 29)])
+    brain = untrained_brain('sfda7', 16, SHAPE, 5, 0, 'cpu')
+    action = brain.act(5, WORLD.walls, np.zeros(SHAPE, bool), positions,
+                       np.ones(SHAPE, bool), np.full(SHAPE, 15, np.float32))
+    assert action in range(4)
+
+
+class _FakeNode:
+    """What TeamBatch uses of a PolicyNode."""
+
+    def __init__(self, agent, brain):
+        self.agent, self.brain, self.walls, self.action = agent, brain, WORLD.walls, None
+
+    def publish_action(self, stamp, positions, action):
+        self.action = action
+
+
+@pytest.mark.parametrize('kind, memory', [('sfda7', None), ('sfda6', None), ('sfda7', 8)])
+def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
+    """Also with the loop guard (memory 8): each member keeps its own guard state."""
+    n = 4
+    batched = [_FakeNode(i, untrained_brain(kind, n, SHAPE, i, 0, 'cpu')) for i in range(n)]
+    solo = [untrained_brain(kind, n, SHAPE, i, 0, 'cpu') for i in range(n)]
+    if memory is not None:
+        for brain in [node.brain for node in batched] + solo:
+            brain.enable_loop_guard(memory)
+    batch = TeamBatch(batched, start_timer=lambda delay, run: (lambda: None))
+    game = Game(WORLD, GameConfig(), 1, 0)
+    dc = np.ones(SHAPE, bool)
+    adc = np.full(SHAPE, 3, np.float32)
+    for step in range(20):
+        objects, positions = game.objects[0].copy(), game.positions[0].copy()
+        for node in batched:
+            assert batch.submit(node, step, objects, positions, dc, adc)
+        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
+        assert [node.action for node in batched] == want
+        game.step(np.array([want]))
+    if memory is not None:       # the guard did step in (an untrained net loops at once)
+        assert sum(brain.guard.guarded for brain in solo) > 0
+
+
+def test_model_brain_acts_as_the_network_forward(tmp_path):
+    """The node's cached conditional module gives the actions of the plain forward pass."""
+    path = str(write_checkpoint(tmp_path / 'sfda7.pt'))
+    game = Game(WORLD, GameConfig(), 1, 2)
+    brains = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]
+    twins = [checkpoint_brain(path, i, SHAPE, 0, 'cpu') for i in range(4)]   # same tau seeds
+    for _ in range(30):
+        obs = game.observe()
+        objects, positions = game.objects[0], game.positions[0]
+        actions = []
+        for i, (brain, twin) in enumerate(zip(brains, twins)):
+            got = brain.act(i, WORLD.walls, objects, positions, game.dcs[0, i], game.adcs[0, i])
+            with torch.inference_mode():
+                quantiles = twin.net(
+                    torch.from_numpy(obs.local_view[:, i:i + 1]),
+                    torch.from_numpy(obs.positions[:, i:i + 1]),
+                    torch.from_numpy(obs.dc[:, i:i + 1].astype(np.float32)),
+                    torch.from_numpy(obs.adc[:, i:i + 1].astype(np.float32)), twin.taus())
+            assert got == int(greedy_actions(quantiles)[0, 0])
+            actions.append(got)
+        game.step(np.array([actions]))
+
+
+def test_team_batch_leaves_a_late_member_out_and_runs_on_its_timer():
+    """A member that has not answered within flush_after is left out of the batch; the timer
+    runs the others, with the actions the separate brains give."""
+    n = 3
+    members = [_FakeNode(i, untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu')) for i in range(n)]
+    solo = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
+    timers = []
+
+    def start_timer(delay, callback):
+        timers.append((delay, callback))
+        return lambda: timers.remove((delay, callback))
+    batch = TeamBatch(members, start_timer, flush_after=0.02)
+    game = Game(WORLD, GameConfig(n_agents=n), 1, 0)
+    objects, positions = game.objects[0], game.positions[0]
+    dc, adc = np.ones(SHAPE, bool), np.zeros(SHAPE, np.float32)
+    for node in members[:2]:
+        assert batch.submit(node, 0, objects, positions, dc, adc)
+    assert [node.action for node in members] == [None, None, None]
+    (delay, run), = timers
+    assert delay == 0.02
+    run()
+    want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(2)]
+    assert [node.action for node in members] == want + [None]
+    assert timers == []                        # cancelled once it ran
+
+
+def test_team_batch_refuses_mixed_brains():
+    nodes = [_FakeNode(0, untrained_brain('sfda7', 2, SHAPE, 0, 0, 'cpu')),
+             _FakeNode(1, untrained_brain('sfda6', 2, SHAPE, 1, 0, 'cpu'))]
+    batch = TeamBatch(nodes, start_timer=None)
+    assert not batch.submit(nodes[0], 0, np.zeros(SHAPE, bool), WORLD.start_cells[:2],
+                            np.ones(SHAPE, bool), np.zeros(SHAPE, np.float32))
+
+
+def test_checkpoint_brain_names_the_file_and_the_problem(tmp_path):
+    with pytest.raises(CheckpointError, match='no checkpoint'):
+        checkpoint_brain('', 0, SHAPE, 0, 'cpu')
+    with pytest.raises(CheckpointError, match='does not exist'):
+        checkpoint_brain(str(tmp_path / 'none.pt'), 0, SHAPE, 0, 'cpu')
+    garbage = tmp_path / 'garbage.pt'
+    garbage.write_bytes(b'not a checkpoint')
+    with pytest.raises(CheckpointError, match='garbage.pt'):
+        checkpoint_brain(str(garbage), 0, SHAPE, 0, 'cpu')
+    path = str(write_checkpoint(tmp_path / 'two.pt', n_agents=2))
+    with pytest.raises(CheckpointError, match='no network for agent 3'):
+        checkpoint_brain(path, 3, SHAPE, 0, 'cpu')
+    with pytest.raises(CheckpointError, match=r'/map is \(9, 7\)'):
+        checkpoint_brain(path, 0, (9, 7), 0, 'cpu')
+    brain = checkpoint_brain(path, 1, SHAPE, 0, 'cpu')
+    assert isinstance(brain, ModelBrain) and brain.needs_adc
+    with pytest.raises(CheckpointError, match='2 agents'):
+        brain.fit_team(4, path)

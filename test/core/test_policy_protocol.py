@@ -1,0 +1,138 @@
+"""A policy's protocol (core.policy_protocol) with a fake clock: no rclpy, no DDS."""
+
+import numpy as np
+
+from sfda_ros.core.policy_protocol import Decide, MAX_RUNS, PolicyProtocol, Resend
+from sfda_ros.core.protocol import Log
+
+SHAPE = (9, 7)
+POSITIONS = np.array([[2, 3], [6, 3]])
+OBJECTS = np.zeros(SHAPE, bool)
+SIM_A, SIM_B = b'sim-a', b'sim-b'        # two sim runs (publishers of /agents/poses)
+
+
+def ready(agent=0, dc_wait=5.0, needs_adc=False):
+    """A protocol with /map and a DC (and an ADC when needed) in."""
+    policy = PolicyProtocol(agent, dc_wait, needs_adc)
+    policy.on_map(SHAPE, 0.0)
+    policy.on_dc(np.ones(SHAPE, bool), 0.0)
+    if needs_adc:
+        policy.on_adc(np.zeros(SHAPE, np.float32), 0.0)
+    return policy
+
+
+def state(policy, stamp, run=SIM_A, now=0.0, positions=POSITIONS):
+    """Both halves of a state; returns the outputs of the second."""
+    assert policy.on_objects(stamp, OBJECTS, now) == []         # poses complete a state
+    return policy.on_poses(stamp, positions, run, now)
+
+
+def decisions(out):
+    return [o.stamp_ns for o in out if isinstance(o, Decide)]
+
+
+def logs(out):
+    return [o.text for o in out if isinstance(o, Log)]
+
+
+def test_a_state_is_decided_once_both_halves_with_the_same_stamp_are_in():
+    policy = ready()
+    assert policy.on_poses(100, POSITIONS, SIM_A, 0.0) == []     # objects still missing
+    assert policy.on_objects(99, OBJECTS, 0.0) == []             # another state's half
+    out = policy.on_objects(100, OBJECTS, 0.0)
+    assert decisions(out) == [100]
+    assert 'first state' in logs(out)[0]
+    decide = [o for o in out if isinstance(o, Decide)][0]
+    assert decide.dc.all() and decide.positions is POSITIONS
+
+
+def test_nothing_is_decided_before_the_map():
+    policy = PolicyProtocol(0, 5.0)
+    policy.on_objects(0, OBJECTS, 0.0)
+    assert policy.on_poses(0, POSITIONS, SIM_A, 0.0) == []
+
+
+def test_a_re_sent_state_is_answered_with_the_same_goal_and_an_old_one_dropped():
+    policy = ready()
+    state(policy, 0)
+    state(policy, 100)
+    assert state(policy, 100) == [Resend(100)]
+    out = state(policy, 0)
+    assert decisions(out) == [] and 'already answered up to 0.000 s' in logs(out)[0]
+    assert policy.counters['goal_resent'] == 1 and policy.counters['stale_state'] == 1
+
+
+def test_a_restarted_sim_is_followed_from_stamp_0():
+    policy = ready()
+    for stamp in range(0, 5000, 100):
+        state(policy, stamp, SIM_A)
+    out = state(policy, 0, SIM_B)                  # the new run starts its clock again
+    assert decisions(out) == [0] and 'new publisher' in logs(out)[0]
+    assert decisions(state(policy, 100, SIM_B)) == [100]
+    assert policy.counters['stale_state'] == 0
+
+
+def test_one_foreign_far_future_state_does_not_wedge_the_team():
+    policy = ready()
+    state(policy, 0, SIM_A)
+    assert decisions(state(policy, 10 ** 18, b'intruder')) == [10 ** 18]   # answered once
+    assert decisions(state(policy, 100, SIM_A)) == [100]                   # and play goes on
+    assert decisions(state(policy, 200, SIM_A)) == [200]
+
+
+def test_only_the_last_runs_are_remembered():
+    policy = ready()
+    for run in range(MAX_RUNS + 3):
+        state(policy, 0, run)
+    assert list(policy.last_answered) == list(range(3, MAX_RUNS + 3))
+
+
+def test_a_state_waits_for_the_dc_then_goes_with_entire_after_dc_wait():
+    policy = PolicyProtocol(0, dc_wait=2.0)
+    policy.on_map(SHAPE, 10.0)
+    assert state(policy, 0, now=10.5) == [Log('info', 'first state (0.000 s) received')]
+    assert policy.on_tick(11.0) == [] and not policy.done_waiting(11.0)
+    out = policy.on_tick(12.5)
+    assert decisions(out) == [0] and 'using the entire map' in logs(out)[0]
+    decide = [o for o in out if isinstance(o, Decide)][0]
+    assert decide.dc.all() and decide.dc.shape == SHAPE
+    assert policy.done_waiting(12.5)
+    assert 'entire' not in ' '.join(logs(state(policy, 100, now=13.0)))   # said once
+
+
+def test_a_dc_arriving_within_dc_wait_releases_the_held_state():
+    policy = PolicyProtocol(0, dc_wait=5.0)
+    policy.on_map(SHAPE, 0.0)
+    state(policy, 0, now=0.1)
+    lower = np.zeros(SHAPE, bool)
+    lower[:, :3] = True
+    out = policy.on_dc(lower, 0.2)
+    (decide,) = [o for o in out if isinstance(o, Decide)]
+    assert decide.dc is lower and not logs(out)
+
+
+def test_an_adc_reading_policy_also_waits_for_its_adc():
+    policy = PolicyProtocol(0, dc_wait=5.0, needs_adc=True)
+    policy.on_map(SHAPE, 0.0)
+    policy.on_dc(np.ones(SHAPE, bool), 0.0)
+    assert decisions(state(policy, 0, now=0.1)) == []
+    adc = np.full(SHAPE, 2.0, np.float32)
+    out = policy.on_adc(adc, 0.3)
+    assert [o.adc for o in out if isinstance(o, Decide)][0] is adc
+    late = PolicyProtocol(0, dc_wait=1.0, needs_adc=True)
+    late.on_map(SHAPE, 0.0)
+    late.on_dc(np.ones(SHAPE, bool), 0.0)
+    state(late, 0, now=0.1)
+    out = late.on_tick(1.5)
+    assert 'no ADC' in logs(out)[0] and not [o for o in out if isinstance(o, Decide)][0].adc.any()
+
+
+def test_an_agent_outside_the_team_is_reported_rate_limited_and_never_decides():
+    policy = ready(agent=5)
+    lines = []
+    for k in range(120):
+        out = state(policy, 100 * k)
+        assert decisions(out) == []
+        lines += [text for text in logs(out) if 'not in the team' in text]
+    assert policy.counters['unknown_agent'] == 120 and len(lines) == 6
+    assert 'agents 0..1' in lines[0]
