@@ -143,6 +143,25 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         rclpy.try_shutdown()
 
 
+def one_shot_timer(node, delay: float, callback: Callable[[], Any]) -> Callable[[], None]:
+    """Run `callback` once, `delay` s from now, on `node`'s executor. Returns the function that
+    cancels it; cancelling again, or after it ran (also from inside `callback`), is a no-op."""
+    done = False
+
+    def cancel() -> None:
+        nonlocal done
+        if not done:
+            done = True
+            timer.cancel()
+            node.destroy_timer(timer)
+
+    def fire() -> None:
+        cancel()
+        callback()
+    timer = node.create_timer(delay, fire)
+    return cancel
+
+
 def shut_down_by_signal() -> bool:
     """True when rclpy's context is gone: a Ctrl-C during start-up shuts it down under a node
     being built, which then fails with RCLError ('the given context is not valid')."""

@@ -23,6 +23,7 @@ rule.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 
@@ -43,7 +44,8 @@ from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import agent_id_from_namespace, check, declare, make_executor
-from sfda_ros.ros.params import log_limited, log_line, ParameterError, shut_down_by_signal
+from sfda_ros.ros.params import log_limited, log_line, one_shot_timer, ParameterError
+from sfda_ros.ros.params import shut_down_by_signal
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -253,18 +255,6 @@ class PolicyNode(Node):
         self.last_goal = (stamp, goal)
         self.pub_goal.publish(goal)
 
-    def one_shot_timer(self, delay: float, callback):
-        """Run `callback` once after `delay` s; returns the function that cancels it."""
-        def fire():
-            cancel()
-            callback()
-
-        def cancel():
-            timer.cancel()
-            self.destroy_timer(timer)
-        timer = self.create_timer(delay, fire)
-        return cancel
-
 
 # ------------------------------------------------------------------------------ mains
 
@@ -319,7 +309,7 @@ def main(args=None):
             share_state(nodes)
             if len(nodes) > 1 and not ours.no_batch and \
                     nodes[0].p['policy'] in MODEL_POLICIES:
-                batch = TeamBatch(nodes, nodes[0].one_shot_timer)
+                batch = TeamBatch(nodes, functools.partial(one_shot_timer, nodes[0]))
                 for node in nodes:
                     node.batch = batch
         else:

@@ -238,3 +238,22 @@ def test_a_bare_policy_node_drives_with_the_shipped_policy(ros):
     policy = ros.start('policy_node', ns='/agent_1', bare=True)
     assert policy.wait_for_output(f'policy checkpoint ({path})', 60), policy.output()
     assert policy.popen.poll() is None
+
+
+def test_one_shot_timer_fires_once_and_cancels_quietly(ros):
+    """TeamBatch's flush timer: its callback cancels it again (TeamBatch.run does), and a
+    cancelled one never fires."""
+    from sfda_ros.ros.params import one_shot_timer
+    fired = []
+    cancels = []
+
+    def callback():
+        fired.append(1)
+        cancels[0]()                          # cancelling from inside is a no-op
+    cancels.append(one_shot_timer(ros.node, 0.01, callback))
+    never = one_shot_timer(ros.node, 0.01, lambda: fired.append('cancelled one'))
+    never()
+    ros.spin_for(0.3)
+    assert fired == [1]
+    cancels[0]()
+    never()
