@@ -68,16 +68,29 @@ class ModelBrain:
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
         self.guard = None           # core.loops.LoopGuard of this agent, when enabled
+        self.area_guard = None      # core.dc_guard.DCGuard, when enabled
 
     def enable_loop_guard(self, memory: int) -> None:
         from sfda_ros.core.loops import LoopGuard
         self.guard = LoopGuard(1, 1, memory)
 
-    def avoid(self, agent: int, positions):
-        """(1, 1, A) bool tensor of the moves the loop guard forbids now, or None."""
-        if self.guard is None:
+    def enable_dc_guard(self, walls: np.ndarray) -> None:
+        """Keep this agent in its DC (core.dc_guard) on the map with these walls (X, Y)."""
+        from sfda_ros.core.dc_guard import DCGuard
+        self.area_guard = DCGuard(walls)
+
+    def avoid(self, agent: int, positions, dc):
+        """(1, 1, A) bool tensor of the moves the loop and DC guards forbid now, or None."""
+        if self.guard is None and self.area_guard is None:
             return None
-        return self.torch.as_tensor(self.guard.avoid(positions[agent][None, None]))
+        from sfda_ros.core.loops import layered_avoid
+        here = positions[agent][None, None]                                  # (1, 1, 2)
+        hard = recent = in_area = None
+        if self.guard is not None:
+            hard, recent = self.guard.avoid_parts(here)
+        if self.area_guard is not None:
+            in_area = self.area_guard.avoid(here, dc[None, None])
+        return self.torch.as_tensor(layered_avoid(hard, in_area, recent))
 
     def record(self, action: int) -> None:
         if self.guard is not None:
@@ -113,7 +126,7 @@ class ModelBrain:
         from sfda_ros.core.iqn import greedy_actions
         quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
                                self.taus())                                # (1, 1, T, A)
-        action = int(greedy_actions(quantiles, self.avoid(agent, positions))[0, 0])
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc))[0, 0])
         self.record(action)
         return action
 
@@ -166,7 +179,7 @@ class TeamBatch:
             self.run()                          # a new state: finish the previous batch
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
-        avoid = node.brain.avoid(node.agent, positions)
+        avoid = node.brain.avoid(node.agent, positions, dc)
         self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
         if len(self.pending) == len(self.nodes):
             self.run()

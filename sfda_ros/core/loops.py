@@ -59,6 +59,12 @@ class LoopGuard:
 
     def avoid(self, positions: np.ndarray) -> np.ndarray:
         """Take the current positions (B, N, 2); return the forbidden moves (B, N, A) bool."""
+        hard, recent = self.avoid_parts(positions)
+        return hard | recent
+
+    def avoid_parts(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As `avoid`, in two (B, N, A) bool parts: (the repeated blocked move and the step back
+        in a 2-cycle, the moves onto the last `memory` cells), for `layered_avoid`."""
         positions = np.asarray(positions, dtype=np.int64)
         last = self.history[..., -1, :]
         jumped = (self.valid > 0) & (np.abs(positions - last).sum(axis=-1) > 1)
@@ -71,24 +77,41 @@ class LoopGuard:
         avoid = np.zeros(self.shape + (len(ACTION_DELTAS),), dtype=bool)
         env, agent = np.nonzero(blocked)
         avoid[env, agent, self.last_action[env, agent]] = True
+        recent_cells = np.zeros_like(avoid)
         if self.memory:
             # also: no move onto a cell of the last `memory` positions
             targets = positions[..., None, :] + ACTION_DELTAS                 # (B, N, A, 2)
             recent = self.history[..., -self.memory - 1:-1, :]                # (B, N, M, 2)
             seen = (targets[..., :, None, :] == recent[..., None, :, :]).all(-1)
             slots = np.arange(self.memory)[::-1] < (self.valid[..., None] - 1)
-            avoid |= (seen & slots[..., None, :]).any(-1)
+            recent_cells = (seen & slots[..., None, :]).any(-1)
         h = self.history[..., -HISTORY:, :]
         cycling = (self.valid >= HISTORY) & _two_cycle(h)
         back = _move_index(h[..., 3, :], h[..., 2, :])
         env, agent = np.nonzero(cycling & (back >= 0))
         avoid[env, agent, back[env, agent]] = True
-        self.guarded += int(avoid.any(axis=-1).sum())
-        return avoid
+        self.guarded += int((avoid | recent_cells).any(axis=-1).sum())
+        return avoid, recent_cells
 
     def record(self, actions: np.ndarray) -> None:
         """The actions (B, N) taken after the last `avoid` call."""
         self.last_action = np.asarray(actions, dtype=np.int64).copy()
+
+
+def layered_avoid(*masks):
+    """(..., A) bool: the avoid masks (each (..., A) bool or None) applied in priority order,
+    each only where it still leaves a move (an agent whose first mask forbids everything is
+    not constrained: greedy_actions drops such a mask)."""
+    out = None
+    for mask in masks:
+        if mask is None:
+            continue
+        if out is None:
+            out = mask
+            continue
+        both = out | mask
+        out = np.where(both.all(axis=-1, keepdims=True), out, both)
+    return out
 
 
 class LoopCounter:

@@ -63,6 +63,9 @@ PARAMETERS = {
                    'step back in a 2-cycle, no move onto the last loop_memory cells); false: '
                    "the paper's pure greedy"),
     'loop_memory': (8, 'with loop_guard: cells of the last this many positions not to step on'),
+    'dc_guard': (False, 'model policies: keep the agent in its DC (no step out of it; from '
+                 'outside, only moves that bring it closer); beyond the paper, for areas that '
+                 'are hard constraints'),
 }
 
 
@@ -164,6 +167,8 @@ class PolicyNode(Node):
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
             self.set_brain(self.make_model_brain())
+        if self.p['dc_guard'] and isinstance(self.brain, ModelBrain):
+            self.brain.enable_dc_guard(walls)
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "

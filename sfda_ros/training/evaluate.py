@@ -30,8 +30,9 @@ from sfda_ros.core.agent import act
 from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
+from sfda_ros.core.dc_guard import DCGuard
 from sfda_ros.core.game import GameError
-from sfda_ros.core.loops import LoopGuard
+from sfda_ros.core.loops import layered_avoid, LoopGuard
 from sfda_ros.core.model import Planes
 from sfda_ros.core.plots import save_heatmaps
 from sfda_ros.core.replay import PlaneTable
@@ -41,13 +42,13 @@ from sfda_ros.core.world import load_world, WorldError
 
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
                    zero_adc: bool = False, loop_guard: bool = False,
-                   loop_memory: int = 0):
+                   loop_memory: int = 0, dc_guard: bool = False):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
     loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
     step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
-    positions)."""
+    positions). dc_guard: keep instructed agents in their DC (core/dc_guard.py)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -55,14 +56,20 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
     k = config.learner.n_action_quantiles
     guard = None
+    area_guard = None
 
     def act_fn(game):
-        nonlocal guard
-        avoid = None
+        nonlocal guard, area_guard
+        hard = in_area = recent = None
         if loop_guard:
             if guard is None or game.t == 0:      # a new game (run_episodes plays one at a time)
                 guard = LoopGuard(*game.positions.shape[:2], loop_memory)
-            avoid = guard.avoid(game.positions)
+            hard, recent = guard.avoid_parts(game.positions)
+        if dc_guard:
+            if area_guard is None:
+                area_guard = DCGuard(game.walls)
+            in_area = area_guard.avoid(game.positions, game.dcs)
+        avoid = layered_avoid(hard, in_area, recent)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
         dc = Planes(dc_table.tensor(device), dc_ids)
@@ -72,7 +79,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
             adc = Planes(adc_table.tensor(device), adc_ids)
         actions = act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
                       device, avoid)
-        if loop_guard:
+        if guard is not None:
             guard.record(actions)
         return actions
     return act_fn
@@ -317,6 +324,10 @@ def main(argv=None) -> int:
     parser.add_argument('--loop-memory', type=int, default=0, metavar='M',
                         help='with --loop-guard: also no move onto a cell of the last M '
                         'positions (default 0)')
+    parser.add_argument('--dc-guard', action='store_true',
+                        help='keep instructed agents in their DC: no step out of it, and from '
+                        'outside only moves that bring the agent closer (core/dc_guard.py); '
+                        'beyond the paper')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch threads (default 1: small batches gain nothing from more, '
@@ -344,10 +355,12 @@ def main(argv=None) -> int:
                 raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
                                       'reads no ADC')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
-                                    args.zero_adc, args.loop_guard, args.loop_memory)
+                                    args.zero_adc, args.loop_guard, args.loop_memory,
+                                    args.dc_guard)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
                 + (' (ADC zeroed)' if args.zero_adc else '') \
-                + (f' (loop guard {args.loop_memory})' if args.loop_guard else '')
+                + (f' (loop guard {args.loop_memory})' if args.loop_guard else '') \
+                + (' (DC guard)' if args.dc_guard else '')
         else:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:

@@ -168,3 +168,24 @@ def test_checkpoint_brain_names_the_file_and_the_problem(tmp_path):
     assert isinstance(brain, ModelBrain) and brain.needs_adc
     with pytest.raises(CheckpointError, match='2 agents'):
         brain.fit_team(4, path)
+
+
+def test_model_brain_with_the_dc_guard_keeps_its_agent_in_the_dc():
+    """The policy node's dc_guard: an untrained network wanders, the guarded one goes to its
+    quadrant and stays (the TeamBatch members take the same mask)."""
+    n = 4
+    dc = named_dc('quad0', SHAPE)
+    brains = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
+    brains[0].enable_loop_guard(8)
+    brains[0].enable_dc_guard(WORLD.walls)
+    game = Game(WORLD, GameConfig(), 1, 0)
+    inside = []
+    for _ in range(80):
+        objects, positions = game.objects[0], game.positions[0]
+        actions = [brain.act(i, WORLD.walls, objects, positions, dc if i == 0 else
+                             np.ones(SHAPE, bool), np.zeros(SHAPE, np.float32))
+                   for i, brain in enumerate(brains)]
+        game.step(np.array([actions]))
+        inside.append(bool(dc[tuple(game.positions[0, 0])]))
+    first = inside.index(True)
+    assert all(inside[first:]) and brains[0].area_guard.guarded > 0

@@ -251,16 +251,17 @@ def test_goal_drops_are_counted_and_reported(ros):
 
 
 def test_policy_that_dies_does_not_stop_the_others(ros):
-    episodes = []
+    episodes, answers = [], []
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
+    # Subscribed before any node starts, so it is matched when the victim's first goals go out.
+    ros.node.create_subscription(PoseStamped, '/agent_3/goal_pose', answers.append, qos.STATE)
+    # 10 steps/s at most: the victim's first answers come long before the episode could end.
     ros.start('sim_node', params={'episodes': 1, 'episode_steps': 100, 'action_timeout': 0.2,
-                                  'max_rate_hz': 40.0})
+                                  'max_rate_hz': 10.0})
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2'])
     victim = ros.start('policy_node', ns='/agent_3')
-    answers = []
-    ros.node.create_subscription(PoseStamped, '/agent_3/goal_pose', answers.append, qos.STATE)
     # Killed once it has answered a few states ('first state' in its log only says a state
     # arrived; on a busy machine its first decision may come later).
     assert ros.spin_until(lambda: len(answers) >= 3, 40), ros.logs()
@@ -269,7 +270,7 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     summary = episodes[0]
     assert summary['steps'] == 100
     assert summary['late'][:3] == [0, 0, 0]
-    assert 1 <= summary['late'][3] < 100, summary['late']     # it answered before it died
+    assert 1 <= summary['late'][3] <= 97, summary['late']     # it answered before it died
     assert sum(summary['objects'][:3]) > 0
 
 

@@ -1,0 +1,99 @@
+"""The DC guard: an execution-time option that keeps an instructed agent in its DC.
+
+Beyond the paper (its agents act purely greedy). A learned policy obeys a DC only as far as it
+learned to; on small or unusual shapes it leaves them (docs/REPRODUCTION.md). On a fleet the
+area a manager draws may be a hard constraint, so the guard makes it one:
+
+- an agent inside its DC may not step onto a free cell outside it (nor push into a wall);
+- an agent outside its DC may only take moves that bring it closer to the DC (shortest-path
+  distance over free cells), so it goes there by a shortest path, its network choosing which;
+- an agent whose DC is `entire`, or that cannot reach its DC, is not constrained.
+
+Among the allowed moves the network's own quantile means decide. With the loop guard
+(core.loops) the rules apply in the order: no repeated blocked move and no step back in a
+2-cycle, then the DC guard, then no move onto the last cells (`loop_memory`); a rule that would
+leave no move is dropped for that decision (core.loops.layered_avoid), so two agents blocking
+each other at a DC's edge cannot wedge each other.
+"""
+
+from __future__ import annotations
+
+from collections import deque, OrderedDict
+
+import numpy as np
+
+from sfda_ros.core.game import ACTION_DELTAS
+
+UNREACHABLE = np.iinfo(np.int32).max
+CACHE_SIZE = 256
+
+
+def distance_to_dc(walls: np.ndarray, dc: np.ndarray) -> np.ndarray:
+    """(X, Y) int32 shortest-path steps over free cells from each cell to the nearest free DC
+    cell (0 inside; UNREACHABLE from walls and cells that cannot reach it)."""
+    dist = np.full(walls.shape, UNREACHABLE, dtype=np.int32)
+    sources = np.argwhere(dc & ~walls)
+    dist[tuple(sources.T)] = 0
+    queue = deque(map(tuple, sources))
+    width, height = walls.shape
+    while queue:
+        x, y = queue.popleft()
+        step = dist[x, y] + 1
+        for dx, dy in ACTION_DELTAS:
+            nx, ny = x + dx, y + dy
+            if 0 <= nx < width and 0 <= ny < height and not walls[nx, ny] and \
+                    dist[nx, ny] == UNREACHABLE:
+                dist[nx, ny] = step
+                queue.append((nx, ny))
+    return dist
+
+
+class DCGuard:
+    """Moves an instructed agent may not take (module docstring).
+
+    walls: (X, Y) bool of the map. Distance fields are cached per DC (the last CACHE_SIZE).
+    """
+
+    def __init__(self, walls: np.ndarray):
+        self.walls = np.asarray(walls, dtype=bool)
+        self.cache = OrderedDict()
+        self.guarded = 0            # agent-steps on which the guard forbade a move
+
+    def distances(self, dc: np.ndarray) -> np.ndarray | None:
+        """The distance field of `dc`, or None when it constrains nothing (entire)."""
+        free = ~self.walls
+        if (dc | ~free).all():
+            return None
+        key = np.packbits(dc).tobytes()
+        if key in self.cache:
+            self.cache.move_to_end(key)
+            return self.cache[key]
+        field = distance_to_dc(self.walls, dc)
+        self.cache[key] = field
+        if len(self.cache) > CACHE_SIZE:
+            self.cache.popitem(last=False)
+        return field
+
+    def avoid(self, positions: np.ndarray, dcs: np.ndarray) -> np.ndarray:
+        """(..., A) bool: the moves to avoid for agents at positions (..., 2) with DCs
+        (..., X, Y)."""
+        lead = positions.shape[:-1]
+        flat_pos = positions.reshape(-1, 2)
+        flat_dcs = dcs.reshape((-1,) + dcs.shape[-2:])
+        out = np.zeros((len(flat_pos), len(ACTION_DELTAS)), dtype=bool)
+        width, height = self.walls.shape
+        for k, ((x, y), dc) in enumerate(zip(flat_pos, flat_dcs)):
+            field = self.distances(dc)
+            if field is None or field[x, y] == UNREACHABLE:
+                continue
+            here = field[x, y]
+            for a, (dx, dy) in enumerate(ACTION_DELTAS):
+                nx, ny = x + dx, y + dy
+                if not (0 <= nx < width and 0 <= ny < height) or self.walls[nx, ny]:
+                    out[k, a] = True                       # a push into a wall: never useful
+                elif here == 0:
+                    out[k, a] = field[nx, ny] > 0          # would leave the DC
+                else:
+                    out[k, a] = field[nx, ny] >= here      # no closer to the DC
+            self.guarded += int(out[k].any())
+        return out.reshape(lead + (len(ACTION_DELTAS),))

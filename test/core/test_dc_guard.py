@@ -1,0 +1,86 @@
+"""The DC guard (core.dc_guard): instructed agents stay in their DC, or head for it."""
+
+import numpy as np
+
+from sfda_ros.core.config import load_config
+from sfda_ros.core.dc import named_dc, rect_dc
+from sfda_ros.core.dc_guard import DCGuard, distance_to_dc, UNREACHABLE
+from sfda_ros.core.game import ACTION_DELTAS, Game
+from sfda_ros.core.loops import layered_avoid
+from sfda_ros.core.model import build_model
+from sfda_ros.core.world import load_world
+from sfda_ros.training.evaluate import network_policy
+
+from core_helpers import open_world  # noqa: I100 - test helper beside this file
+
+TINY = load_world('tiny')            # 9 x 7, one pillar at (4, 3)
+
+
+def test_distance_field_counts_steps_around_walls():
+    dc = rect_dc(TINY.shape, 5, 3, 5, 3)                 # the cell right of the pillar
+    dist = distance_to_dc(TINY.walls, dc)
+    assert dist[5, 3] == 0 and dist[6, 3] == 1
+    assert dist[3, 3] == 4                               # around the pillar, not through it
+    assert dist[4, 3] == UNREACHABLE and dist[0, 0] == UNREACHABLE     # walls
+
+
+def test_inside_no_step_out_and_no_wall_push():
+    guard = DCGuard(TINY.walls)
+    dc = rect_dc(TINY.shape, 1, 1, 3, 5)                 # the left strip x = 1..3
+    avoid = guard.avoid(np.array([[3, 1]]), dc[None])[0]
+    moves = {tuple(d): bool(a) for d, a in zip(ACTION_DELTAS.tolist(), avoid)}
+    assert moves == {(1, 0): True, (-1, 0): False, (0, 1): False, (0, -1): True}
+
+
+def test_outside_only_moves_that_come_closer():
+    guard = DCGuard(TINY.walls)
+    dc = rect_dc(TINY.shape, 1, 1, 2, 5)
+    avoid = guard.avoid(np.array([[6, 2]]), dc[None])[0]
+    allowed = [tuple(d) for d, a in zip(ACTION_DELTAS.tolist(), avoid) if not a]
+    assert allowed == [(-1, 0)]
+
+
+def test_entire_or_unreachable_dcs_constrain_nothing():
+    guard = DCGuard(TINY.walls)
+    entire = named_dc('entire', TINY.shape)
+    walls_only = TINY.walls.copy()                       # a DC made only of wall cells
+    avoid = guard.avoid(np.array([[[2, 3], [6, 3]]]), np.stack([entire, walls_only])[None])
+    assert avoid.shape == (1, 2, 4) and not avoid.any()
+
+
+def test_distance_fields_are_cached_per_dc():
+    guard = DCGuard(TINY.walls)
+    dc = rect_dc(TINY.shape, 1, 1, 2, 5)
+    guard.avoid(np.array([[6, 2], [6, 3]]), np.stack([dc, dc.copy()]))
+    assert len(guard.cache) == 1
+
+
+def test_layered_avoid_drops_a_rule_that_would_leave_no_move():
+    first = np.array([[True, False, False, False]])
+    second = np.array([[False, True, True, False]])
+    third = np.array([[False, False, False, True]])      # would forbid the last move left
+    assert layered_avoid(first, second, third).tolist() == [[True, True, True, False]]
+    assert layered_avoid(None, second, None).tolist() == second.tolist()
+    assert layered_avoid(None, None) is None
+
+
+def test_guarded_network_agents_reach_and_never_leave_their_dc():
+    """An untrained network wanders; with the DC guard each instructed agent goes to its DC by a
+    shortest path and stays there, while the `entire` agent goes where it likes."""
+    config = load_config('config/train/tiny.yaml')
+    world = open_world(width=9, height=7, starts=((1, 1), (7, 5)))
+    config = config.with_overrides(['game.n_agents=2', 'game.n_objects=6'])
+    net = build_model(config, world.shape, 4)
+    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, dc_guard=True)
+    game = Game(world, config.game, n_envs=3, seed=0)
+    dcs = np.stack([rect_dc(world.shape, 5, 3, 7, 5), named_dc('entire', world.shape)])
+    game.reset(np.broadcast_to(dcs, (3,) + dcs.shape))
+    dist = distance_to_dc(world.walls, dcs[0])
+    previous = dist[tuple(game.positions[:, 0].T)]
+    assert (previous == 6).all()
+    while not game.done:
+        game.step(act_fn(game))
+        now = dist[tuple(game.positions[:, 0].T)]
+        assert ((now == previous - 1) | ((previous == 0) & (now == 0))).all(), (previous, now)
+        previous = now
+    assert (previous == 0).all()
