@@ -57,3 +57,5 @@ manager:
                              # step back in a 2-cycle, no move onto the last loop_memory cells);
                              # false: the paper's pure greedy
     loop_memory: 8
+    dc_guard: false          # model policies: keep an instructed agent in its DC (beyond the
+                             # paper; for areas that are hard constraints)

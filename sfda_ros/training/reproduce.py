@@ -3,14 +3,15 @@
     reproduce --config config/train/sfda7_iqn.yaml --run-dir runs/sfda7_s0 \\
               --export models/sfda7_s0.pt --out results/sfda7_s0 \\
               [--device cuda] [--set section.key=value ...] [--seeds 1 2 3 4] \\
-              [--scenario paper_biased ...] [--episodes 10] [--loop-guard]
+              [--scenario paper_biased ...] [--episodes 10] [--loop-guard] [--dc-guard]
     reproduce --evaluate-only --export models/sfda7_iqn.pt --out results/sfda7 [...]
 
 1. train: from scratch, or with --resume semantics when RUN_DIR/last.pt exists (so the same
    command continues an interrupted run; --set still applies, e.g. train.episodes);
 2. export: RUN_DIR/last.pt -> EXPORT (weights and config only, a few MB);
 3. evaluate: the exported policy on every scenario, once per evaluation seed, pure greedy and
-   (with --loop-guard) with the loop guard too; OUT/<mode>_seed<k>.json per run and
+   (with --loop-guard) with the loop guard too, (with --dc-guard) with the loop guard and the
+   DC guard; OUT/<mode>_seed<k>.json per run and
    OUT/summary.md + summary.json: mean and standard error over the seeds; --heatmaps adds
    the per-agent heatmaps of the first seed (OUT/heatmaps_<mode>/<scenario>.png).
 
@@ -53,6 +54,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='evaluation seeds (default 1 2 3 4; training uses train.seed)')
     parser.add_argument('--loop-guard', action='store_true',
                         help='also evaluate with the loop guard (memory 8)')
+    parser.add_argument('--dc-guard', action='store_true',
+                        help='also evaluate with the loop guard and the DC guard '
+                        '(core/dc_guard.py; beyond the paper)')
     parser.add_argument('--heatmaps', action='store_true',
                         help='per-agent heatmaps of the first seed, OUT/heatmaps_<mode>/')
     parser.add_argument('--no-progress', action='store_true')
@@ -152,6 +156,8 @@ def evaluate_seeds(args, counters: dict) -> int:
     modes = {'greedy': []}
     if args.loop_guard:
         modes['loop guard'] = ['--loop-guard', '--loop-memory', '8']
+    if args.dc_guard:
+        modes['dc guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard']
     runs = {}
     for mode, extra in modes.items():
         runs[mode] = []

@@ -52,8 +52,12 @@ def test_cpu_pipeline_end_to_end_and_resumes(tmp_path):
     (tmp_path / 'out' / 'summary.json').unlink()
     assert main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
                  str(tmp_path / 'out'), '--scenario', str(tmp_path / 'tiny_case.yaml'),
-                 '--episodes', '2', '--seeds', '1', '2', '--loop-guard']) == 0
+                 '--episodes', '2', '--seeds', '1', '2', '--loop-guard', '--dc-guard']) == 0
     check_outputs(tmp_path, 8)
+    with open(tmp_path / 'out' / 'summary.json') as stream:
+        modes = json.load(stream)['summary']
+    guarded = modes['dc guard']['tiny_case']
+    assert guarded['seeds'] == 2 and guarded['instructed_compliance'][0] > 0.9, guarded
     assert main(['--evaluate-only', '--export', str(tmp_path / 'nope.pt'), '--out',
                  str(tmp_path / 'out')]) == 2
 

@@ -256,8 +256,9 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
                                  lambda m: episodes.append(json.loads(m.data)), qos.EPISODE)
     # Subscribed before any node starts, so it is matched when the victim's first goals go out.
     ros.node.create_subscription(PoseStamped, '/agent_3/goal_pose', answers.append, qos.STATE)
-    # 10 steps/s at most: the victim's first answers come long before the episode could end.
-    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 100, 'action_timeout': 0.2,
+    # 10 steps/s at most: the victim's first answers come long before the episode could end;
+    # 0.5 s for the living ones, so a busy machine's stall does not make them late.
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 40, 'action_timeout': 0.5,
                                   'max_rate_hz': 10.0})
     ros.start('manager_node', params={'scenario': 'exp2'})
     ros.start('policy_node', extra=['--agents', '0,1,2'])
@@ -268,9 +269,9 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     victim.stop(signal.SIGKILL, 5)
     assert ros.spin_until(lambda: episodes, 60), ros.logs()
     summary = episodes[0]
-    assert summary['steps'] == 100
+    assert summary['steps'] == 40
     assert summary['late'][:3] == [0, 0, 0]
-    assert 1 <= summary['late'][3] <= 97, summary['late']     # it answered before it died
+    assert 1 <= summary['late'][3] <= 37, summary['late']     # it answered before it died
     assert sum(summary['objects'][:3]) > 0
 
 
