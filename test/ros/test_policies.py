@@ -257,3 +257,21 @@ def test_one_shot_timer_fires_once_and_cancels_quietly(ros):
     assert fired == [1]
     cancels[0]()
     never()
+
+
+def test_dc_guard_keeps_every_agent_in_its_quadrant(ros):
+    """policy dc_guard:=true through the node: untrained networks wander, the guarded agents
+    go to their quadrant and never leave it."""
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60,
+                                  'record_trajectory': True})
+    ros.start('manager_node', params={'scenario': 'quadrants'})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'],
+              params={'policy': 'untrained_sfda7', 'dc_guard': True})
+    assert ros.spin_until(lambda: episodes, 90), ros.logs()
+    trajectory = np.array(episodes[0]['trajectory'])                  # (H + 1, N, 2)
+    for i in range(4):
+        dc = named_dc(f'quad{i}', SHAPE)
+        inside = dc[trajectory[:, i, 0], trajectory[:, i, 1]]
+        first = int(np.argmax(inside))
+        assert inside.any() and inside[first:].all(), (i, inside.astype(int).tolist())
