@@ -73,13 +73,16 @@ def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
     policies = ros.start('policy_node', extra=['--agents', '0,1,2,3'])
     assert ros.spin_until(lambda: len(adcs) >= 1, 30), ros.logs()
     pub = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
-    assert ros.spin_until(lambda: pub.get_subscription_count() >= 3, 10)
+    # manager, sim and agent_1's policy each read /agent_1/dc twice (latched + live)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 6, 20)
     cases = bad_dcs()
     for k, (_label, msg) in enumerate(cases, 1):
         pub.publish(msg)
         for proc in (manager, sim, policies):    # every node rejects every one of them
             if k <= 5:                           # then the lines are rate-limited
-                assert proc.wait_for_output(f'bad_dc #{k})', 10), (_label, proc.output())
+                # 30 s: on a loaded machine (CI run 1, with evaluations beside it) the composed
+                # policies once took over 10 s to get to the message
+                assert proc.wait_for_output(f'bad_dc #{k})', 30), (_label, proc.output())
         ros.spin_for(0.2)
     out = manager.output()
     for text in ('48 x 25 cells', '49 x 26 cells', 'origin orientation', 'covers no cell',
