@@ -12,6 +12,10 @@ sfda7_iqn.pt:
   kind: sfda7
   min_compliance: 0.9
   min_vs_random: 5.0
+sfda7_iqn_cont.pt:
+  kind: sfda7
+  min_compliance: 0.9
+  min_vs_random: 5.0
 sfda6_iqn.pt:
   kind: sfda6
   min_compliance: 0.65
