@@ -9,6 +9,9 @@
 
 Every brain answers `act(agent, walls, objects, positions, dc, adc) -> action` with walls,
 objects, dc: (X, Y) bool, positions: (N, 2) int, adc: (X, Y) float32.
+
+torch and the model modules are imported where a model brain is built, not at module import:
+a policy node with a scripted baseline starts without loading torch.
 """
 
 from __future__ import annotations
