@@ -51,7 +51,8 @@ def distance_to_dc(walls: np.ndarray, dc: np.ndarray) -> np.ndarray:
 class DCGuard:
     """Moves an instructed agent may not take (module docstring).
 
-    walls: (X, Y) bool of the map. Distance fields are cached per DC (the last CACHE_SIZE).
+    walls: (X, Y) bool of the map. Distance fields (None for an entire DC) are cached per DC
+    (the last CACHE_SIZE).
     """
 
     def __init__(self, walls: np.ndarray):
@@ -61,14 +62,11 @@ class DCGuard:
 
     def distances(self, dc: np.ndarray) -> np.ndarray | None:
         """The distance field of `dc`, or None when it constrains nothing (entire)."""
-        free = ~self.walls
-        if (dc | ~free).all():
-            return None
         key = np.packbits(dc).tobytes()
         if key in self.cache:
             self.cache.move_to_end(key)
             return self.cache[key]
-        field = distance_to_dc(self.walls, dc)
+        field = None if (dc | self.walls).all() else distance_to_dc(self.walls, dc)
         self.cache[key] = field
         if len(self.cache) > CACHE_SIZE:
             self.cache.popitem(last=False)

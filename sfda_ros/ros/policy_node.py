@@ -43,8 +43,9 @@ from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import agent_id_from_namespace, check, declare, make_executor
-from sfda_ros.ros.params import log_limited, log_line, one_shot_timer, ParameterError
+from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
+from sfda_ros.ros.params import log_limited, log_line, make_executor, one_shot_timer
+from sfda_ros.ros.params import ParameterError
 from sfda_ros.ros.params import shut_down_by_signal
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
@@ -193,12 +194,9 @@ class PolicyNode(Node):
         if self.info is None:
             self.raw_dc = msg
             return
-        try:
-            dc = cv.msg_to_dc(msg, self.info, f'DC on /{self.ns}/dc', frame_id=self.frame)
-        except cv.ConversionError as exc:
-            log_limited(self, 'bad_dc', f'rejected {exc}; keeping the last good DC')
-            return
-        self.emit(self.protocol.on_dc(dc, time.monotonic()))
+        dc = accept_dc(self, self.agent, msg, self.info, self.frame)
+        if dc is not None:
+            self.emit(self.protocol.on_dc(dc, time.monotonic()))
 
     def on_adc(self, msg: OccupancyGrid) -> None:
         if self.info is None:
