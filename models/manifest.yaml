@@ -29,3 +29,7 @@ sfda7_fleet.pt:
   min_compliance: 0.9
   min_vs_random: 5.0
   team_sizes: [2, 6]
+sfda6_iqn_cont.pt:
+  kind: sfda6
+  min_compliance: 0.65
+  min_vs_random: 5.0
