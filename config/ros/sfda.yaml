@@ -59,3 +59,5 @@ manager:
     loop_memory: 8
     dc_guard: false          # model policies: keep an instructed agent in its DC (beyond the
                              # paper; for areas that are hard constraints)
+    gap_guard: false         # model policies: hold an uninstructed agent to the area no
+                             # other agent's DC covers, when there is one (beyond the paper)

@@ -77,13 +77,18 @@ class ModelBrain:
         from sfda_ros.core.loops import LoopGuard
         self.guard = LoopGuard(1, 1, memory)
 
-    def enable_dc_guard(self, walls: np.ndarray) -> None:
-        """Keep this agent in its DC (core.dc_guard) on the map with these walls (X, Y)."""
+    def enable_dc_guard(self, walls: np.ndarray, keep_dc: bool = True,
+                        fill_gaps: bool = False) -> None:
+        """Guard this agent's area (core.dc_guard) on the map with these walls (X, Y):
+        keep_dc holds an instructed agent to its DC, fill_gaps an uninstructed one to the area
+        no other DC covers."""
         from sfda_ros.core.dc_guard import DCGuard
         self.area_guard = DCGuard(walls)
+        self.area_rules = {'keep_dc': keep_dc, 'fill_gaps': fill_gaps}
 
-    def avoid(self, agent: int, positions, dc):
-        """(1, 1, A) bool tensor of the moves the loop and DC guards forbid now, or None."""
+    def avoid(self, agent: int, positions, dc, adc):
+        """(1, 1, A) bool tensor of the moves the loop and DC guards forbid now, or None.
+        positions (N, 2); dc, adc (X, Y) of this agent."""
         if self.guard is None and self.area_guard is None:
             return None
         from sfda_ros.core.loops import layered_avoid
@@ -92,7 +97,9 @@ class ModelBrain:
         if self.guard is not None:
             hard, recent = self.guard.avoid_parts(here)
         if self.area_guard is not None:
-            in_area = self.area_guard.avoid(here, dc[None, None])
+            from sfda_ros.core.dc_guard import guard_areas
+            area = guard_areas(dc, adc, self.area_guard.walls, **self.area_rules)
+            in_area = self.area_guard.avoid(here, area[None, None])
         return self.torch.as_tensor(layered_avoid(hard, in_area, recent))
 
     def record(self, action: int) -> None:
@@ -129,7 +136,7 @@ class ModelBrain:
         from sfda_ros.core.iqn import greedy_actions
         quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
                                self.taus())                                # (1, 1, T, A)
-        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc))[0, 0])
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc))[0, 0])
         self.record(action)
         return action
 
@@ -182,7 +189,7 @@ class TeamBatch:
             self.run()                          # a new state: finish the previous batch
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
-        avoid = node.brain.avoid(node.agent, positions, dc)
+        avoid = node.brain.avoid(node.agent, positions, dc, adc)
         self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
         if len(self.pending) == len(self.nodes):
             self.run()

@@ -9,6 +9,11 @@ area a manager draws may be a hard constraint, so the guard makes it one:
   distance over free cells), so it goes there by a shortest path, its network choosing which;
 - an agent whose DC is `entire`, or that cannot reach its DC, is not constrained.
 
+The gap guard (`guard_areas(fill_gaps=True)`) holds an uninstructed agent (DC `entire`) the
+same way to the open area: the free cells no other agent's DC covers (its ADC is 0 there), when
+that area is at least `min_gap_share` of the free cells. It makes "fill what the others leave
+open", which the sfDA7 network learns only in part, a rule.
+
 Among the allowed moves the network's own quantile means decide. With the loop guard
 (core.loops) the rules apply in the order: no repeated blocked move and no step back in a
 2-cycle, then the DC guard, then no move onto the last cells (`loop_memory`); a rule that would
@@ -26,6 +31,28 @@ from sfda_ros.core.game import ACTION_DELTAS
 
 UNREACHABLE = np.iinfo(np.int32).max
 CACHE_SIZE = 256
+MIN_GAP_SHARE = 0.05        # a smaller open area does not pull a free agent in
+
+
+def guard_areas(dcs: np.ndarray, adcs: np.ndarray, walls: np.ndarray, keep_dc: bool = True,
+                fill_gaps: bool = False, min_gap_share: float = MIN_GAP_SHARE) -> np.ndarray:
+    """(..., X, Y) bool: the area DCGuard.avoid holds each agent to (all True: no constraint).
+
+    dcs, adcs: (..., X, Y) the agents' DCs and ADCs; walls: (X, Y) bool.
+    keep_dc: an instructed agent (a DC other than `entire`) is held to its DC.
+    fill_gaps: an uninstructed agent is held to the free cells where its ADC is 0, when they
+    are at least min_gap_share of the map's free cells (and not all of them).
+    """
+    dcs = np.asarray(dcs, dtype=bool)
+    walls = np.asarray(walls, dtype=bool)
+    entire = (dcs | walls).all(axis=(-2, -1))                              # (...,)
+    areas = np.where(entire[..., None, None] | (not keep_dc), True, dcs)
+    if fill_gaps:
+        open_area = (np.asarray(adcs) <= 0) & ~walls                       # (..., X, Y)
+        share = open_area.sum(axis=(-2, -1)) / max(int((~walls).sum()), 1)
+        gap = entire & (share >= min_gap_share) & (share < 1.0)
+        areas = np.where(gap[..., None, None], open_area, areas)
+    return areas
 
 
 def distance_to_dc(walls: np.ndarray, dc: np.ndarray) -> np.ndarray:

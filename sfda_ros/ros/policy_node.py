@@ -67,6 +67,8 @@ PARAMETERS = {
     'dc_guard': (False, 'model policies: keep the agent in its DC (no step out of it; from '
                  'outside, only moves that bring it closer); beyond the paper, for areas that '
                  'are hard constraints'),
+    'gap_guard': (False, 'model policies: hold an uninstructed agent (DC entire) to the area no '
+                  "other agent's DC covers, when there is one; beyond the paper"),
 }
 
 
@@ -137,7 +139,9 @@ class PolicyNode(Node):
         if isinstance(brain, ModelBrain) and self.p['loop_guard']:
             brain.enable_loop_guard(self.p['loop_memory'])
         self.brain = brain
-        self.protocol.needs_adc = brain.needs_adc
+        # the gap guard reads the ADC even where the network does not (sfDA6)
+        self.protocol.needs_adc = brain.needs_adc or (
+            self.p['gap_guard'] and isinstance(brain, ModelBrain))
 
     def emit(self, outputs) -> None:
         """Carry out what the protocol returned."""
@@ -168,8 +172,8 @@ class PolicyNode(Node):
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
             self.set_brain(self.make_model_brain())
-        if self.p['dc_guard'] and isinstance(self.brain, ModelBrain):
-            self.brain.enable_dc_guard(walls)
+        if (self.p['dc_guard'] or self.p['gap_guard']) and isinstance(self.brain, ModelBrain):
+            self.brain.enable_dc_guard(walls, self.p['dc_guard'], self.p['gap_guard'])
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "

@@ -30,7 +30,7 @@ from sfda_ros.core.agent import act
 from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
-from sfda_ros.core.dc_guard import DCGuard
+from sfda_ros.core.dc_guard import DCGuard, guard_areas
 from sfda_ros.core.game import GameError
 from sfda_ros.core.loops import layered_avoid, LoopGuard
 from sfda_ros.core.model import Planes
@@ -42,13 +42,14 @@ from sfda_ros.core.world import load_world, WorldError
 
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
                    zero_adc: bool = False, loop_guard: bool = False,
-                   loop_memory: int = 0, dc_guard: bool = False):
+                   loop_memory: int = 0, dc_guard: bool = False, gap_guard: bool = False):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
     loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
     step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
-    positions). dc_guard: keep instructed agents in their DC (core/dc_guard.py)."""
+    positions). dc_guard: keep instructed agents in their DC; gap_guard: keep uninstructed
+    agents in the area no other DC covers (both core/dc_guard.py)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -65,10 +66,11 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
             if guard is None or game.t == 0:      # a new game (run_episodes plays one at a time)
                 guard = LoopGuard(*game.positions.shape[:2], loop_memory)
             hard, recent = guard.avoid_parts(game.positions)
-        if dc_guard:
+        if dc_guard or gap_guard:
             if area_guard is None:
                 area_guard = DCGuard(game.walls)
-            in_area = area_guard.avoid(game.positions, game.dcs)
+            in_area = area_guard.avoid(game.positions, guard_areas(
+                game.dcs, game.adcs, game.walls, keep_dc=dc_guard, fill_gaps=gap_guard))
         avoid = layered_avoid(hard, in_area, recent)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
@@ -328,6 +330,9 @@ def main(argv=None) -> int:
                         help='keep instructed agents in their DC: no step out of it, and from '
                         'outside only moves that bring the agent closer (core/dc_guard.py); '
                         'beyond the paper')
+    parser.add_argument('--gap-guard', action='store_true',
+                        help="keep uninstructed agents in the area no other agent's DC covers, "
+                        'when there is one (core/dc_guard.py); beyond the paper')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch threads (default 1: small batches gain nothing from more, '
@@ -356,11 +361,12 @@ def main(argv=None) -> int:
                                       'reads no ADC')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
                                     args.zero_adc, args.loop_guard, args.loop_memory,
-                                    args.dc_guard)
+                                    args.dc_guard, args.gap_guard)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
                 + (' (ADC zeroed)' if args.zero_adc else '') \
                 + (f' (loop guard {args.loop_memory})' if args.loop_guard else '') \
-                + (' (DC guard)' if args.dc_guard else '')
+                + (' (DC guard)' if args.dc_guard else '') \
+                + (' (gap guard)' if args.gap_guard else '')
         else:
             game_config = load_config(args.config).game if args.config else GameConfig()
             if args.map:

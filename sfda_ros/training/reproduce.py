@@ -57,6 +57,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--dc-guard', action='store_true',
                         help='also evaluate with the loop guard and the DC guard '
                         '(core/dc_guard.py; beyond the paper)')
+    parser.add_argument('--gap-guard', action='store_true',
+                        help='also evaluate with the loop guard, the DC guard and the gap guard '
+                        '(uninstructed agents held to the area no other DC covers)')
     parser.add_argument('--heatmaps', action='store_true',
                         help='per-agent heatmaps of the first seed, OUT/heatmaps_<mode>/')
     parser.add_argument('--no-progress', action='store_true')
@@ -158,6 +161,8 @@ def evaluate_seeds(args, counters: dict) -> int:
         modes['loop guard'] = ['--loop-guard', '--loop-memory', '8']
     if args.dc_guard:
         modes['dc guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard']
+    if args.gap_guard:
+        modes['gap guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard', '--gap-guard']
     runs = {}
     for mode, extra in modes.items():
         runs[mode] = []

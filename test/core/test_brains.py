@@ -7,7 +7,7 @@ import torch
 from sfda_ros.core.brains import checkpoint_brain, ModelBrain, TeamBatch, untrained_brain
 from sfda_ros.core.checkpoint import save_checkpoint
 from sfda_ros.core.config import Config, GameConfig
-from sfda_ros.core.dc import named_dc
+from sfda_ros.core.dc import aggregate_adc, named_dc
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import Game
 from sfda_ros.core.iqn import greedy_actions
@@ -187,5 +187,27 @@ def test_model_brain_with_the_dc_guard_keeps_its_agent_in_the_dc():
                    for i, brain in enumerate(brains)]
         game.step(np.array([actions]))
         inside.append(bool(dc[tuple(game.positions[0, 0])]))
+    first = inside.index(True)
+    assert all(inside[first:]) and brains[0].area_guard.guarded > 0
+
+
+def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadrant():
+    """The policy node's gap_guard: the free agent (DC entire) of an untrained network goes to
+    the quadrant the others' DCs leave open and stays; it reads the ADC to find it."""
+    n = 4
+    dcs = np.stack([named_dc(name, SHAPE) for name in ('entire', 'quad1', 'quad2', 'quad3')])
+    adcs = aggregate_adc(dcs)
+    brains = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
+    brains[0].enable_loop_guard(8)
+    brains[0].enable_dc_guard(WORLD.walls, keep_dc=False, fill_gaps=True)
+    game = Game(WORLD, GameConfig(), 1, 0)
+    open_quadrant = named_dc('quad0', SHAPE)
+    inside = []
+    for _ in range(80):
+        objects, positions = game.objects[0], game.positions[0]
+        actions = [brain.act(i, WORLD.walls, objects, positions, dcs[i], adcs[i])
+                   for i, brain in enumerate(brains)]
+        game.step(np.array([actions]))
+        inside.append(bool(open_quadrant[tuple(game.positions[0, 0])]))
     first = inside.index(True)
     assert all(inside[first:]) and brains[0].area_guard.guarded > 0

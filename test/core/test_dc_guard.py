@@ -3,8 +3,8 @@
 import numpy as np
 
 from sfda_ros.core.config import load_config
-from sfda_ros.core.dc import named_dc, rect_dc
-from sfda_ros.core.dc_guard import DCGuard, distance_to_dc, UNREACHABLE
+from sfda_ros.core.dc import aggregate_adc, named_dc, rect_dc
+from sfda_ros.core.dc_guard import DCGuard, distance_to_dc, guard_areas, UNREACHABLE
 from sfda_ros.core.game import ACTION_DELTAS, Game
 from sfda_ros.core.loops import layered_avoid
 from sfda_ros.core.model import build_model
@@ -82,5 +82,60 @@ def test_guarded_network_agents_reach_and_never_leave_their_dc():
         game.step(act_fn(game))
         now = dist[tuple(game.positions[:, 0].T)]
         assert ((now == previous - 1) | ((previous == 0) & (now == 0))).all(), (previous, now)
+        previous = now
+    assert (previous == 0).all()
+
+
+def test_guard_areas_hold_instructed_agents_to_their_dc_and_free_ones_to_the_gap():
+    left = rect_dc(TINY.shape, 1, 1, 3, 5)
+    entire = named_dc('entire', TINY.shape)
+    dcs = np.stack([left, entire])
+    adcs = aggregate_adc(dcs)                           # agent 1 sees `left` covered
+    free = ~TINY.walls
+    areas = guard_areas(dcs, adcs, TINY.walls)
+    assert (areas[0] == left).all() and areas[1].all()  # the free agent is not held
+    areas = guard_areas(dcs, adcs, TINY.walls, fill_gaps=True)
+    assert (areas[0] == left).all()
+    assert (areas[1] == (free & ~left)).all()           # the open area: x = 4..7
+    areas = guard_areas(dcs, adcs, TINY.walls, keep_dc=False, fill_gaps=True)
+    assert areas[0].all() and (areas[1] == (free & ~left)).all()
+    # batched (E, N, X, Y), as the evaluator passes them
+    batched = guard_areas(np.stack([dcs, dcs]), np.stack([adcs, adcs]), TINY.walls,
+                          fill_gaps=True)
+    assert batched.shape == (2,) + dcs.shape and (batched[1, 1] == areas[1]).all()
+
+
+def test_gap_guard_ignores_a_gap_too_small_or_the_whole_map():
+    entire = named_dc('entire', TINY.shape)
+    almost = entire & ~rect_dc(TINY.shape, 7, 5, 7, 5)  # leaves one free cell open
+    dcs = np.stack([almost, entire])
+    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, fill_gaps=True)
+    assert areas[1].all()                                # 1 of 34 cells < 5 %: not held
+    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, fill_gaps=True,
+                        min_gap_share=0.01)
+    assert areas[1].sum() == 1
+    both_free = np.stack([entire, entire])               # nobody instructed: no gap
+    assert guard_areas(both_free, aggregate_adc(both_free), TINY.walls, fill_gaps=True).all()
+
+
+def test_gap_guarded_free_agent_goes_to_the_open_area_and_stays():
+    """With the gap guard the `entire` agent of an untrained network goes to the cells the
+    other agent's DC leaves open (never farther from them) and stays there."""
+    config = load_config('config/train/tiny.yaml')
+    world = open_world(width=9, height=7, starts=((7, 5), (1, 1)))
+    config = config.with_overrides(['game.n_agents=2', 'game.n_objects=6'])
+    net = build_model(config, world.shape, 4)
+    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, gap_guard=True)
+    game = Game(world, config.game, n_envs=3, seed=0)
+    left = rect_dc(world.shape, 1, 1, 3, 5)
+    dcs = np.stack([left, named_dc('entire', world.shape)])
+    game.reset(np.broadcast_to(dcs, (3,) + dcs.shape))
+    dist = distance_to_dc(world.walls, ~world.walls & ~left)       # to x = 4..7
+    previous = dist[tuple(game.positions[:, 1].T)]
+    assert (previous == 3).all()
+    while not game.done:
+        game.step(act_fn(game))
+        now = dist[tuple(game.positions[:, 1].T)]
+        assert (now <= previous).all(), (previous, now)
         previous = now
     assert (previous == 0).all()

@@ -10,7 +10,8 @@ from std_msgs.msg import String
 from sfda_ros.core.brains import checkpoint_brain
 from sfda_ros.core.checkpoint import save_checkpoint
 from sfda_ros.core.config import Config
-from sfda_ros.core.dc import named_dc
+from sfda_ros.core.dc import aggregate_adc, load_scenario, named_dc
+from sfda_ros.core.dc_guard import guard_areas
 from sfda_ros.core.model import build_model
 from sfda_ros.core.world import load_world
 from sfda_ros.ros import conversions as cv
@@ -259,19 +260,26 @@ def test_one_shot_timer_fires_once_and_cancels_quietly(ros):
     never()
 
 
-def test_dc_guard_keeps_every_agent_in_its_quadrant(ros):
-    """policy dc_guard:=true through the node: untrained networks wander, the guarded agents
-    go to their quadrant and never leave it."""
+@pytest.mark.parametrize('scenario, policy, gap_guard', [
+    ('quadrants', 'untrained_sfda7', False),
+    # the gap guard reads the ADC although the sfDA6 network does not
+    ('three_quadrants', 'untrained_sfda6', True),
+])
+def test_area_guards_keep_every_agent_in_its_area(ros, scenario, policy, gap_guard):
+    """policy dc_guard:=true (and gap_guard:=true) through the node: untrained networks wander,
+    the guarded agents go to their quadrant (the free agent: to the open one) and never leave."""
     episodes = episodes_of(ros)
     ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60,
                                   'record_trajectory': True})
-    ros.start('manager_node', params={'scenario': 'quadrants'})
+    ros.start('manager_node', params={'scenario': scenario})
     ros.start('policy_node', extra=['--agents', '0,1,2,3'],
-              params={'policy': 'untrained_sfda7', 'dc_guard': True})
+              params={'policy': policy, 'dc_guard': True, 'gap_guard': gap_guard})
     assert ros.spin_until(lambda: episodes, 90), ros.logs()
     trajectory = np.array(episodes[0]['trajectory'])                  # (H + 1, N, 2)
+    dcs = load_scenario(scenario, SHAPE, 4).cases[0].dcs
+    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, fill_gaps=gap_guard)
+    assert not areas.all(axis=(1, 2)).any()                 # every agent is held somewhere
     for i in range(4):
-        dc = named_dc(f'quad{i}', SHAPE)
-        inside = dc[trajectory[:, i, 0], trajectory[:, i, 1]]
+        inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
         first = int(np.argmax(inside))
         assert inside.any() and inside[first:].all(), (i, inside.astype(int).tolist())
