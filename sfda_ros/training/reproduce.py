@@ -3,7 +3,8 @@
     reproduce --config config/train/sfda7_iqn.yaml --run-dir runs/sfda7_s0 \\
               --export models/sfda7_s0.pt --out results/sfda7_s0 \\
               [--device cuda] [--set section.key=value ...] [--seeds 1 2 3 4] \\
-              [--scenario paper_biased ...] [--episodes 10] [--loop-guard] [--dc-guard]
+              [--scenario paper_biased ...] [--episodes 10] [--loop-guard] [--dc-guard] \\
+              [--gap-guard] [--no-greedy]
     reproduce --evaluate-only --export models/sfda7_iqn.pt --out results/sfda7 [...]
 
 1. train: from scratch, or with --resume semantics when RUN_DIR/last.pt exists (so the same
@@ -11,7 +12,8 @@
 2. export: RUN_DIR/last.pt -> EXPORT (weights and config only, a few MB);
 3. evaluate: the exported policy on every scenario, once per evaluation seed, pure greedy and
    (with --loop-guard) with the loop guard too, (with --dc-guard) with the loop guard and the
-   DC guard; OUT/<mode>_seed<k>.json per run and
+   DC guard, (with --gap-guard) with those and the gap guard; --no-greedy skips pure greedy;
+   OUT/<mode>_seed<k>.json per run and
    OUT/summary.md + summary.json: mean and standard error over the seeds; --heatmaps adds
    the per-agent heatmaps of the first seed (OUT/heatmaps_<mode>/<scenario>.png).
 
@@ -60,12 +62,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--gap-guard', action='store_true',
                         help='also evaluate with the loop guard, the DC guard and the gap guard '
                         '(uninstructed agents held to the area no other DC covers)')
+    parser.add_argument('--no-greedy', action='store_true',
+                        help='skip the pure greedy mode (evaluate only the guarded ones)')
     parser.add_argument('--heatmaps', action='store_true',
                         help='per-agent heatmaps of the first seed, OUT/heatmaps_<mode>/')
     parser.add_argument('--no-progress', action='store_true')
     args = parser.parse_args(argv)
     if not args.evaluate_only and not (args.config and args.run_dir):
         parser.error('--config and --run-dir are required unless --evaluate-only')
+    if args.no_greedy and not (args.loop_guard or args.dc_guard or args.gap_guard):
+        parser.error('--no-greedy leaves nothing to evaluate without a guard mode')
     return args
 
 
@@ -156,7 +162,7 @@ def main(argv=None) -> int:
 def evaluate_seeds(args, counters: dict) -> int:
     """Evaluate args.export once per seed and mode; write the per-run JSON and the summary."""
     os.makedirs(args.out, exist_ok=True)
-    modes = {'greedy': []}
+    modes = {} if args.no_greedy else {'greedy': []}
     if args.loop_guard:
         modes['loop guard'] = ['--loop-guard', '--loop-memory', '8']
     if args.dc_guard:

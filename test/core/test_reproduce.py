@@ -58,6 +58,15 @@ def test_cpu_pipeline_end_to_end_and_resumes(tmp_path):
         modes = json.load(stream)['summary']
     guarded = modes['dc guard']['tiny_case']
     assert guarded['seeds'] == 2 and guarded['instructed_compliance'][0] > 0.9, guarded
+    # only the guarded modes, into a fresh folder
+    assert main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
+                 str(tmp_path / 'gap'), '--scenario', str(tmp_path / 'tiny_case.yaml'),
+                 '--episodes', '1', '--seeds', '1', '--gap-guard', '--no-greedy']) == 0
+    with open(tmp_path / 'gap' / 'summary.json') as stream:
+        assert list(json.load(stream)['summary']) == ['gap guard']
+    with pytest.raises(SystemExit):
+        main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
+              str(tmp_path / 'gap'), '--no-greedy'])
     assert main(['--evaluate-only', '--export', str(tmp_path / 'nope.pt'), '--out',
                  str(tmp_path / 'out')]) == 2
 
