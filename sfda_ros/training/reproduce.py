@@ -4,7 +4,7 @@
               --export models/sfda7_s0.pt --out results/sfda7_s0 \\
               [--device cuda] [--set section.key=value ...] [--seeds 1 2 3 4] \\
               [--scenario paper_biased ...] [--episodes 10] [--loop-guard] [--dc-guard] \\
-              [--gap-guard] [--no-greedy]
+              [--gap-guard] [--no-greedy] [--jobs 2]
     reproduce --evaluate-only --export models/sfda7_iqn.pt --out results/sfda7 [...]
 
 1. train: from scratch, or with --resume semantics when RUN_DIR/last.pt exists (so the same
@@ -25,7 +25,9 @@ schedule is `--set train.n_envs=1 --set learner.updates_per_step=1`.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
+import multiprocessing
 import os
 import sys
 
@@ -62,6 +64,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument('--gap-guard', action='store_true',
                         help='also evaluate with the loop guard, the DC guard and the gap guard '
                         '(uninstructed agents held to the area no other DC covers)')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='evaluations (one per mode and seed) run in this many processes')
     parser.add_argument('--no-greedy', action='store_true',
                         help='skip the pure greedy mode (evaluate only the guarded ones)')
     parser.add_argument('--heatmaps', action='store_true',
@@ -70,6 +74,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if not args.evaluate_only and not (args.config and args.run_dir):
         parser.error('--config and --run-dir are required unless --evaluate-only')
+    if args.jobs < 1:
+        parser.error('--jobs must be at least 1')
     if args.no_greedy and not (args.loop_guard or args.dc_guard or args.gap_guard):
         parser.error('--no-greedy leaves nothing to evaluate without a guard mode')
     return args
@@ -169,9 +175,8 @@ def evaluate_seeds(args, counters: dict) -> int:
         modes['dc guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard']
     if args.gap_guard:
         modes['gap guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard', '--gap-guard']
-    runs = {}
+    jobs = []                                   # (mode, evaluate arguments, JSON path)
     for mode, extra in modes.items():
-        runs[mode] = []
         for seed in args.seeds:
             path = os.path.join(args.out, f"{mode.replace(' ', '_')}_seed{seed}.json")
             eval_args = ['--checkpoint', args.export, '--episodes', str(args.episodes),
@@ -182,11 +187,25 @@ def evaluate_seeds(args, counters: dict) -> int:
             if args.heatmaps and seed == args.seeds[0]:
                 eval_args += ['--heatmaps', os.path.join(
                     args.out, f"heatmaps_{mode.replace(' ', '_')}")]
-            code = evaluate.main(eval_args)
-            if code != 0:
-                return code
-            with open(path, encoding='utf-8') as stream:
-                runs[mode].append(json.load(stream))
+            jobs.append((mode, eval_args, path))
+    if args.jobs > 1:
+        # separate processes (spawned: no forked torch state), one evaluation each
+        context = multiprocessing.get_context('spawn')
+        with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
+            codes = list(pool.map(evaluate.main, [job[1] for job in jobs]))
+    else:
+        codes = []
+        for job in jobs:
+            codes.append(evaluate.main(job[1]))
+            if codes[-1] != 0:
+                break
+    failed = [code for code in codes if code != 0]
+    if failed:
+        return failed[0]
+    runs = {mode: [] for mode in modes}
+    for mode, _, path in jobs:
+        with open(path, encoding='utf-8') as stream:
+            runs[mode].append(json.load(stream))
     summary = summarize_seeds(runs)
     with open(os.path.join(args.out, 'summary.json'), 'w', encoding='utf-8') as stream:
         json.dump({'export': args.export, 'episodes': counters.get('episodes'),

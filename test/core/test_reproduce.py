@@ -61,9 +61,11 @@ def test_cpu_pipeline_end_to_end_and_resumes(tmp_path):
     # only the guarded modes, into a fresh folder
     assert main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
                  str(tmp_path / 'gap'), '--scenario', str(tmp_path / 'tiny_case.yaml'),
-                 '--episodes', '1', '--seeds', '1', '--gap-guard', '--no-greedy']) == 0
+                 '--episodes', '1', '--seeds', '1', '2', '--gap-guard', '--no-greedy',
+                 '--jobs', '2']) == 0
     with open(tmp_path / 'gap' / 'summary.json') as stream:
-        assert list(json.load(stream)['summary']) == ['gap guard']
+        summary = json.load(stream)['summary']
+    assert list(summary) == ['gap guard'] and summary['gap guard']['tiny_case']['seeds'] == 2
     with pytest.raises(SystemExit):
         main(['--evaluate-only', '--export', str(tmp_path / 'policy.pt'), '--out',
               str(tmp_path / 'gap'), '--no-greedy'])
