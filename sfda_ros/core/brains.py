@@ -72,6 +72,7 @@ class ModelBrain:
         self.name = net.kind
         self.guard = None           # core.loops.LoopGuard of this agent, when enabled
         self.area_guard = None      # core.dc_guard.DCGuard, when enabled
+        self.area_rules = {}        # its guard_areas options (keep_dc, fill_gaps)
 
     def enable_loop_guard(self, memory: int) -> None:
         from sfda_ros.core.loops import LoopGuard
