@@ -1,6 +1,7 @@
 """The DC guard (core.dc_guard): instructed agents stay in their DC, or head for it."""
 
 import numpy as np
+import torch
 
 from sfda_ros.core.config import load_config
 from sfda_ros.core.dc import aggregate_adc, named_dc, rect_dc
@@ -64,26 +65,47 @@ def test_layered_avoid_drops_a_rule_that_would_leave_no_move():
     assert layered_avoid(None, None) is None
 
 
-def test_guarded_network_agents_reach_and_never_leave_their_dc():
-    """An untrained network wanders; with the DC guard each instructed agent goes to its DC by a
-    shortest path and stays there, while the `entire` agent goes where it likes."""
+def guarded_game(starts, dcs, seed=0, **guards):
+    """A 2-agent box game (9 x 7) of an untrained network (weights from `seed`) under the given
+    guards (network_policy keywords), agents at `starts` with `dcs`; 3 parallel envs, reset."""
+    torch.manual_seed(seed)
     config = load_config('config/train/tiny.yaml')
-    world = open_world(width=9, height=7, starts=((1, 1), (7, 5)))
+    world = open_world(width=9, height=7, starts=starts)
     config = config.with_overrides(['game.n_agents=2', 'game.n_objects=6'])
     net = build_model(config, world.shape, 4)
-    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, dc_guard=True)
+    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, **guards)
     game = Game(world, config.game, n_envs=3, seed=0)
-    dcs = np.stack([rect_dc(world.shape, 5, 3, 7, 5), named_dc('entire', world.shape)])
-    game.reset(np.broadcast_to(dcs, (3,) + dcs.shape))
-    dist = distance_to_dc(world.walls, dcs[0])
-    previous = dist[tuple(game.positions[:, 0].T)]
-    assert (previous == 6).all()
+    game.reset(np.broadcast_to(np.stack(dcs), (3, len(dcs)) + world.shape))
+    return world, game, act_fn
+
+
+def assert_goes_there_and_stays(world, game, act_fn, agent, area):
+    """Every step takes `agent` one step closer to `area` by shortest path until it is in it,
+    and then it never leaves, to the end of the episode."""
+    dist = distance_to_dc(world.walls, area)
+    previous = dist[tuple(game.positions[:, agent].T)]
     while not game.done:
         game.step(act_fn(game))
-        now = dist[tuple(game.positions[:, 0].T)]
+        now = dist[tuple(game.positions[:, agent].T)]
         assert ((now == previous - 1) | ((previous == 0) & (now == 0))).all(), (previous, now)
         previous = now
     assert (previous == 0).all()
+
+
+# In the two rollout tests the other agent is held to an area off the checked agent's path, so
+# that it cannot block it: a blocked agent may stay, or (a layered rule dropped so as not to
+# wedge the two) even step away, which is the guard's design, not what these tests check. (With
+# an unguarded wanderer beside it, 3 of 200 network seeds failed the shortest-path check.)
+
+def test_guarded_network_agent_goes_to_its_dc_by_a_shortest_path_and_stays():
+    """An untrained network wanders; with the DC guard an instructed agent goes to its DC by a
+    shortest path and stays there."""
+    top_right, bottom_left = rect_dc((9, 7), 5, 3, 7, 5), rect_dc((9, 7), 1, 1, 2, 2)
+    world, game, act_fn = guarded_game(((1, 5), (1, 1)), (top_right, bottom_left),
+                                       dc_guard=True)
+    assert (distance_to_dc(world.walls, top_right)[1, 5] == 4)
+    assert_goes_there_and_stays(world, game, act_fn, 0, top_right)
+    assert bottom_left[tuple(game.positions[:, 1].T)].all()
 
 
 def test_guard_areas_hold_instructed_agents_to_their_dc_and_free_ones_to_the_gap():
@@ -120,22 +142,10 @@ def test_gap_guard_ignores_a_gap_too_small_or_the_whole_map():
 
 def test_gap_guarded_free_agent_goes_to_the_open_area_and_stays():
     """With the gap guard the `entire` agent of an untrained network goes to the cells the
-    other agent's DC leaves open (never farther from them) and stays there."""
-    config = load_config('config/train/tiny.yaml')
-    world = open_world(width=9, height=7, starts=((7, 5), (1, 1)))
-    config = config.with_overrides(['game.n_agents=2', 'game.n_objects=6'])
-    net = build_model(config, world.shape, 4)
-    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, gap_guard=True)
-    game = Game(world, config.game, n_envs=3, seed=0)
-    left = rect_dc(world.shape, 1, 1, 3, 5)
-    dcs = np.stack([left, named_dc('entire', world.shape)])
-    game.reset(np.broadcast_to(dcs, (3,) + dcs.shape))
-    dist = distance_to_dc(world.walls, ~world.walls & ~left)       # to x = 4..7
-    previous = dist[tuple(game.positions[:, 1].T)]
-    assert (previous == 3).all()
-    while not game.done:
-        game.step(act_fn(game))
-        now = dist[tuple(game.positions[:, 1].T)]
-        assert (now <= previous).all(), (previous, now)
-        previous = now
-    assert (previous == 0).all()
+    other agent's DC leaves open by a shortest path and stays there."""
+    left = rect_dc((9, 7), 1, 1, 2, 5)
+    world, game, act_fn = guarded_game(((1, 5), (1, 1)), (left, named_dc('entire', (9, 7))),
+                                       dc_guard=True, gap_guard=True)
+    gap = ~world.walls & ~left                                     # x = 3..7
+    assert distance_to_dc(world.walls, gap)[1, 1] == 2
+    assert_goes_there_and_stays(world, game, act_fn, 1, gap)
