@@ -95,7 +95,7 @@ def assert_goes_there_and_stays(world, game, act_fn, agent, area):
 # In the two rollout tests the other agent is held to an area off the checked agent's path, so
 # that it cannot block it: a blocked agent may stay, or (a layered rule dropped so as not to
 # wedge the two) even step away, which is the guard's design, not what these tests check. (With
-# an unguarded wanderer beside it, 3 of 200 network seeds failed the shortest-path check.)
+# an unguarded wanderer beside it, 1 of 60 network seeds failed the shortest-path check.)
 
 def test_guarded_network_agent_goes_to_its_dc_by_a_shortest_path_and_stays():
     """An untrained network wanders; with the DC guard an instructed agent goes to its DC by a
