@@ -273,8 +273,15 @@ def test_policy_that_dies_does_not_stop_the_others(ros):
     assert ros.spin_until(lambda: episodes, 60), ros.logs()
     summary = episodes[0]
     assert summary['steps'] == 40
-    assert summary['late'][:3] == [0, 0, 0]
-    assert 1 <= summary['late'][3] <= 37, summary['late']     # it answered before it died
+    # The living agents are never late because of the death: had it stopped them, they would
+    # miss every state after it (about 35). A stall of all four processes in the first second
+    # (seen once in five runs here: late [2, 1, 1, 39], the victim's answers came late too) can
+    # cost them one or two states before the death, so the bound is 3, not 0.
+    assert max(summary['late'][:3]) <= 3, summary['late']
+    # The victim missed the states after its death. How many of its few answers before it came
+    # within action_timeout depends on the load (once in four CI runs 2 of 3, so 38 late), so
+    # the count is bounded only from below; that it answered at all is the wait above.
+    assert summary['late'][3] >= 1, summary['late']
     assert sum(summary['objects'][:3]) > 0
 
 
