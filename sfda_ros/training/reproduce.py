@@ -168,13 +168,14 @@ def main(argv=None) -> int:
 def evaluate_seeds(args, counters: dict) -> int:
     """Evaluate args.export once per seed and mode; write the per-run JSON and the summary."""
     os.makedirs(args.out, exist_ok=True)
+    loop_guard = ['--loop-guard', '--loop-memory', '8']     # each guarded mode adds to it
     modes = {} if args.no_greedy else {'greedy': []}
     if args.loop_guard:
-        modes['loop guard'] = ['--loop-guard', '--loop-memory', '8']
+        modes['loop guard'] = loop_guard
     if args.dc_guard:
-        modes['dc guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard']
+        modes['dc guard'] = loop_guard + ['--dc-guard']
     if args.gap_guard:
-        modes['gap guard'] = ['--loop-guard', '--loop-memory', '8', '--dc-guard', '--gap-guard']
+        modes['gap guard'] = loop_guard + ['--dc-guard', '--gap-guard']
     jobs = []                                   # (mode, evaluate arguments, JSON path)
     for mode, extra in modes.items():
         for seed in args.seeds:
