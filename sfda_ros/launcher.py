@@ -8,11 +8,16 @@ module is imported; a signal that arrived meanwhile then ends the process quietl
 code 130 (128 + SIGINT, as shells report it) before main() runs. Once a node runs, its own
 handling applies (exit 0 on Ctrl-C).
 
+A process started through here also writes every thread's Python stack to its stderr (the
+node's log) on SIGUSR1: `kill -USR1 <pid>` shows what a node that does not stop is doing, and
+bringup and the tests do it before they escalate past SIGINT.
+
     python -m sfda_ros.launcher <executable> [args ...]      # sim, manager, policy, dc, ...
 """
 
 from __future__ import annotations
 
+import faulthandler
 import functools
 import importlib
 import signal
@@ -47,6 +52,8 @@ def module_of(name: str) -> str:
 
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+DUMP_STACKS = signal.SIGUSR1
+"""The signal on which a process started here writes its threads' Python stacks to stderr."""
 
 
 def import_quietly(module: str):
@@ -72,6 +79,7 @@ def import_quietly(module: str):
 
 def run(name: str):
     """Import the executable's module and call its main() (it reads sys.argv)."""
+    faulthandler.register(DUMP_STACKS, all_threads=True)
     try:
         loaded = import_quietly(module_of(name))
         if loaded is None:

@@ -23,6 +23,7 @@ import sys
 import time
 
 from sfda_ros.core.dc import reassigns_during_play
+from sfda_ros.launcher import DUMP_STACKS
 
 
 def default_checkpoint() -> str:
@@ -130,7 +131,8 @@ class Children:
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
 
     def stop(self) -> bool:
-        """SIGINT, then SIGTERM, then SIGKILL; True when every child ended by itself."""
+        """SIGINT, then SIGTERM, then SIGKILL; True when every child ended by itself. A child
+        still alive 5 s after SIGINT first writes its Python stacks into its log (SIGUSR1)."""
         clean = True
         for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             alive = [(label, p) for label, p in self.procs if p.poll() is None]
@@ -138,6 +140,8 @@ class Children:
                 break
             if sig != signal.SIGINT:
                 clean = False
+            if sig == signal.SIGTERM:
+                self.dump_stacks(alive)
             for _label, p in alive:
                 try:
                     os.killpg(p.pid, sig)
@@ -150,6 +154,17 @@ class Children:
                 except subprocess.TimeoutExpired:
                     pass
         return clean
+
+    def dump_stacks(self, alive: list) -> None:
+        """Have the children that ignored SIGINT write their Python stacks into their logs."""
+        for label, p in alive:
+            try:
+                os.kill(p.pid, DUMP_STACKS)
+            except ProcessLookupError:
+                continue
+            print(f'bringup: {label} did not end within 5 s of SIGINT; its thread stacks: '
+                  f'{os.path.join(self.log_dir, label + ".log")}', file=sys.stderr)
+        time.sleep(0.5)
 
 
 def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int) -> list[str]:

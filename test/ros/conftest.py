@@ -19,6 +19,8 @@ import time
 
 import pytest
 
+from sfda_ros.launcher import DUMP_STACKS
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # The msg/ interfaces (sfda_ros.msg) exist only in the colcon install (`make build`); the
 # sources come first, the install supplies the generated module (sfda_ros/__init__.py).
@@ -205,6 +207,11 @@ class RosHarness:
     def close(self):
         for proc in self.procs:
             proc.stop(signal.SIGINT, 5.0)
+        hung = [proc for proc in self.procs if proc.popen.poll() is None]
+        for proc in hung:                     # their Python stacks into their logs
+            print(f'{proc.label} did not end within 5 s of SIGINT; stacks in {proc.log_path}',
+                  file=sys.stderr)
+            proc.stop(DUMP_STACKS, 0.5)
         for proc in self.procs:
             if proc.stop(signal.SIGTERM, 3.0) is None:
                 proc.stop(signal.SIGKILL, 3.0)
