@@ -238,10 +238,17 @@ def main(argv=None):
     interrupted = False
     episodes = []
 
-    def on_signal(signum, _frame):
-        raise KeyboardInterrupt
+    stopping = False
 
-    previous = signal.signal(signal.SIGTERM, on_signal)
+    def on_signal(signum, _frame):
+        nonlocal interrupted
+        first, interrupted = not interrupted, True
+        if first and not stopping:    # once, and never into the stop: it escalates by itself
+            raise KeyboardInterrupt
+
+    # Both installed explicitly, as `ros2 launch` does: a SIGINT ignored at start-up (what a
+    # non-interactive shell's `bringup &` inherits) must still stop the team.
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         for label, cmd in node_commands(args):
             children.start(label, cmd)
@@ -250,8 +257,10 @@ def main(argv=None):
         interrupted = True
         print('bringup: interrupted, shutting down', file=sys.stderr)
     finally:
+        stopping = True
         clean = children.stop()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     failed = [(label, p.returncode) for label, p in children.procs if p.returncode not in (
         0, -signal.SIGINT)]
     if episodes:

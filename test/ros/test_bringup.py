@@ -1,6 +1,7 @@
 """The Python bring-up (what `make demo` runs), the launch file and the ROS parameter file."""
 
 import ast
+import functools
 import json
 import os
 import shutil
@@ -61,13 +62,19 @@ def test_bringup_plays_episodes_writes_heatmaps_and_leaves_nothing_behind(ros, t
     assert alive_with(str(params)) == []
 
 
-def test_bringup_sigint_stops_everything(ros, tmp_path):
+@pytest.mark.parametrize('sigint_at_start', ['default', 'ignored'])
+def test_bringup_sigint_stops_everything(ros, tmp_path, sigint_at_start):
     params = tmp_path / 'marker_sigint.yaml'
     shutil.copy(PARAMS_FILE, params)
+    # 'ignored', as a non-interactive shell's `bringup &` starts it: Python then leaves SIGINT
+    # ignored, so bringup must install its own handler (either way, not the runner's)
+    preexec = functools.partial(signal.signal, signal.SIGINT,
+                                signal.SIG_IGN if sigint_at_start == 'ignored' else signal.SIG_DFL)
     proc = subprocess.Popen(bringup_cmd(tmp_path / 'demo', params, '--episodes', '100',
                                         '--episode-steps', '50'),
                             cwd=REPO, env=ros.env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=preexec)
     try:
         line = ''
         deadline = time.monotonic() + 60
