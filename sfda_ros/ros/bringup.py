@@ -113,6 +113,10 @@ def _die_with_parent():
     os.setpgid(0, 0)
 
 
+SIGINT_WAIT = 5.0
+"""Seconds a child has to end after SIGINT before it is asked for its stacks and escalated."""
+
+
 class Children:
     """The node processes; stop() ends them all, gently first."""
 
@@ -132,9 +136,10 @@ class Children:
 
     def stop(self) -> bool:
         """SIGINT, then SIGTERM, then SIGKILL; True when every child ended by itself. A child
-        still alive 5 s after SIGINT first writes its Python stacks into its log (SIGUSR1)."""
+        still alive SIGINT_WAIT s after SIGINT first writes its Python stacks into its log."""
         clean = True
-        for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        for sig, wait in ((signal.SIGINT, SIGINT_WAIT), (signal.SIGTERM, 3.0),
+                          (signal.SIGKILL, 3.0)):
             alive = [(label, p) for label, p in self.procs if p.poll() is None]
             if not alive:
                 break
@@ -162,7 +167,8 @@ class Children:
                 os.kill(p.pid, DUMP_STACKS)
             except ProcessLookupError:
                 continue
-            print(f'bringup: {label} did not end within 5 s of SIGINT; its thread stacks: '
+            print(f'bringup: {label} did not end within {SIGINT_WAIT:g} s of SIGINT; its thread '
+                  f'stacks: '
                   f'{os.path.join(self.log_dir, label + ".log")}', file=sys.stderr)
         time.sleep(0.5)
 
