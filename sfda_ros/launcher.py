@@ -10,18 +10,22 @@ handling applies (exit 0 on Ctrl-C).
 
 A process started through here also writes every thread's Python stack to its stderr (the
 node's log) on SIGUSR1: `kill -USR1 <pid>` shows what a node that does not stop is doing, and
-bringup and the tests do it before they escalate past SIGINT.
+bringup and the tests do it before they escalate past SIGINT. exit_if_stuck() bounds a node's
+teardown: the middleware can hang in it (Fast DDS, in rcl's node destruction).
 
     python -m sfda_ros.launcher <executable> [args ...]      # sim, manager, policy, dc, ...
 """
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import functools
 import importlib
+import os
 import signal
 import sys
+import threading
 
 EXECUTABLES = {
     'sim': 'sfda_ros.ros.sim_node',
@@ -54,6 +58,39 @@ def module_of(name: str) -> str:
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 DUMP_STACKS = signal.SIGUSR1
 """The signal on which a process started here writes its threads' Python stacks to stderr."""
+
+
+TEARDOWN_GRACE = 3.0
+"""Seconds a node's teardown may take before exit_if_stuck() ends the process (a clean one
+takes well under 0.5 s; bringup waits 5 s after SIGINT, `ros2 launch` 5 s before SIGTERM)."""
+
+
+@contextlib.contextmanager
+def exit_if_stuck(what: str, code: int = 0, grace: float = TEARDOWN_GRACE):
+    """Run the block; if it has not finished after `grace` s, write a line naming `what` and
+    every thread's Python stack to stderr and end the process at once with `code`.
+
+    For a node's teardown (destroy_node, rclpy shutdown) after it was asked to stop: Fast DDS
+    has hung there, in rcl's node destruction, in about 1 of 150 bring-ups here, and once rclpy
+    has shut down it takes SIGINT and SIGTERM over, so only SIGKILL would end the process.
+    """
+    done = threading.Event()
+
+    def watch():
+        if done.wait(grace):
+            return
+        sys.stderr.write(f'{what} did not finish within {grace:g} s: the process exits '
+                         f'without it ({code}); thread stacks:\n')
+        sys.stderr.flush()
+        faulthandler.dump_traceback(all_threads=True)
+        sys.stdout.flush()
+        os._exit(code)
+
+    threading.Thread(target=watch, name='exit_if_stuck', daemon=True).start()
+    try:
+        yield
+    finally:
+        done.set()
 
 
 def import_quietly(module: str):

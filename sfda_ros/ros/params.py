@@ -123,6 +123,7 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
 
     rclpy.init(args=args)
     node = None
+    code = 0
     try:
         node = factory()
         executor = make_executor()
@@ -130,15 +131,27 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         executor.spin()
     except ParameterError as exc:
         print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        sys.exit(2)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
         if not shut_down_by_signal():
+            code = 1
             raise
     finally:
-        if node is not None:
+        tear_down([] if node is None else [node], logger_name, code)
+    if code:
+        sys.exit(code)
+
+
+def tear_down(nodes: list, logger_name: str, code: int) -> None:
+    """destroy_node() every node, then shut rclpy down; should the middleware hang in it, the
+    process exits with `code` after TEARDOWN_GRACE s (launcher.exit_if_stuck)."""
+    import rclpy
+
+    from sfda_ros.launcher import exit_if_stuck
+    with exit_if_stuck(f'[{logger_name}] teardown (destroy_node, rclpy shutdown)', code):
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
 

@@ -46,7 +46,7 @@ from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
 from sfda_ros.ros.params import log_limited, log_line, make_executor, one_shot_timer
 from sfda_ros.ros.params import ParameterError
-from sfda_ros.ros.params import shut_down_by_signal
+from sfda_ros.ros.params import shut_down_by_signal, tear_down
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -332,11 +332,10 @@ def main(args=None):
         pass
     except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
         if not shut_down_by_signal():
+            code = 1
             raise
     finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        tear_down(nodes, 'policy', code)
     if code:
         sys.exit(code)
 
