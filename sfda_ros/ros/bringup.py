@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import functools
 import json
 import os
 import signal
@@ -23,7 +24,7 @@ import sys
 import time
 
 from sfda_ros.core.dc import reassigns_during_play
-from sfda_ros.launcher import DUMP_STACKS
+from sfda_ros.launcher import DUMP_STACKS, exit_if_stuck
 
 
 def default_checkpoint() -> str:
@@ -187,15 +188,15 @@ def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int)
                                       for i in range(n_agents)])
 
 
-def collect_episodes(args, children: Children) -> list[dict]:
-    """Listen on /sim/episode until --episodes arrived (or a timeout / a dead sim)."""
+def collect_episodes(args, children: Children, episodes: list, closers: list) -> None:
+    """Listen on /sim/episode, appending each summary to `episodes`, until --episodes arrived
+    (or a timeout / a dead sim). The listener's teardown goes into `closers`: the caller runs it
+    once the children are stopped and the results written, so a hang in it loses nothing."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
     from sfda_ros.ros import conversions as cv
     from sfda_ros.ros import qos
-
-    episodes = []
 
     def on_episode(msg):
         try:
@@ -210,25 +211,21 @@ def collect_episodes(args, children: Children) -> list[dict]:
 
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=rclpy.SignalHandlerOptions.NO)
+    closers.append(functools.partial(rclpy.try_shutdown, context=context))
     node = rclpy.create_node('bringup', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    closers[:0] = [executor.shutdown, node.destroy_node]
     node.create_subscription(String, '/sim/episode', on_episode, qos.EPISODE)
     deadline = time.monotonic() + args.timeout * (args.episodes + 1)
-    try:
-        while len(episodes) < args.episodes and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-            dead = children.dead()
-            if any(label in ('sim', 'manager') for label, _ in dead) or \
-                    len(dead) == len(children.procs):
-                print(f'bringup: node(s) ended early: {dead}; see {children.log_dir}',
-                      file=sys.stderr)
-                break
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return episodes
+    while len(episodes) < args.episodes and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        dead = children.dead()
+        if any(label in ('sim', 'manager') for label, _ in dead) or \
+                len(dead) == len(children.procs):
+            print(f'bringup: node(s) ended early: {dead}; see {children.log_dir}',
+                  file=sys.stderr)
+            break
 
 
 def main(argv=None):
@@ -242,8 +239,7 @@ def main(argv=None):
           f'logs in {log_dir}', flush=True)
     children = Children(log_dir)
     interrupted = False
-    episodes = []
-
+    episodes, closers = [], []   # closers: this process's own ROS teardown, run last
     stopping = False
 
     def on_signal(signum, _frame):
@@ -258,7 +254,7 @@ def main(argv=None):
     try:
         for label, cmd in node_commands(args):
             children.start(label, cmd)
-        episodes = collect_episodes(args, children)
+        collect_episodes(args, children, episodes, closers)
     except KeyboardInterrupt:
         interrupted = True
         print('bringup: interrupted, shutting down', file=sys.stderr)
@@ -279,13 +275,15 @@ def main(argv=None):
     if not clean or failed:
         print(f'bringup: not every node ended cleanly: {failed}; see {log_dir}',
               file=sys.stderr)
-    if interrupted:
-        sys.exit(130)
-    ok = len(episodes) >= args.episodes and clean and not failed
-    if len(episodes) < args.episodes:
+    if len(episodes) < args.episodes and not interrupted:
         print(f'bringup: only {len(episodes)} of {args.episodes} episodes arrived; see '
               f'{log_dir}', file=sys.stderr)
-    sys.exit(0 if ok else 1)
+    ok = len(episodes) >= args.episodes and clean and not failed
+    code = 130 if interrupted else 0 if ok else 1
+    with exit_if_stuck('bringup: teardown of its own ROS node', code):
+        for close in closers:
+            close()
+    sys.exit(code)
 
 
 if __name__ == '__main__':

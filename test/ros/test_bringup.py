@@ -86,6 +86,9 @@ def test_bringup_sigint_stops_everything(ros, tmp_path, sigint_at_start):
         rest, _ = proc.communicate(timeout=30)
         assert proc.returncode == 130, rest
         assert 'interrupted' in rest
+        # what arrived before the interrupt is kept
+        kept = json.loads((tmp_path / 'demo' / 'episodes.json').read_text())
+        assert len(kept) >= 1 and kept[0]['episode'] == 0
         time.sleep(0.5)
         assert alive_with(str(params)) == []
     finally:
