@@ -6,7 +6,9 @@ each output into messages or log lines. Outputs are plain values, so a unit test
 
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass
+from typing import Any, Callable
 
 LOG_FIRST = 5
 LOG_EVERY = 100
@@ -31,3 +33,29 @@ def limited(counters, key: str, text: str, level: str = 'error') -> list[Log]:
     counters[key] += 1
     count = counters[key]
     return [Log(level, f'{text} ({key} #{count})')] if log_due(count) else []
+
+
+class Backlog:
+    """Inputs that came before a node could check them (a DC before /map), kept in arrival
+    order and handled once it can: each then gets the checks, and the error line, a later one
+    gets, and the last good one wins. At most `maxlen`; older ones are dropped and counted."""
+
+    def __init__(self, maxlen: int = 64):
+        self.items = collections.deque()
+        self.maxlen = maxlen
+        self.dropped = 0
+
+    def add(self, handler: Callable[..., Any], *args) -> None:
+        if len(self.items) == self.maxlen:
+            self.items.popleft()
+            self.dropped += 1
+        self.items.append((handler, args))
+
+    def drain(self) -> int:
+        """Call each handler in arrival order; returns how many were dropped before (the
+        count starts again)."""
+        items, self.items = self.items, collections.deque()
+        dropped, self.dropped = self.dropped, 0
+        for handler, args in items:
+            handler(*args)
+        return dropped

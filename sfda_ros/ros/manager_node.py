@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
+from sfda_ros.core.protocol import Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_ns, check, declare
@@ -82,7 +83,7 @@ class ManagerNode(Node):
         self.clock_sub = None         # /clock, only while the case has a schedule
         self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
-        self.early_dcs = {}           # agent -> (msg, gid): DCs that arrived before /map
+        self.backlog = Backlog()      # on_dc calls of DCs that arrived before /map
         self.state_file = p['state_file'] or default_state_file()
 
         self.pub_dc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/dc', qos.LATCHED)
@@ -224,10 +225,12 @@ class ManagerNode(Node):
         if not self.restore_state():
             self.use_scenario(self.p['scenario'], self.p['case'])
         # DCs latched by others before /map came (e.g. still on the graph when this manager
-        # restarted): what an outsider last latched wins, so there is one DC per agent.
-        early, self.early_dcs = self.early_dcs, {}
-        for i, (dc_msg, gid) in sorted(early.items()):
-            self.on_dc(i, dc_msg, gid)
+        # restarted), in arrival order: each checked as a later one is, the last good one wins.
+        dropped = self.backlog.drain()
+        if dropped:
+            log_limited(self, 'early_dropped', f'{dropped} DC message(s) that came before /map '
+                        f'were dropped (the last {self.backlog.maxlen} are kept)',
+                        level='warning')
 
     # -- what survives a restart -------------------------------------------------------------
 
@@ -286,7 +289,7 @@ class ManagerNode(Node):
 
     def on_dc(self, i: int, msg: OccupancyGrid, gid: bytes | None = None) -> None:
         if self.info is None:
-            self.early_dcs[i] = (msg, gid)      # taken up once /map has arrived
+            self.backlog.add(self.on_dc, i, msg, gid)     # taken up once /map has arrived
             return
         if self.is_own(i, gid, bytes(msg.data)):
             return

@@ -41,6 +41,7 @@ from sfda_ros.core.config import GameConfig
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
+from sfda_ros.core.protocol import Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
@@ -117,7 +118,7 @@ class PolicyNode(Node):
         self.info = None
         self.frame = None          # the map's frame: DCs must share it
         self.walls = None
-        self.raw_dc = self.raw_adc = None    # a DC / ADC that came before /map
+        self.backlog = Backlog()             # DCs / ADCs that came before /map
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.batch = None          # TeamBatch when composed with --batch
 
@@ -179,10 +180,11 @@ class PolicyNode(Node):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "
                                   f'built for a {tuple(grid)} map; /map is '
                                   f'{cv.info_shape(msg.info)}')
-        for raw, handler in ((self.raw_dc, self.on_dc), (self.raw_adc, self.on_adc)):
-            if raw is not None:
-                handler(raw)
-        self.raw_dc = self.raw_adc = None
+        dropped = self.backlog.drain()
+        if dropped:
+            log_limited(self, 'early_dropped', f'{dropped} DC / ADC message(s) that came '
+                        f'before /map were dropped (the last {self.backlog.maxlen} are kept)',
+                        level='warning')
 
     def make_model_brain(self):
         p = self.p
@@ -196,7 +198,7 @@ class PolicyNode(Node):
 
     def on_dc(self, msg: OccupancyGrid) -> None:
         if self.info is None:
-            self.raw_dc = msg
+            self.backlog.add(self.on_dc, msg)
             return
         dc = accept_dc(self, self.agent, msg, self.info, self.frame)
         if dc is not None:
@@ -204,7 +206,7 @@ class PolicyNode(Node):
 
     def on_adc(self, msg: OccupancyGrid) -> None:
         if self.info is None:
-            self.raw_adc = msg
+            self.backlog.add(self.on_adc, msg)
             return
         try:
             adc = cv.msg_to_adc(msg, self.info, f'ADC on /{self.ns}/adc')

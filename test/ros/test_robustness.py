@@ -12,6 +12,7 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.duration import Duration
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, named_dc
@@ -60,6 +61,28 @@ def bad_dcs():
         ('nan_origin', variant(origin_x=float('nan'))),
         ('frame', variant(frame='odom')),
     ]
+
+
+@pytest.mark.parametrize('module', ['policy_node', 'manager_node'])
+def test_a_bad_dc_that_came_before_the_map_is_still_rejected(ros, module):
+    """DCs latched before /map are checked once it has come, in arrival order: a good DC
+    after a bad one does not hide the bad one's error line."""
+    node = ros.start(module, ns='/agent_1' if module == 'policy_node' else None)
+    bad, good = (ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
+                 for _ in range(2))
+    good_dc = cv.dc_to_msg(named_dc('upper', SHAPE), INFO)
+    for pub, msg in ((bad, bad_dcs()[0][1]), (good, good_dc)):
+        pub.publish(msg)
+        # its two readers (latched + live) matched and have it: the bad one arrives first
+        assert ros.spin_until(lambda: pub.get_subscription_count() >= 2, 30), node.output()
+        assert pub.wait_for_all_acked(Duration(seconds=10)), node.output()
+    assert 'bad_dc' not in node.output()
+    world = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    assert node.wait_for_output('48 x 25 cells', 30), node.output()
+    ros.spin_for(1.0)
+    assert node.output().count('bad_dc #') == 1, node.output()
+    assert node.popen.poll() is None
 
 
 def test_bad_dcs_are_rejected_everywhere_and_state_stays(ros):
