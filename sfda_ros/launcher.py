@@ -22,10 +22,8 @@ import contextlib
 import faulthandler
 import functools
 import importlib
-import os
 import signal
 import sys
-import threading
 
 EXECUTABLES = {
     'sim': 'sfda_ros.ros.sim_node',
@@ -64,33 +62,26 @@ TEARDOWN_GRACE = 3.0
 """Seconds a node's teardown may take before exit_if_stuck() ends the process (a clean one
 takes well under 0.5 s; bringup waits 5 s after SIGINT, `ros2 launch` 5 s before SIGTERM)."""
 
+STUCK_EXIT = 1
+"""The exit status of a process that exit_if_stuck() ended (faulthandler's, fixed)."""
+
 
 @contextlib.contextmanager
-def exit_if_stuck(what: str, code: int = 0, grace: float = TEARDOWN_GRACE):
-    """Run the block; if it has not finished after `grace` s, write a line naming `what` and
-    every thread's Python stack to stderr and end the process at once with `code`.
+def exit_if_stuck(grace: float = TEARDOWN_GRACE):
+    """Run the block; if it has not finished after `grace` s, write every thread's Python stack
+    to stderr (headed "Timeout (0:00:03)!") and end the process with status 1.
 
-    For a node's teardown (destroy_node, rclpy shutdown) after it was asked to stop: Fast DDS
-    has hung there, in rcl's node destruction, in about 1 of 150 bring-ups here, and once rclpy
-    has shut down it takes SIGINT and SIGTERM over, so only SIGKILL would end the process.
+    For a node's teardown (destroy_node, rclpy shutdown) once it was asked to stop: Fast DDS
+    has hung there, in rcl's node destruction, in about 1 of 150-250 bring-ups here, holding
+    the GIL (so no Python thread could act), and rclpy, shut down, takes SIGINT and SIGTERM
+    over, so only SIGKILL would end the process. faulthandler's watchdog is a C thread that
+    needs no GIL.
     """
-    done = threading.Event()
-
-    def watch():
-        if done.wait(grace):
-            return
-        sys.stderr.write(f'{what} did not finish within {grace:g} s: the process exits '
-                         f'without it ({code}); thread stacks:\n')
-        sys.stderr.flush()
-        faulthandler.dump_traceback(all_threads=True)
-        sys.stdout.flush()
-        os._exit(code)
-
-    threading.Thread(target=watch, name='exit_if_stuck', daemon=True).start()
+    faulthandler.dump_traceback_later(grace, exit=True)
     try:
         yield
     finally:
-        done.set()
+        faulthandler.cancel_dump_traceback_later()
 
 
 def import_quietly(module: str):

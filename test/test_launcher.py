@@ -86,44 +86,45 @@ def test_an_import_error_without_a_signal_still_propagates(tmp_path):
     assert out.returncode == 1 and 'ImportError: really missing' in out.stderr
 
 
-# A node main that blocks where a middleware would (ends on its own only after a long time).
+# A node main whose teardown blocks in C *holding the GIL*, as Fast DDS did in rcl's node
+# destruction (ctypes.PyDLL keeps the GIL; a Python watchdog thread could never run).
 STUCK_NODE = """
-import sys, time
+import ctypes, sys
 from sfda_ros import launcher
 def main():
     print('spinning', flush=True)
-    code, sleep, grace = int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
-    with launcher.exit_if_stuck('[fake] teardown', code=code, grace=grace):
-        time.sleep(sleep)
+    sleep, grace = int(sys.argv[2]), float(sys.argv[3])
+    with launcher.exit_if_stuck(grace=grace):
+        ctypes.PyDLL(None).sleep(sleep)
     print('teardown finished', flush=True)
     return 0
 """
 
 
-@pytest.mark.parametrize('code', [0, 2])
-def test_a_teardown_that_hangs_ends_the_process_with_its_code_and_stacks(tmp_path, code):
+def run_stuck(tmp_path, sleep: int, grace: float):
     (tmp_path / 'fake_node.py').write_text(STUCK_NODE)
-    out = subprocess.run([sys.executable, '-c', FAKE_RUN, str(tmp_path), str(code), '60', '0.5'],
-                         cwd=ROOT, capture_output=True, text=True, timeout=30,
-                         env={**os.environ, 'PYTHONPATH': ROOT})
-    assert out.returncode == code, out.stderr
+    return subprocess.run([sys.executable, '-c', FAKE_RUN, str(tmp_path), str(sleep),
+                           str(grace)], cwd=ROOT, capture_output=True, text=True, timeout=30,
+                          env={**os.environ, 'PYTHONPATH': ROOT})
+
+
+def test_a_teardown_that_hangs_holding_the_gil_ends_the_process_with_its_stacks(tmp_path):
+    out = run_stuck(tmp_path, 60, 0.5)
+    assert out.returncode == launcher.STUCK_EXIT, out.stderr
     assert 'teardown finished' not in out.stdout
-    assert '[fake] teardown did not finish within 0.5 s' in out.stderr
+    assert 'Timeout (0:00:00.500000)!' in out.stderr, out.stderr
     assert 'in main' in out.stderr, out.stderr          # the stuck thread's stack
 
 
 def test_a_teardown_in_time_is_left_alone(tmp_path):
-    (tmp_path / 'fake_node.py').write_text(STUCK_NODE)
-    out = subprocess.run([sys.executable, '-c', FAKE_RUN, str(tmp_path), '2', '0.1', '0.5'],
-                         cwd=ROOT, capture_output=True, text=True, timeout=30,
-                         env={**os.environ, 'PYTHONPATH': ROOT})
+    out = run_stuck(tmp_path, 0, 2.0)
     assert out.returncode == 0 and 'teardown finished' in out.stdout, out.stderr
-    assert 'did not finish' not in out.stderr
+    assert 'Timeout' not in out.stderr
 
 
 def test_sigusr1_writes_the_stacks_and_the_process_goes_on(tmp_path):
     (tmp_path / 'fake_node.py').write_text(STUCK_NODE)
-    proc = subprocess.Popen([sys.executable, '-c', FAKE_RUN, str(tmp_path), '0', '2', '30'],
+    proc = subprocess.Popen([sys.executable, '-c', FAKE_RUN, str(tmp_path), '2', '30'],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, 'PYTHONPATH': ROOT})
     try:

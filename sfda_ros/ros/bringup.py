@@ -116,6 +116,8 @@ def _die_with_parent():
 
 SIGINT_WAIT = 5.0
 """Seconds a child has to end after SIGINT before it is asked for its stacks and escalated."""
+STOP_GAP = 0.2
+"""Seconds between one child's end and the next one's SIGINT (see Children.stop)."""
 
 
 class Children:
@@ -136,30 +138,47 @@ class Children:
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
 
     def stop(self) -> bool:
-        """SIGINT, then SIGTERM, then SIGKILL; True when every child ended by itself. A child
-        still alive SIGINT_WAIT s after SIGINT first writes its Python stacks into its log."""
-        clean = True
-        for sig, wait in ((signal.SIGINT, SIGINT_WAIT), (signal.SIGTERM, 3.0),
-                          (signal.SIGKILL, 3.0)):
-            alive = [(label, p) for label, p in self.procs if p.poll() is None]
-            if not alive:
-                break
-            if sig != signal.SIGINT:
-                clean = False
-            if sig == signal.SIGTERM:
-                self.dump_stacks(alive)
+        """SIGINT to one child after the other, the last started first (policies, manager,
+        sim), each given SIGINT_WAIT s; then SIGTERM, then SIGKILL to what is left, whose
+        Python stacks are first written into their logs. True when every child ended by itself.
+
+        One at a time, STOP_GAP apart: with every child stopped at once, the manager or the
+        sim hung in destroy_node (its Python stack) in about 1 of 150-250 bring-ups here, while
+        the others were leaving; rclcpp#2147 describes a Fast DDS lock-order inversion of that
+        kind (the logging mutex against a discovery one).
+        """
+        for k, (_label, p) in enumerate(reversed(self.procs)):
+            if p.poll() is None:
+                if k:
+                    time.sleep(STOP_GAP)      # the last one's leaving handled by the others
+                self._signal(p, signal.SIGINT)
+                self._wait([p], SIGINT_WAIT)
+        alive = [(label, p) for label, p in self.procs if p.poll() is None]
+        if not alive:
+            return True
+        self.dump_stacks(alive)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
             for _label, p in alive:
-                try:
-                    os.killpg(p.pid, sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + wait
-            for _label, p in alive:
-                try:
-                    p.wait(max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
-        return clean
+                self._signal(p, sig)
+            self._wait([p for _label, p in alive], 3.0)
+            alive = [(label, p) for label, p in alive if p.poll() is None]
+        return False
+
+    @staticmethod
+    def _signal(p: subprocess.Popen, sig: int) -> None:
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    @staticmethod
+    def _wait(procs: list, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        for p in procs:
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
 
     def dump_stacks(self, alive: list) -> None:
         """Have the children that ignored SIGINT write their Python stacks into their logs."""
@@ -168,9 +187,9 @@ class Children:
                 os.kill(p.pid, DUMP_STACKS)
             except ProcessLookupError:
                 continue
+            log = os.path.join(self.log_dir, f'{label}.log')
             print(f'bringup: {label} did not end within {SIGINT_WAIT:g} s of SIGINT; its thread '
-                  f'stacks: '
-                  f'{os.path.join(self.log_dir, label + ".log")}', file=sys.stderr)
+                  f'stacks: {log}', file=sys.stderr)
         time.sleep(0.5)
 
 
@@ -280,7 +299,7 @@ def main(argv=None):
               f'{log_dir}', file=sys.stderr)
     ok = len(episodes) >= args.episodes and clean and not failed
     code = 130 if interrupted else 0 if ok else 1
-    with exit_if_stuck('bringup: teardown of its own ROS node', code):
+    with exit_if_stuck():
         for close in closers:
             close()
     sys.exit(code)

@@ -136,21 +136,21 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         pass
     except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
         if not shut_down_by_signal():
-            code = 1
             raise
     finally:
-        tear_down([] if node is None else [node], logger_name, code)
+        tear_down([] if node is None else [node])
     if code:
         sys.exit(code)
 
 
-def tear_down(nodes: list, logger_name: str, code: int) -> None:
+def tear_down(nodes: list) -> None:
     """destroy_node() every node, then shut rclpy down; should the middleware hang in it, the
-    process exits with `code` after TEARDOWN_GRACE s (launcher.exit_if_stuck)."""
+    process writes its stacks and exits with status 1 after TEARDOWN_GRACE s
+    (launcher.exit_if_stuck)."""
     import rclpy
 
     from sfda_ros.launcher import exit_if_stuck
-    with exit_if_stuck(f'[{logger_name}] teardown (destroy_node, rclpy shutdown)', code):
+    with exit_if_stuck():
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -334,10 +334,9 @@ def main(args=None):
         pass
     except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
         if not shut_down_by_signal():
-            code = 1
             raise
     finally:
-        tear_down(nodes, 'policy', code)
+        tear_down(nodes)
     if code:
         sys.exit(code)
 

@@ -13,7 +13,7 @@ import time
 import pytest
 import yaml
 
-from sfda_ros.ros import manager_node, policy_node, sim_node
+from sfda_ros.ros import bringup, manager_node, policy_node, sim_node
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -94,6 +94,40 @@ def test_bringup_sigint_stops_everything(ros, tmp_path, sigint_at_start):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+# A child that takes 0.3 s to stop and writes down when it was asked and when it was done.
+SLOW_STOPPER = """
+import signal, sys, time
+def stop(*_):
+    with open(sys.argv[1], 'a') as log:
+        log.write(sys.argv[2] + ' asked\\n')
+    time.sleep(0.3)
+    with open(sys.argv[1], 'a') as log:
+        log.write(sys.argv[2] + ' done\\n')
+    sys.exit(0)
+signal.signal(signal.SIGINT, stop)
+print('ready', flush=True)
+while True:
+    time.sleep(0.05)
+"""
+
+
+def test_children_are_stopped_one_after_the_other_the_last_started_first(tmp_path):
+    record = tmp_path / 'record.txt'
+    children = bringup.Children(str(tmp_path))
+    for label in ('sim', 'manager', 'policies'):
+        children.start(label, [sys.executable, '-c', SLOW_STOPPER, str(record), label])
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(
+            'ready' in (tmp_path / f'{label}.log').read_text()
+            for label in ('sim', 'manager', 'policies')):
+        time.sleep(0.05)
+    assert children.stop() is True
+    assert record.read_text().split('\n')[:-1] == [
+        'policies asked', 'policies done', 'manager asked', 'manager done', 'sim asked',
+        'sim done']
+    assert [p.returncode for _label, p in children.procs] == [0, 0, 0]
 
 
 def test_params_file_matches_the_declared_parameters():
