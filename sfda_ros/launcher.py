@@ -71,11 +71,13 @@ def exit_if_stuck(grace: float = TEARDOWN_GRACE):
     """Run the block; if it has not finished after `grace` s, write every thread's Python stack
     to stderr (headed "Timeout (0:00:03)!") and end the process with status 1.
 
-    For a node's teardown (destroy_node, rclpy shutdown) once it was asked to stop: Fast DDS
-    has hung there, in rcl's node destruction, in about 1 of 150-250 bring-ups here, holding
-    the GIL (so no Python thread could act), and rclpy, shut down, takes SIGINT and SIGTERM
-    over, so only SIGKILL would end the process. faulthandler's watchdog is a C thread that
-    needs no GIL.
+    For a node's teardown (destroy_node, rclpy shutdown) once it was asked to stop. Fast DDS
+    3.2 deadlocked there in about 1 of 150-250 bring-ups here whose nodes all stopped at once
+    (gdb: rcl_node_fini -> rmw_destroy_node -> destroy_participant -> DomainParticipant::
+    set_listener waits for a discovery callback, on_writer_discovery for a leaving peer's
+    writer, which waits on a participant mutex), with the GIL held, so no Python thread could
+    act; and rclpy, shut down, takes SIGINT and SIGTERM over, so only SIGKILL would end the
+    process. faulthandler's watchdog is a C thread that needs no GIL.
     """
     faulthandler.dump_traceback_later(grace, exit=True)
     try:
@@ -107,6 +109,7 @@ def import_quietly(module: str):
 
 def run(name: str):
     """Import the executable's module and call its main() (it reads sys.argv)."""
+    faulthandler.enable()             # a crash (SIGSEGV, SIGABRT, ...) writes its stacks too
     faulthandler.register(DUMP_STACKS, all_threads=True)
     try:
         loaded = import_quietly(module_of(name))

@@ -143,9 +143,9 @@ class Children:
         Python stacks are first written into their logs. True when every child ended by itself.
 
         One at a time, STOP_GAP apart: with every child stopped at once, the manager or the
-        sim hung in destroy_node (its Python stack) in about 1 of 150-250 bring-ups here, while
-        the others were leaving; rclcpp#2147 describes a Fast DDS lock-order inversion of that
-        kind (the logging mutex against a discovery one).
+        sim deadlocked in destroy_node in about 1 of 150-250 bring-ups here, its participant's
+        destruction waiting on a discovery callback for a peer that was leaving at the same time
+        (launcher.exit_if_stuck has the native stack).
         """
         for k, (_label, p) in enumerate(reversed(self.procs)):
             if p.poll() is None:

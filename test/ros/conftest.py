@@ -217,6 +217,9 @@ class RosHarness:
                 proc.stop(signal.SIGKILL, 3.0)
         if self._node is not None:
             import rclpy
+            # the nodes' leaving handled first: Fast DDS can deadlock in a participant's
+            # destruction during a discovery callback for a peer that leaves (docs/ROS.md)
+            time.sleep(0.2)
             self._executor.shutdown()
             self._node.destroy_node()
             rclpy.try_shutdown(context=self._context)
