@@ -1,8 +1,12 @@
 """Threshold test in the Tianshou manner: on the tiny map the learner beats random clearly.
 
-The run is seeded, so its outcome is fixed; the margins below leave room for the floating-point
-differences another CPU may bring. Evaluation plays with epsilon 0.05 (Tianshou's eps_test for
-DQN-family agents) on `entire` DCs, against the scripted random policy on the same episodes.
+The run is seeded, but a seeded run is fixed only on one CPU: another CPU's floating-point
+paths make training take another course. At 160 episodes that course decided the test (an
+AMD EPYC here learned 17.4-18.8 objects on seeds 0-2 against random's 14.7, where the 1.5x bar
+is 22), so the run is 320 episodes long, where the bar is well below what it learns (seeds
+0-3 on that machine: 42.9, 28.9, 44.2, 27.6 objects; docs/TRAINING.md). Evaluation plays with
+epsilon 0.05 (Tianshou's eps_test for DQN-family agents) on `entire` DCs, against the scripted
+random policy on the same episodes.
 """
 
 import os
@@ -22,7 +26,7 @@ from sfda_ros.training.train import Trainer
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 TINY = os.path.join(ROOT, 'config', 'train', 'tiny.yaml')
 LEARNING = ['game.n_agents=2', 'game.n_objects=10', 'learner.lr=0.003', 'learner.batch_size=64',
-            'learner.eps_decay=0.93', 'train.episodes=160', 'train.checkpoint_every=1000']
+            'learner.eps_decay=0.93', 'train.episodes=320', 'train.checkpoint_every=1000']
 
 
 def network_act(net, shape, epsilon, seed):
