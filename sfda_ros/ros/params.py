@@ -8,6 +8,8 @@ from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+from sfda_ros.launcher import exit_if_stuck
+
 AGENT_NAMESPACE = re.compile(r'(?:^|/)agent_(\d+)$')
 
 
@@ -149,7 +151,6 @@ def tear_down(nodes: list) -> None:
     (launcher.exit_if_stuck)."""
     import rclpy
 
-    from sfda_ros.launcher import exit_if_stuck
     with exit_if_stuck():
         for node in nodes:
             node.destroy_node()
