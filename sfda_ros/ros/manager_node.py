@@ -38,7 +38,7 @@ from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_ns, check, declare
 from sfda_ros.ros.params import log_limited, report_unknown_agents
-from sfda_ros.ros.params import spin_single_node
+from sfda_ros.ros.params import spin_single_node, take_up_backlog
 
 PARAMETERS = {
     'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '
@@ -226,11 +226,7 @@ class ManagerNode(Node):
             self.use_scenario(self.p['scenario'], self.p['case'])
         # DCs latched by others before /map came (e.g. still on the graph when this manager
         # restarted), in arrival order: each checked as a later one is, the last good one wins.
-        dropped = self.backlog.drain()
-        if dropped:
-            log_limited(self, 'early_dropped', f'{dropped} DC message(s) that came before /map '
-                        f'were dropped (the last {self.backlog.maxlen} are kept)',
-                        level='warning')
+        take_up_backlog(self, self.backlog, 'DC')
 
     # -- what survives a restart -------------------------------------------------------------
 

@@ -145,6 +145,14 @@ def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) ->
         sys.exit(code)
 
 
+def take_up_backlog(node, backlog, what: str) -> None:
+    """Handle what came before /map (core.protocol.Backlog); log how much had to be dropped."""
+    dropped = backlog.drain()
+    if dropped:
+        log_limited(node, 'early_dropped', f'{dropped} {what} message(s) that came before /map '
+                    f'were dropped (the last {backlog.maxlen} are kept)', level='warning')
+
+
 def tear_down(nodes: list) -> None:
     """destroy_node() every node, then shut rclpy down; should the middleware hang in it, the
     process writes its stacks and exits with status 1 after TEARDOWN_GRACE s

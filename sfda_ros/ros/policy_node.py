@@ -47,7 +47,7 @@ from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
 from sfda_ros.ros.params import log_limited, log_line, make_executor, one_shot_timer
 from sfda_ros.ros.params import ParameterError
-from sfda_ros.ros.params import shut_down_by_signal, tear_down
+from sfda_ros.ros.params import shut_down_by_signal, take_up_backlog, tear_down
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -180,11 +180,7 @@ class PolicyNode(Node):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "
                                   f'built for a {tuple(grid)} map; /map is '
                                   f'{cv.info_shape(msg.info)}')
-        dropped = self.backlog.drain()
-        if dropped:
-            log_limited(self, 'early_dropped', f'{dropped} DC / ADC message(s) that came '
-                        f'before /map were dropped (the last {self.backlog.maxlen} are kept)',
-                        level='warning')
+        take_up_backlog(self, self.backlog, 'DC / ADC')
 
     def make_model_brain(self):
         p = self.p
