@@ -104,7 +104,7 @@ def decision_cost(calls: int = 500) -> dict:
     dc, adc = game.dcs[0, 0], game.adcs[0, 0]
 
     def plain():
-        view, position, dc_in, adc_in = brain.inputs(0, walls, objects, positions, dc, adc)
+        view, position, dc_in, adc_in, _ = brain.inputs(0, walls, objects, positions, dc, adc)
         with torch.inference_mode():
             quantiles = brain.net(torch.from_numpy(view), torch.from_numpy(position.copy()),
                                   torch.from_numpy(dc_in.astype(np.float32)),

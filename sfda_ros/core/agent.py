@@ -46,18 +46,20 @@ def from_members(array: torch.Tensor, b: int, n: int) -> torch.Tensor:
 def greedy_policy_actions(net: SfdaNet, local_view: torch.Tensor, positions: torch.Tensor,
                           dc, adc, n_quantiles: int,
                           generator: torch.Generator | None = None,
-                          avoid: torch.Tensor | None = None) -> torch.Tensor:
+                          avoid: torch.Tensor | None = None,
+                          memory: torch.Tensor | None = None) -> torch.Tensor:
     """argmax_a mean_k Z_tau_k(s, a) for inputs already laid out (G, b, ...) -> (G, b);
-    `avoid` (G, b, A) bool masks actions out (iqn.greedy_actions)."""
+    `avoid` (G, b, A) bool masks actions out (iqn.greedy_actions); `memory` (G, b, X, Y) the
+    seen-memory planes of a model with model.memory."""
     g, b = local_view.shape[:2]
     taus = torch.rand(g, b, n_quantiles, generator=generator, device=local_view.device)
-    return greedy_actions(net(local_view, positions, dc, adc, taus), avoid)
+    return greedy_actions(net(local_view, positions, dc, adc, taus, memory=memory), avoid)
 
 
 def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         epsilon: float, n_quantiles: int, rng: np.random.Generator,
         generator: torch.Generator | None = None, device='cpu',
-        avoid: np.ndarray | None = None) -> np.ndarray:
+        avoid: np.ndarray | None = None, memory: np.ndarray | None = None) -> np.ndarray:
     """Epsilon-greedy joint action, batched over all B * N agents.
 
     Args:
@@ -70,6 +72,7 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         n_quantiles: K, tau samples averaged for the greedy action.
         rng: draws the exploration; generator: draws the taus.
         avoid: optional (B, N, A) bool, greedy actions not to take (core/loops.py).
+        memory: (B, N, X, Y) seen-memory planes (models with model.memory), else None.
     Returns:
         (B, N) int64 actions.
     """
@@ -93,7 +96,8 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
     greedy = greedy_policy_actions(net, prep(local_view, torch.float32),
                                    prep(positions, torch.int64), prep_planes(dc),
                                    prep_planes(adc), n_quantiles, generator,
-                                   None if avoid is None else prep(avoid, torch.bool))
+                                   None if avoid is None else prep(avoid, torch.bool),
+                                   None if memory is None else prep(memory, torch.float32))
     greedy = from_members(greedy, b, n).cpu().numpy()
     return np.where(explore, random_actions, greedy)
 

@@ -1,5 +1,6 @@
 """Scripted policies: reference figures for everything learned.
 
+Full state (they see every object; the teacher of core/imitation.py):
 - random: a uniformly random move.
 - greedy: one step along a shortest path (walls and the other agents are obstacles) to the
   nearest object inside the agent's own DC; a random move when none is reachable.
@@ -8,7 +9,18 @@
   sfDA7-X should learn). Instructed agents act as in greedy.
 Ties between equally short first steps are broken at random, so agents do not lock into loops.
 
-Every policy sees the full state (walls, objects, positions, DCs, ADCs), batched over B x N.
+The networks' information (`LocalScriptedPolicy`; the fair reference for a learned policy):
+- local_greedy: what sfDA6-X sees: the 7 x 7 view (objects and agents in it), the map, its
+  own position and its DC. It walks to the nearest object it sees inside its DC; seeing none,
+  it walks to a waypoint: the cell of its DC it saw least recently (never seen first), the
+  nearest such cell, kept until it is reached or comes into view.
+- local_adc_greedy: what sfDA7-X sees, the ADC as well: an uninstructed agent (DC entire) works
+  the cells where its ADC is lowest (no other DC covers them, when there are such cells), as
+  adc_greedy does; instructed agents act as in local_greedy.
+They keep one waypoint and the time each cell was last in view: a memory the networks lack.
+
+Every policy is batched over B x N; `act(walls, objects, positions, dcs, adcs)` takes the
+full arrays and the local scripts read from them only what their view holds.
 """
 
 from __future__ import annotations
@@ -17,7 +29,9 @@ import numpy as np
 
 from sfda_ros.core.game import ACTION_DELTAS
 
-SCRIPTED_POLICIES = ('random', 'greedy', 'adc_greedy')
+FULL_STATE_POLICIES = ('random', 'greedy', 'adc_greedy')
+LOCAL_POLICIES = ('local_greedy', 'local_adc_greedy')
+SCRIPTED_POLICIES = FULL_STATE_POLICIES + LOCAL_POLICIES
 _UNREACHED = np.iinfo(np.int32).max
 
 
@@ -57,11 +71,14 @@ class ScriptedPolicy:
     """A scripted policy; `act` maps the full state to (B, N) actions."""
 
     def __init__(self, name: str, seed: int = 0):
-        if name not in SCRIPTED_POLICIES:
+        if name not in FULL_STATE_POLICIES:
             raise ValueError(f'unknown scripted policy {name!r}; expected one of '
-                             f'{list(SCRIPTED_POLICIES)}')
+                             f'{list(FULL_STATE_POLICIES)}')
         self.name = name
         self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        """Nothing to forget (the full-state policies keep no memory)."""
 
     def act(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
             dcs: np.ndarray, adcs: np.ndarray | None = None) -> np.ndarray:
@@ -80,6 +97,31 @@ class ScriptedPolicy:
         n_envs, n_agents, _ = positions.shape
         if self.name == 'random':
             return self.rng.integers(len(ACTION_DELTAS), size=(n_envs, n_agents))
+        cost = self.first_step_costs(walls, objects, positions, dcs, adcs)
+        cost = cost.reshape(n_envs * n_agents, len(ACTION_DELTAS))
+        cost += self.rng.random(cost.shape) * 0.5                            # random ties
+        # The fallback is drawn for every agent every step, so one agent's draws never depend
+        # on how many others are stuck (per-agent policy nodes then agree with the core).
+        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
+        stuck = cost.min(axis=1) >= _UNREACHED
+        best = np.where(stuck, fallback, cost.argmin(axis=1))
+        return best.reshape(n_envs, n_agents)
+
+    def first_step_costs(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
+                         dcs: np.ndarray, adcs: np.ndarray | None = None) -> np.ndarray:
+        """Path length to the policy's nearest target after each first step (greedy and
+        adc_greedy; the teacher's labels in core/imitation.py).
+
+        Args: as `act`.
+        Returns:
+            (B, N, A) float64: the BFS distance from the cell each action leads to (0 when it
+            holds a target), _UNREACHED where the action leaves the map, hits a wall or no
+            target can be reached from there.
+        """
+        if self.name == 'random':
+            raise ValueError('the random policy has no step costs')
+        positions = np.asarray(positions, dtype=np.int64)
+        n_envs, n_agents, _ = positions.shape
         dcs = np.asarray(dcs, dtype=bool)
         targets = np.asarray(objects, dtype=bool)[:, None] & dcs            # (B, N, X, Y)
         if self.name == 'adc_greedy':
@@ -103,13 +145,7 @@ class ScriptedPolicy:
         rows = np.arange(len(flat_positions))[:, None]
         cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
         cost[~inside] = _UNREACHED
-        cost += self.rng.random(cost.shape) * 0.5                            # random ties
-        # The fallback is drawn for every agent every step, so one agent's draws never depend
-        # on how many others are stuck (per-agent policy nodes then agree with the core).
-        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
-        stuck = cost.min(axis=1) >= _UNREACHED
-        best = np.where(stuck, fallback, cost.argmin(axis=1))
-        return best.reshape(n_envs, n_agents)
+        return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS))
 
 
 def _lowest_adc_targets(targets: np.ndarray, dcs: np.ndarray, adcs: np.ndarray,
@@ -122,6 +158,134 @@ def _lowest_adc_targets(targets: np.ndarray, dcs: np.ndarray, adcs: np.ndarray,
     return np.where(entire[..., None, None], preferred, targets)
 
 
-def make_scripted_policy(name: str, seed: int = 0) -> ScriptedPolicy:
-    """A scripted policy by name: random, greedy or adc_greedy."""
+class LocalScriptedPolicy:
+    """local_greedy / local_adc_greedy (module docstring): the networks' information plus a
+    memory of what each agent saw when, and one waypoint per agent.
+
+    The memory is per (environment, agent) and is started afresh by `reset()`, by a change of
+    the batch shape, or for one agent when its position is not its last one or a neighbour of
+    it (a new episode, a restarted sim).
+    """
+
+    def __init__(self, name: str, seed: int = 0, view_size: int = 7):
+        if name not in LOCAL_POLICIES:
+            raise ValueError(f'unknown local scripted policy {name!r}; expected one of '
+                             f'{list(LOCAL_POLICIES)}')
+        self.name = name
+        self.rng = np.random.default_rng(seed)
+        self.radius = view_size // 2
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_seen = None        # (B, N, X, Y) int64 step each cell was last in view
+        self.waypoint = None         # (B, N, 2) int64, -1: none
+        self.last_position = None    # (B, N, 2)
+        self.t = 0
+
+    def _remember(self, positions: np.ndarray, shape: tuple[int, int]) -> None:
+        lead = positions.shape[:2]
+        if self.last_seen is None or self.last_seen.shape != lead + shape:
+            self.last_seen = np.full(lead + shape, -1, dtype=np.int64)
+            self.waypoint = np.full(lead + (2,), -1, dtype=np.int64)
+            self.last_position = positions.copy()
+        jumped = np.abs(positions - self.last_position).sum(-1) > 1          # (B, N)
+        self.last_seen[jumped] = -1
+        self.waypoint[jumped] = -1
+        self.last_position = positions.copy()
+        self.t += 1
+        window = self._window(positions, shape)
+        self.last_seen[window] = self.t
+
+    def _window(self, positions: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """(B, N, X, Y) bool: the cells of each agent's local view."""
+        xs = np.arange(shape[0])[None, None, :, None]
+        ys = np.arange(shape[1])[None, None, None, :]
+        return ((np.abs(xs - positions[..., 0, None, None]) <= self.radius)
+                & (np.abs(ys - positions[..., 1, None, None]) <= self.radius))
+
+    def work_areas(self, walls: np.ndarray, dcs: np.ndarray, adcs: np.ndarray | None):
+        """(B, N, X, Y) bool: where each agent looks for objects (module docstring)."""
+        free = ~walls
+        areas = dcs & free
+        if self.name == 'local_adc_greedy':
+            if adcs is None:
+                raise ValueError('local_adc_greedy needs the ADCs')
+            adcs = np.asarray(adcs, dtype=np.float64)
+            entire = (dcs | walls).all(axis=(-2, -1))                          # (B, N)
+            lowest = np.where(free, adcs, np.inf).min(axis=(-2, -1), keepdims=True)
+            open_area = free & (adcs <= lowest)
+            areas = np.where(entire[..., None, None], open_area, areas)
+        return areas
+
+    def act(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
+            dcs: np.ndarray, adcs: np.ndarray | None = None) -> np.ndarray:
+        """(B, N) actions; arguments as ScriptedPolicy.act (only the view of them is read)."""
+        walls = np.asarray(walls, dtype=bool)
+        positions = np.asarray(positions, dtype=np.int64)
+        dcs = np.asarray(dcs, dtype=bool)
+        n_envs, n_agents, _ = positions.shape
+        shape = walls.shape
+        self._remember(positions, shape)
+        window = self._window(positions, shape)                                # (B, N, X, Y)
+        areas = self.work_areas(walls, dcs, adcs)
+        seen = np.asarray(objects, dtype=bool)[:, None] & window & areas
+        has_object = seen.any(axis=(-2, -1))
+        waypoints = self._waypoints(walls, positions, areas, window, ~has_object)
+        targets = seen.copy()
+        b, n = np.nonzero(~has_object & (waypoints[..., 0] >= 0))
+        targets[b, n, waypoints[b, n, 0], waypoints[b, n, 1]] = True
+        # Obstacles: walls and the other agents in the agent's view.
+        env_index = np.arange(n_envs)[:, None]
+        occupancy = np.zeros((n_envs,) + shape, dtype=bool)
+        occupancy[env_index, positions[..., 0], positions[..., 1]] = True
+        passable = ~walls[None, None] & ~(occupancy[:, None] & window)
+        passable[env_index, np.arange(n_agents)[None], positions[..., 0],
+                 positions[..., 1]] = True
+        flat_positions = positions.reshape(-1, 2)
+        dist = distance_to_targets(passable.reshape((-1,) + shape),
+                                   targets.reshape((-1,) + shape), stop_at=flat_positions)
+        neighbours = flat_positions[:, None, :] + ACTION_DELTAS[None]
+        inside = ((neighbours >= 0) & (neighbours < shape)).all(-1)
+        clipped = np.clip(neighbours, 0, np.array(shape) - 1)
+        rows = np.arange(len(flat_positions))[:, None]
+        cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
+        cost[~inside] = _UNREACHED
+        cost += self.rng.random(cost.shape) * 0.5
+        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
+        stuck = cost.min(axis=1) >= _UNREACHED
+        return np.where(stuck, fallback, cost.argmin(axis=1)).reshape(n_envs, n_agents)
+
+    def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
+        """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or
+        outside the agent's work area; (-1, -1) where the area is unreachable."""
+        wp = self.waypoint
+        b_all, n_all = np.indices(wp.shape[:2])
+        has = wp[..., 0] >= 0
+        safe = np.where(has[..., None], wp, 0)
+        in_view = window[b_all, n_all, safe[..., 0], safe[..., 1]]
+        in_area = areas[b_all, n_all, safe[..., 0], safe[..., 1]]
+        repick = wanted & (~has | in_view | ~in_area)
+        if repick.any():
+            b, n = np.nonzero(repick)
+            shape = walls.shape
+            start = np.zeros((len(b),) + shape, dtype=bool)
+            start[np.arange(len(b)), positions[b, n, 0], positions[b, n, 1]] = True
+            passable = np.broadcast_to(~walls, start.shape)
+            dist = distance_to_targets(passable, start).astype(np.float64)     # (M, X, Y)
+            candidates = areas[b, n] & ~window[b, n] & (dist < _UNREACHED)
+            oldest = np.where(candidates, self.last_seen[b, n], np.iinfo(np.int64).max)
+            oldest_time = oldest.min(axis=(-2, -1), keepdims=True)
+            score = np.where(candidates & (oldest == oldest_time), dist, np.inf)
+            flat = score.reshape(len(b), -1)
+            choice = flat.argmin(axis=1)
+            found = np.isfinite(flat[np.arange(len(b)), choice])
+            cells = np.stack(np.unravel_index(choice, shape), axis=-1)
+            wp[b, n] = np.where(found[:, None], cells, -1)
+        return wp
+
+
+def make_scripted_policy(name: str, seed: int = 0, view_size: int = 7):
+    """A scripted policy by name (SCRIPTED_POLICIES)."""
+    if name in LOCAL_POLICIES:
+        return LocalScriptedPolicy(name, seed, view_size)
     return ScriptedPolicy(name, seed)

@@ -26,17 +26,19 @@ from sfda_ros.core.game import ACTION_DELTAS
 
 
 class ScriptedBrain:
-    """A core scripted baseline (random, greedy, adc_greedy) deciding for one agent.
+    """A core scripted baseline (core.baselines.SCRIPTED_POLICIES) deciding for one agent.
 
-    The core policy acts for all N agents from the full state; a policy node knows only its own
-    DC and ADC, so it passes them in every slot and keeps its own agent's action. Its random
-    stream (seeded like the core's) advances exactly as in a joint core call, so with the same
-    seed a team of nodes replays a core rollout.
+    The core policy acts for all N agents; a policy node knows only its own DC and ADC, so it
+    passes them in every slot and keeps its own agent's action. Its random stream (seeded like
+    the core's) advances exactly as in a joint core call, so with the same seed a team of nodes
+    replays a core rollout. The local scripts keep their memory per slot, and the slot of the
+    node's agent sees exactly that agent's history; a new episode (the agent back on its start
+    cell, not next to its last one) starts it afresh.
     """
 
     def __init__(self, name: str, seed: int):
         self.policy = make_scripted_policy(name, seed)
-        self.needs_adc = name == 'adc_greedy'
+        self.needs_adc = name in ('adc_greedy', 'local_adc_greedy')
         self.name = name
         self.n_agents = None
 
@@ -73,6 +75,10 @@ class ModelBrain:
         self.guard = None           # core.loops.LoopGuard of this agent, when enabled
         self.area_guard = None      # core.dc_guard.DCGuard, when enabled
         self.area_rules = {}        # its guard_areas options (keep_dc, fill_gaps)
+        self.seen = None            # core.observation.SeenMemory (networks with a memory)
+        if net.has_memory:
+            from sfda_ros.core.observation import SeenMemory
+            self.seen = SeenMemory(1, 1, net.grid_shape, config.game.view_size)
 
     def enable_loop_guard(self, memory: int) -> None:
         from sfda_ros.core.loops import LoopGuard
@@ -118,15 +124,20 @@ class ModelBrain:
         self.team_size = n_agents
 
     def inputs(self, agent: int, walls, objects, positions, dc, adc):
-        """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None)."""
+        """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None,
+        seen memory (1, 1, X, Y) or None). Called once per decision: it advances the memory."""
         if self.needs_adc and self.adc_factor != 1.0:
             adc = adc * np.float32(self.adc_factor)
         from sfda_ros.core.observation import local_views
         game = self.config.game
         view = local_views(walls, objects[None], positions[None], game.view_size,
                            game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
+        memory = None
+        if self.seen is not None:
+            self.seen.update(positions[agent][None, None])
+            memory = self.seen.planes(self.net.config.memory_decay)
         return (view, positions[agent][None, None], dc[None, None],
-                adc[None, None] if self.needs_adc else None)
+                adc[None, None] if self.needs_adc else None, memory)
 
     def taus(self):
         """(1, 1, K) quantile fractions from this agent's own generator."""
@@ -135,8 +146,10 @@ class ModelBrain:
 
     def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
         from sfda_ros.core.iqn import greedy_actions
-        quantiles = self.cache(*self.inputs(agent, walls, objects, positions, dc, adc),
-                               self.taus())                                # (1, 1, T, A)
+        view, position, dc_in, adc_in, memory = self.inputs(agent, walls, objects, positions,
+                                                            dc, adc)
+        quantiles = self.cache(view, position, dc_in, adc_in, self.taus(),
+                               memory)                                     # (1, 1, T, A)
         action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc))[0, 0])
         self.record(action)
         return action
@@ -208,7 +221,7 @@ class TeamBatch:
         from sfda_ros.core.iqn import greedy_actions
         pending, self.pending, self.stamp = self.pending, {}, None
         template = next(iter(pending.values()))[2]
-        stacked = [[] for _ in template]        # view, position, DC, ADC: one row per member
+        stacked = [[] for _ in template]        # view, position, DC, ADC, memory: a row each
         taus = []
         avoid = torch.zeros(len(self.nodes), 1, len(ACTION_DELTAS), dtype=torch.bool)
         for g, node in enumerate(self.nodes):
@@ -219,9 +232,10 @@ class TeamBatch:
                 column.append(value if entry or like is None else np.zeros_like(like))
             node_taus = node.brain.taus()       # drawn for absent members too: one per state
             taus.append(node_taus if entry else torch.zeros_like(node_taus))
-        view, position, dc, adc = (None if column[0] is None else np.concatenate(column)
-                                   for column in stacked)
-        quantiles = self.cache(view, position, dc, adc, torch.cat(taus))  # (G, 1, T, A)
+        view, position, dc, adc, memory = (None if column[0] is None
+                                           else np.concatenate(column) for column in stacked)
+        quantiles = self.cache(view, position, dc, adc, torch.cat(taus),
+                               memory)                                     # (G, 1, T, A)
         actions = greedy_actions(quantiles, avoid)[:, 0].tolist()
         for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)

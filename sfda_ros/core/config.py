@@ -1,7 +1,7 @@
 """Configuration: frozen dataclasses loaded from YAML, every field documented once, here.
 
-A config file has up to four sections, `game`, `model`, `learner`, `train`; each maps onto the
-dataclass of the same name. Unknown keys, wrong types and out-of-range values raise
+A config file has up to five sections, `game`, `model`, `learner`, `train`, `imitation`; each
+maps onto the dataclass of the same name. Unknown keys, wrong types and out-of-range values raise
 `ConfigError` naming the offending key and value. Defaults follow the paper (Table I) and the
 public baseline code (docs/TRAINING.md compares them); the comment on each field says which.
 """
@@ -78,6 +78,12 @@ class ModelConfig:
     """Hidden width of the dueling value / advantage MLPs (baseline: [128])."""
     adc_scale: float = 0.0
     """ADC planes are divided by this before entering the network; 0 means N - 1."""
+    memory: str = ''
+    """Beyond the paper: '' (none, the paper) or 'seen', one more conditional stream over the
+    agent's seen memory (core.observation.SeenMemory: decay ** steps since each cell was last
+    in its view), the memory a memoryless network lacks for exploring its area."""
+    memory_decay: float = 0.98
+    """Per-step decay of the seen memory (0.98: a cell seen 34 steps ago reads 0.5)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +168,44 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class ImitationConfig:
+    """Privileged-teacher training (`imitate`; beyond the paper, docs/TRAINING.md): DAgger
+    from a full-state scripted teacher. Ignored by `train` and by the faithful configs."""
+
+    teacher: str = 'adc_greedy'
+    """The scripted policy that labels every state the student visits (full state)."""
+    rounds: int = 200
+    """DAgger rounds; each plays train.n_envs episodes, then trains on the aggregate."""
+    beta_start: float = 1.0
+    """Probability that the teacher, not the student, picks an agent's move in round 0."""
+    beta_decay: float = 0.8
+    """beta is multiplied by this after every round (teacher -> student)."""
+    beta_end: float = 0.0
+    """beta's floor (0: the student alone acts at the end, as in DAgger)."""
+    dataset_capacity: int = 1_000_000
+    """Labelled agent-states kept (a ring: the oldest go first)."""
+    updates_per_round: int = 200
+    """Gradient steps after every round."""
+    batch_size: int = 256
+    """Labelled agent-states per gradient step."""
+    batch_group: int = 8
+    """Samples per batch that share one agent-episode's DC and ADC (core.imitation
+    LabelledStates.sample): fewer planes to encode per batch; 1 draws every sample alone."""
+    loss: str = 'ce'
+    """'ce' (cross-entropy, the mean quantiles as logits) or 'margin' (DQfD's large-margin
+    loss: a best teacher action must lead the others by `margin`). Either accepts every action
+    the teacher rates best (ties are common on a grid). In a probe (300 steps of 256 on the
+    first rounds' data) ce reached 75 % agreement, margin 40-60 %."""
+    margin: float = 0.8
+    """Margin of the 'margin' loss (DQfD: 0.8)."""
+    loop_guard: bool = True
+    """The student acts with the loop guard (core/loops.py), as the policy node runs it, so
+    the teacher labels the states the deployed policy visits."""
+    team_sizes: tuple = ()
+    """Team sizes played every round (N-independent students); () means (game.n_agents,)."""
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything a run needs; what a checkpoint stores so a node can rebuild the model."""
 
@@ -169,10 +213,11 @@ class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
 
     def validate(self) -> 'Config':
         """Raise ConfigError on a value outside its range; return self."""
-        g, m, lr, t = self.game, self.model, self.learner, self.train
+        g, m, lr, t, im = self.game, self.model, self.learner, self.train, self.imitation
         checks = [
             (g.n_agents >= 1, 'game.n_agents', g.n_agents, '>= 1'),
             (g.n_objects >= 0, 'game.n_objects', g.n_objects, '>= 0'),
@@ -191,6 +236,8 @@ class Config:
              m.local_patch, 'a divisor of game.view_size'),
             (m.n_cosines >= 1, 'model.n_cosines', m.n_cosines, '>= 1'),
             (m.adc_scale >= 0, 'model.adc_scale', m.adc_scale, '>= 0'),
+            (m.memory in ('', 'seen'), 'model.memory', m.memory, "'' or 'seen'"),
+            (0 < m.memory_decay < 1, 'model.memory_decay', m.memory_decay, 'in (0, 1)'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),
@@ -214,6 +261,25 @@ class Config:
             (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
             (t.matmul_precision in ('float32', 'bfloat16'), 'train.matmul_precision',
              t.matmul_precision, "'float32' or 'bfloat16'"),
+            (im.teacher in ('greedy', 'adc_greedy'), 'imitation.teacher', im.teacher,
+             "'greedy' or 'adc_greedy'"),
+            (im.rounds >= 1, 'imitation.rounds', im.rounds, '>= 1'),
+            (0 <= im.beta_end <= im.beta_start <= 1, 'imitation.beta_start/beta_end',
+             (im.beta_start, im.beta_end), '0 <= beta_end <= beta_start <= 1'),
+            (0 < im.beta_decay <= 1, 'imitation.beta_decay', im.beta_decay, 'in (0, 1]'),
+            (im.dataset_capacity >= im.batch_size >= 1, 'imitation.dataset_capacity',
+             (im.dataset_capacity, im.batch_size), 'dataset_capacity >= batch_size >= 1'),
+            (im.updates_per_round >= 0, 'imitation.updates_per_round', im.updates_per_round,
+             '>= 0'),
+            (im.batch_group >= 1, 'imitation.batch_group', im.batch_group, '>= 1'),
+            (im.loss in ('margin', 'ce'), 'imitation.loss', im.loss, "'margin' or 'ce'"),
+            (im.margin > 0, 'imitation.margin', im.margin, '> 0'),
+            (all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                 for n in im.team_sizes), 'imitation.team_sizes', im.team_sizes,
+             'a list of team sizes >= 1'),
+            (not im.team_sizes or set(im.team_sizes) == {g.n_agents}
+             or g.agent_channels == 'self_others', 'imitation.team_sizes', im.team_sizes,
+             "one size, game.n_agents, unless game.agent_channels is 'self_others'"),
         ]
         for ok, key, value, expected in checks:
             if not ok:
@@ -256,6 +322,9 @@ class Config:
                 raise ConfigError(f'override {item!r}: expected section.key=value')
             if section not in data or name not in data[section]:
                 raise ConfigError(f'override {item!r}: unknown key {key.strip()!r}')
+            if not raw.strip():          # `--set train.init_from=`: the empty string
+                data[section][name] = ''
+                continue
             try:
                 data[section][name] = yaml.safe_load(raw)
             except yaml.YAMLError as exc:

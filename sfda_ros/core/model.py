@@ -10,6 +10,8 @@ Structure (paper notation)::
     Z_tau(s, .) = dueling(h^0_{L_L} * relu(W cos(pi i tau)))   (IQN head)
 
 sfDA7-X is sfDA6-X plus the ADC stream; nothing else differs (phi's input grows with it).
+Beyond the paper, model.memory 'seen' adds one more stream of the same kind over the agent's
+seen memory (core.observation.SeenMemory), given densely: it changes every step.
 
 Ensembles: every parameter carries a leading member axis G, so G independent networks (the
 paper's one network per agent) run as one batched computation; G = 1 is a single network.
@@ -61,12 +63,14 @@ class EncodedPlanes(NamedTuple):
     """(G, B) int64 rows."""
 
 
-def stream_names(kind: str) -> tuple[str, ...]:
-    """Conditional streams of a model kind: sfda6 (position, dc), sfda7 (+ adc)."""
+def stream_names(kind: str, memory: str = '') -> tuple[str, ...]:
+    """Conditional streams of a model kind: sfda6 (position, dc), sfda7 (+ adc); a model
+    with a memory (model.memory) has a 'memory' stream last."""
+    extra = ('memory',) if memory else ()
     if kind == 'sfda6':
-        return ('position', 'dc')
+        return ('position', 'dc') + extra
     if kind == 'sfda7':
-        return ('position', 'dc', 'adc')
+        return ('position', 'dc', 'adc') + extra
     raise ValueError(f'model kind {kind!r}: expected sfda6 or sfda7')
 
 
@@ -74,7 +78,7 @@ def stream_width(config: ModelConfig) -> int:
     """Width C_m of every conditional stream (see the module docstring)."""
     if config.cond_dim > 0:
         return config.cond_dim
-    width = (config.embed_dim // len(stream_names(config.kind))) // config.n_heads
+    width = (config.embed_dim // len(stream_names(config.kind, config.memory))) // config.n_heads
     return max(1, width) * config.n_heads
 
 
@@ -251,7 +255,8 @@ class SfdaNet(nn.Module):
         self.view_size = view_size
         self.adc_scale = float(adc_scale)
         self.n_actions = n_actions
-        self.streams_order = stream_names(config.kind)
+        self.streams_order = stream_names(config.kind, config.memory)
+        self.has_memory = 'memory' in self.streams_order
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -303,8 +308,12 @@ class SfdaNet(nn.Module):
         vectors, _ = self.streams[name](table.unsqueeze(0).expand(g, -1, -1, -1))
         return vectors
 
-    def conditional(self, positions: torch.Tensor, dc, adc=None, want_saliency: bool = False):
-        """The conditional module: v^sal (G, B, sum C_m) and per-stream saliency."""
+    def conditional(self, positions: torch.Tensor, dc, adc=None, want_saliency: bool = False,
+                    memory: torch.Tensor | None = None):
+        """The conditional module: v^sal (G, B, sum C_m) and per-stream saliency.
+
+        memory: (G, B, X, Y) seen-memory planes, for a model with model.memory only.
+        """
         vectors = []
         saliency = {}
         v, saliency['position'] = self.streams['position'].forward_positions(
@@ -321,10 +330,15 @@ class SfdaNet(nn.Module):
                 adc = adc / self.adc_scale
             v, saliency['adc'] = self._stream('adc', adc, want_saliency)
             vectors.append(v)
+        if self.has_memory:
+            if memory is None:
+                raise ValueError('a model with model.memory needs the memory planes')
+            v, saliency['memory'] = self._stream('memory', memory, want_saliency)
+            vectors.append(v)
         return torch.cat(vectors, dim=-1), saliency
 
     def embed_state(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
-                    want_saliency: bool = False):
+                    want_saliency: bool = False, memory: torch.Tensor | None = None):
         """State embedding h^0_{L_L}.
 
         Args:
@@ -332,6 +346,7 @@ class SfdaNet(nn.Module):
             positions: (G, B, 2) int [x, y].
             dc: (G, B, X, Y) float or Planes.
             adc: same, or None for sfda6 (ignored by sfda6).
+            memory: (G, B, X, Y) float seen-memory planes (models with model.memory).
         Returns:
             (G, B, d) and a saliency dict {stream name: (G, B, heads, I_m + 1),
             'local': (G, B, heads, I_L + 1)} (values None unless want_saliency).
@@ -340,7 +355,7 @@ class SfdaNet(nn.Module):
         assert local_view.shape[2:] == (self.n_local_channels, self.view_size,
                                         self.view_size), local_view.shape
         assert positions.shape == (g, b, 2), positions.shape
-        v_sal, saliency = self.conditional(positions, dc, adc, want_saliency)
+        v_sal, saliency = self.conditional(positions, dc, adc, want_saliency, memory)
         h, saliency['local'] = self.embed_local(local_view, v_sal, want_saliency)
         return h, saliency
 
@@ -369,9 +384,10 @@ class SfdaNet(nn.Module):
         return value + adv - adv.mean(dim=-1, keepdim=True)
 
     def forward(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc,
-                taus: torch.Tensor, want_saliency: bool = False):
+                taus: torch.Tensor, want_saliency: bool = False,
+                memory: torch.Tensor | None = None):
         """Quantiles Z_tau(s, a): (G, B, T, A); with want_saliency also the saliency dict."""
-        h, saliency = self.embed_state(local_view, positions, dc, adc, want_saliency)
+        h, saliency = self.embed_state(local_view, positions, dc, adc, want_saliency, memory)
         quantiles = self.head(h, taus)
         return (quantiles, saliency) if want_saliency else quantiles
 
@@ -431,9 +447,10 @@ class ConditionalCache:
             vector = self.plane_vectors[key] = vectors[member, 0]
         return vector
 
-    def v_sal(self, positions, dc, adc=None) -> torch.Tensor:
-        """positions (G, B, 2) int, dc (G, B, X, Y), adc like dc or None (numpy) -> v^sal
-        (G, B, sum C_m), as SfdaNet.conditional computes it."""
+    def v_sal(self, positions, dc, adc=None, memory=None) -> torch.Tensor:
+        """positions (G, B, 2) int, dc (G, B, X, Y), adc like dc or None, memory like dc
+        (models with model.memory; it changes every step, so it is encoded, not cached)
+        (numpy) -> v^sal (G, B, sum C_m), as SfdaNet.conditional computes it."""
         positions = np.asarray(positions, dtype=np.int64)
         g, b, _ = positions.shape
         assert g == self.net.n_members, (g, self.net.n_members)
@@ -449,14 +466,21 @@ class ConditionalCache:
         for name, planes in names:
             parts.append(torch.stack([torch.stack([self._plane_vector(name, m, planes[m, k])
                                                    for k in range(b)]) for m in range(g)]))
+        if self.net.has_memory:
+            if memory is None:
+                raise ValueError('a model with model.memory needs the memory planes')
+            with torch.inference_mode():
+                planes = torch.as_tensor(memory, dtype=torch.float32, device=self.device)
+                parts.append(self.net.streams['memory'](planes)[0])
         return torch.cat(parts, dim=-1)
 
-    def __call__(self, local_view, positions, dc, adc, taus: torch.Tensor) -> torch.Tensor:
+    def __call__(self, local_view, positions, dc, adc, taus: torch.Tensor,
+                 memory=None) -> torch.Tensor:
         """Quantiles (G, B, T, A) of SfdaNet.forward; local_view (G, B, C, R, R) numpy or
-        tensor, positions / dc / adc as in v_sal, taus (G, B, T)."""
+        tensor, positions / dc / adc / memory as in v_sal, taus (G, B, T)."""
         with torch.inference_mode():
             view = torch.as_tensor(local_view, dtype=torch.float32, device=self.device)
-            h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc))
+            h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc, memory))
             return self.net.head(h, taus)
 
 

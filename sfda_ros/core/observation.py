@@ -7,6 +7,9 @@
 - positional matrix: (..., X, Y), 1 at the agent's cell (built where it is needed; replay and
   messages carry the position instead).
 - DC and ADC planes: (B, N, X, Y).
+- seen memory (networks with model.memory 'seen'; beyond the paper): (B, N, X, Y), for each
+  cell decay ** (steps since it was last in the agent's local view), 0 if never; kept by
+  `SeenMemory` from the agent's own positions alone, so any node can keep it.
 """
 
 from __future__ import annotations
@@ -103,3 +106,52 @@ def positional_matrix(positions: np.ndarray, shape: tuple[int, int],
     flat = positions.reshape(-1, 2)
     planes[np.arange(len(flat)), flat[:, 0] * shape[1] + flat[:, 1]] = 1
     return planes.reshape(*lead, *shape)
+
+
+NEVER_SEEN = 255
+"""SeenMemory age of a cell never in view (or too long ago to matter: decay ** 255 ~ 0)."""
+
+
+def seen_planes(ages: np.ndarray, decay: float) -> np.ndarray:
+    """(..., X, Y) uint8 ages -> (..., X, Y) float32 decay ** age, 0 where NEVER_SEEN."""
+    ages = np.asarray(ages)
+    powers = np.float32(decay) ** np.arange(NEVER_SEEN + 1, dtype=np.float32)
+    powers[NEVER_SEEN] = 0.0
+    return powers[ages]
+
+
+class SeenMemory:
+    """For B x N agents, how many steps ago each cell was last inside the agent's view.
+
+    `update(positions)` once per decision: every age grows by one (saturating at NEVER_SEEN)
+    and the cells of the view around the agent's position become 0. An agent whose position is
+    neither its last one nor a neighbour of it (a new episode, a restarted sim) starts afresh.
+    """
+
+    def __init__(self, n_envs: int, n_agents: int, shape: tuple[int, int], view_size: int = 7):
+        self.shape = (int(n_envs), int(n_agents)) + tuple(int(s) for s in shape)
+        self.radius = view_size // 2
+        self.reset()
+
+    def reset(self) -> None:
+        self.ages = np.full(self.shape, NEVER_SEEN, dtype=np.uint8)
+        self.last_positions = None
+
+    def update(self, positions: np.ndarray) -> np.ndarray:
+        """positions (B, N, 2) int -> the ages after this step, (B, N, X, Y) uint8 (a view)."""
+        positions = np.asarray(positions, dtype=np.int64)
+        if self.last_positions is not None:
+            jumped = np.abs(positions - self.last_positions).sum(-1) > 1
+            self.ages[jumped] = NEVER_SEEN
+        self.last_positions = positions.copy()
+        self.ages[self.ages < NEVER_SEEN] += 1
+        x_size, y_size = self.shape[2:]
+        r = self.radius
+        for b, n in np.ndindex(*self.shape[:2]):
+            x, y = positions[b, n]
+            self.ages[b, n, max(0, x - r):x + r + 1, max(0, y - r):y + r + 1] = 0
+        return self.ages
+
+    def planes(self, decay: float) -> np.ndarray:
+        """(B, N, X, Y) float32 network input (seen_planes)."""
+        return seen_planes(self.ages, decay)

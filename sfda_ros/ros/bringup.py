@@ -48,7 +48,8 @@ def parse_args(argv):
     parser.add_argument('--seed', type=int, default=None)
     parser.add_argument('--policy', default='auto',
                         help='auto (shipped checkpoint, else greedy), checkpoint, greedy, '
-                             'adc_greedy, random, untrained_sfda7, untrained_sfda6')
+                             'adc_greedy, local_greedy, local_adc_greedy, random, '
+                             'untrained_sfda7, untrained_sfda6')
     parser.add_argument('--checkpoint', default='', help='checkpoint for --policy checkpoint')
     parser.add_argument('--compose', action='store_true',
                         help='run the N policy nodes in one process (one executor)')

@@ -11,20 +11,14 @@ import sys
 
 import numpy as np
 
-from sfda_ros.core.baselines import make_scripted_policy, SCRIPTED_POLICIES
+from sfda_ros.core.baselines import SCRIPTED_POLICIES
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import load_scenario
 from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world
+from sfda_ros.training.evaluate import scripted_policy
 
 SCENARIOS = ('paper_biased', 'pattern1', 'pattern2', 'exp2')
-
-
-def scripted_act(name: str, seed: int):
-    """An ActFn playing the scripted policy `name` on the full game state."""
-    policy = make_scripted_policy(name, seed)
-    return lambda game: policy.act(game.walls, game.objects, game.positions, game.dcs,
-                                   game.adcs)
 
 
 def evaluate_scripted(name: str, scenario: str, episodes: int, seed: int) -> RolloutStats:
@@ -33,7 +27,7 @@ def evaluate_scripted(name: str, scenario: str, episodes: int, seed: int) -> Rol
     world = load_world(config.map, config.cell_size)
     cases = load_scenario(scenario, world.shape, config.n_agents).cases
     return RolloutStats.concatenate([
-        run_episodes(world, config, case.dcs, scripted_act(name, seed + k), episodes, seed,
+        run_episodes(world, config, case.dcs, scripted_policy(name, seed + k), episodes, seed,
                      schedule=case.schedule)
         for k, case in enumerate(cases)])
 

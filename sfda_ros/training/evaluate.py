@@ -1,6 +1,6 @@
 """Evaluate a checkpoint (greedy) or a scripted policy on DC scenarios; plot learning curves.
 
-    evaluate --checkpoint PATH | --policy random|greedy|adc_greedy
+    evaluate --checkpoint PATH | --policy random|greedy|adc_greedy|local_greedy|local_adc_greedy
              --scenario paper_biased|pattern1|pattern2|exp2|FILE.yaml [--scenario ...]
              [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
              [--epsilon E] [--zero-adc]
@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
+from sfda_ros.core.baselines import SCRIPTED_POLICIES
 from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
@@ -34,6 +35,7 @@ from sfda_ros.core.dc_guard import DCGuard, guard_areas
 from sfda_ros.core.game import GameError
 from sfda_ros.core.loops import layered_avoid, LoopGuard
 from sfda_ros.core.model import Planes
+from sfda_ros.core.observation import SeenMemory
 from sfda_ros.core.plots import save_heatmaps
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.rollout import RolloutStats, run_episodes
@@ -58,10 +60,18 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     k = config.learner.n_action_quantiles
     guard = None
     area_guard = None
+    seen = None
 
     def act_fn(game):
-        nonlocal guard, area_guard
+        nonlocal guard, area_guard, seen
         hard = in_area = recent = None
+        memory = None
+        if net.has_memory:
+            if seen is None or game.t == 0:
+                seen = SeenMemory(*game.positions.shape[:2], game.world.shape,
+                                  game.config.view_size)
+            seen.update(game.positions)
+            memory = seen.planes(net.config.memory_decay)
         if loop_guard:
             if guard is None or game.t == 0:      # a new game (run_episodes plays one at a time)
                 guard = LoopGuard(*game.positions.shape[:2], loop_memory)
@@ -80,7 +90,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
             adc_ids = adc_table.ids(np.zeros_like(game.adcs) if zero_adc else game.adcs)
             adc = Planes(adc_table.tensor(device), adc_ids)
         actions = act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
-                      device, avoid)
+                      device, avoid, memory)
         if guard is not None:
             guard.record(actions)
         return actions
@@ -88,10 +98,14 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
 
 
 def scripted_policy(name: str, seed: int):
+    """A rollout act function of a scripted policy (baselines.SCRIPTED_POLICIES); the local
+    scripts' memory starts afresh with every game (run_episodes plays one at a time)."""
     from sfda_ros.core.baselines import make_scripted_policy
     policy = make_scripted_policy(name, seed)
 
     def act_fn(game):
+        if game.t == 0:
+            policy.reset()
         return policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
     return act_fn
 
@@ -299,8 +313,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='evaluate', description=__doc__.split('\n')[0])
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument('--checkpoint', help='a training checkpoint (.pt)')
-    who.add_argument('--policy', choices=('random', 'greedy', 'adc_greedy'),
-                     help='a scripted baseline instead of a checkpoint')
+    who.add_argument('--policy', choices=SCRIPTED_POLICIES,
+                     help='a scripted baseline instead of a checkpoint (local_*: the '
+                     "networks' information)")
     parser.add_argument('--scenario', action='append', default=None,
                         help='paper_biased, pattern1, pattern2, exp2, random or a YAML file '
                         '(repeatable; default paper_biased)')

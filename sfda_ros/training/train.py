@@ -279,33 +279,7 @@ class Trainer:
         self.learner.forget_target_planes()
 
     def _warm_start(self, path: str) -> None:
-        """Online and target networks start from the weights of checkpoint `path`.
-
-        The source may be independent learners with the paper's per-agent view while this run
-        trains one shared network on the N-independent 'self_others' view: its weights are
-        adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
-        the per-agent ones). Everything else (model, team size) must match.
-        """
-        data = load_checkpoint(path, self.device)
-        source = data['config_object']
-        mine = self.config
-        layout_change = (source.game.agent_channels, source.learner.shared_params) != \
-            (mine.game.agent_channels, mine.learner.shared_params)
-        if source.model != mine.model or source.game.n_agents != mine.game.n_agents:
-            raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
-                                  'from this config')
-        weights = data['weights']
-        try:
-            if layout_change:
-                if source.learner.shared_params and not mine.learner.shared_params:
-                    raise ValueError('a shared network cannot start independent learners')
-                weights = adapt_weights(weights, source.game.agent_channels,
-                                        source.game.n_agents, self.learner.online,
-                                        mine.game.agent_channels)
-            self.learner.online.load_state_dict(weights)
-        except (RuntimeError, ValueError, KeyError) as exc:
-            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
-                from exc
+        warm_start(self.learner.online, self.config, path, self.device)
         self.learner.sync_target()
 
     def _resume(self, path: str) -> None:
@@ -348,14 +322,69 @@ class Trainer:
                 csv.writer(stream).writerows(kept)
 
 
+def warm_start(net, config: Config, path: str, device='cpu') -> None:
+    """Load the online weights of checkpoint `path` into `net` (built from `config`).
+
+    The source may be independent learners with the paper's per-agent view while `config`
+    trains one shared network on the N-independent 'self_others' view: its weights are
+    adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
+    the per-agent ones). Everything else (model, team size) must match; CheckpointError if not.
+    """
+    data = load_checkpoint(path, device)
+    source = data['config_object']
+    layout_change = (source.game.agent_channels, source.learner.shared_params) != \
+        (config.game.agent_channels, config.learner.shared_params)
+    if source.model != config.model or source.game.n_agents != config.game.n_agents:
+        raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
+                              'from this config')
+    weights = data['weights']
+    try:
+        if layout_change:
+            if source.learner.shared_params and not config.learner.shared_params:
+                raise ValueError('a shared network cannot start independent learners')
+            weights = adapt_weights(weights, source.game.agent_channels,
+                                    source.game.n_agents, net, config.game.agent_channels)
+        net.load_state_dict(weights)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+            from exc
+
+
+def run_until_signalled(trainer, prog: str, n_envs: int) -> tuple[dict | None, int]:
+    """trainer.run() with SIGINT / SIGTERM asking it to stop after the current round (it
+    sets trainer.stop_requested and checkpoints); a second signal stops at once.
+
+    Returns (the run's summary, 0), or (None, 130) after a second signal.
+    """
+    def on_signal(signum, _frame):
+        if trainer.stop_requested:
+            raise KeyboardInterrupt
+        trainer.stop_requested = True
+        print(f'{prog}: {signal.Signals(signum).name}: finishing this round of '
+              f'{n_envs} episodes, then a checkpoint (again: stop now)',
+              file=sys.stderr, flush=True)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return trainer.run(), 0
+    except KeyboardInterrupt:
+        print(f'{prog}: stopped; the last checkpoint is the one to resume from',
+              file=sys.stderr)
+        return None, 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def default_run_dir(config: Config) -> str:
     stamp = time.strftime('%Y%m%d_%H%M%S')
     return os.path.join(config.train.run_dir, f'{config.model.kind}_iqn_s{config.train.seed}_'
                                               f'{stamp}')
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog='train', description=__doc__.split('\n')[0])
+def parse_args(argv=None, prog: str = 'train',
+               description: str = __doc__.split('\n')[0]) -> argparse.Namespace:
+    """The command line of `train` (and of `imitate`, which takes the same options)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument('--config', help='training YAML (config/train/*.yaml)')
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='SECTION.KEY=VALUE', help='override a config value (repeatable)')
@@ -379,8 +408,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def resolve_run(args: argparse.Namespace, prog: str) -> tuple[Config, str] | None:
+    """(config, run directory) of a command line, or None after printing why not (exit 2)."""
     from sfda_ros.core.config import ConfigError
     try:
         if args.resume:
@@ -397,11 +426,20 @@ def main(argv=None) -> int:
         if args.device:
             config = config.with_overrides([f'train.device={args.device}'])
     except (ConfigError, CheckpointError) as exc:
-        print(f'train: {exc}', file=sys.stderr)
-        return 2
+        print(f'{prog}: {exc}', file=sys.stderr)
+        return None
     if config.train.device == 'cuda' and not torch.cuda.is_available():
-        print('train: --device cuda but no CUDA device is available', file=sys.stderr)
+        print(f'{prog}: --device cuda but no CUDA device is available', file=sys.stderr)
+        return None
+    return config, run_dir
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    resolved = resolve_run(args, 'train')
+    if resolved is None:
         return 2
+    config, run_dir = resolved
     os.makedirs(run_dir, exist_ok=True)
     try:
         trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
@@ -410,22 +448,9 @@ def main(argv=None) -> int:
         return 2
     print(f'train: run directory {run_dir}', file=sys.stderr)
 
-    def on_signal(signum, _frame):
-        if trainer.stop_requested:
-            raise KeyboardInterrupt
-        trainer.stop_requested = True
-        print(f'train: {signal.Signals(signum).name}: finishing this round of '
-              f'{config.train.n_envs} episodes, then a checkpoint (again: stop now)',
-              file=sys.stderr, flush=True)
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        summary = trainer.run()
-    except KeyboardInterrupt:
-        print('train: stopped; the last checkpoint is the one to resume from', file=sys.stderr)
-        return 130
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    summary, status = run_until_signalled(trainer, 'train', config.train.n_envs)
+    if summary is None:
+        return status
     if trainer.stop_requested:
         print(f"train: stopped after episode {summary['episodes']}; resume with --resume "
               f"{os.path.join(run_dir, 'last.pt')}", file=sys.stderr)

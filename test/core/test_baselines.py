@@ -61,3 +61,97 @@ def test_greedy_beats_random_and_respects_dcs():
                                            game.dcs)).rewards.sum(axis=1)
         scores[name] = reward.mean()
     assert scores['greedy'] > scores['random'] + 150
+
+
+def _one_step(name, game, adcs=None):
+    policy = make_scripted_policy(name, seed=0)
+    return policy.act(game.walls, game.objects, game.positions, game.dcs,
+                      game.adcs if adcs is None else adcs)
+
+
+def test_local_scripts_go_for_an_object_in_view_and_ignore_one_out_of_it():
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
+    place(game, [(10, 12)], objects=[(12, 12)])          # in view, two cells right
+    for name in ('local_greedy', 'local_adc_greedy'):
+        assert _one_step(name, game)[0, 0] == 3
+    place(game, [(10, 12)], objects=[(20, 12)])          # out of view: greedy sees it ...
+    assert _one_step('greedy', game)[0, 0] == 3
+    moves = set()                                        # ... a local script does not
+    for seed in range(8):
+        policy = make_scripted_policy('local_greedy', seed=seed)
+        moves.add(int(policy.act(game.walls, game.objects, game.positions, game.dcs,
+                                 game.adcs)[0, 0]))
+    assert moves != {3}
+
+
+def test_local_script_explores_its_dc_and_keeps_its_waypoint():
+    """With nothing in view an agent heads for a cell of its DC it has not seen, and goes on
+    toward it; an agent outside its DC walks into it."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
+    place(game, [(10, 5)])
+    game.set_dcs(named_dc('upper', world.shape)[None])
+    policy = make_scripted_policy('local_greedy', seed=0)
+    ys = [10 - 5]
+    for _ in range(12):
+        action = policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+        game.step(action)
+        ys.append(int(game.positions[0, 0, 1]))
+    assert ys[-1] >= 12 and ys == sorted(ys)             # straight into the upper half
+    waypoint = policy.waypoint[0, 0].copy()
+    assert named_dc('upper', world.shape)[tuple(waypoint)]
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert (policy.waypoint[0, 0] == waypoint).all() or \
+        policy.last_seen[0, 0][tuple(waypoint)] == policy.t   # kept, or reached its view
+
+
+def test_local_adc_greedy_sends_the_free_agent_to_the_open_area():
+    world = load_world('central_room')
+    case = load_scenario('pattern1', world.shape, 4).cases[0]   # 1-3 lower, agent 0 entire
+    upper = named_dc('upper', world.shape)
+    shares = {}
+    for name in ('local_greedy', 'local_adc_greedy'):
+        game = Game(world, GameConfig(), n_envs=4, seed=1)
+        game.reset(case.dcs)
+        policy = make_scripted_policy(name, seed=0)
+        in_upper = total = 0
+        while not game.done:
+            result = game.step(policy.act(game.walls, game.objects, game.positions, game.dcs,
+                                          game.adcs))
+            got = result.collected[:, 0]
+            total += got.sum()
+            in_upper += upper[result.positions[got, 0, 0], result.positions[got, 0, 1]].sum()
+        shares[name] = in_upper / total
+    assert shares['local_adc_greedy'] > 0.95 and shares['local_greedy'] < 0.8, shares
+
+
+def test_local_scripts_forget_on_reset_and_on_a_jump():
+    game = box_game(1)
+    policy = make_scripted_policy('local_greedy', seed=0)
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert (policy.last_seen >= 0).any()
+    place(game, [(5, 3)])                                 # not a neighbour: a new episode
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert policy.last_seen[0, 0, 1, 1] == -1 or policy.last_seen[0, 0, 1, 1] == policy.t
+    policy.reset()
+    assert policy.last_seen is None and policy.t == 0
+
+
+def test_local_scripts_collect_far_more_than_random_and_stay_in_their_dc():
+    world = load_world('central_room')
+    case = load_scenario('exp2', world.shape, 4).cases[0]
+    for name in ('local_greedy', 'local_adc_greedy'):
+        game = Game(world, GameConfig(), n_envs=4, seed=0)
+        game.reset(case.dcs)
+        policy = make_scripted_policy(name, seed=0)
+        reward = np.zeros(4)
+        outside = total = 0
+        while not game.done:
+            result = game.step(policy.act(game.walls, game.objects, game.positions,
+                                          game.dcs, game.adcs))
+            reward += result.rewards.sum(axis=1)
+            total += result.collected.sum()
+            outside += (result.collected & ~result.collected_in_dc).sum()
+        # (an object on the way to the DC is picked up in passing, as greedy does)
+        assert reward.mean() > 120 and outside <= 0.01 * total, (name, reward, outside)

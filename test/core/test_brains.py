@@ -38,9 +38,9 @@ def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
         calls = []
         original = brain.cache
 
-        def spy(local_view, positions_, dc_, adc_, taus):
+        def spy(local_view, positions_, dc_, adc_, taus, memory=None):
             calls.append(adc_)
-            return original(local_view, positions_, dc_, adc_, taus)
+            return original(local_view, positions_, dc_, adc_, taus, memory)
         brain.cache = spy
         for adc in adcs:
             brain.act(0, WORLD.walls, objects, positions, dc, adc)
@@ -211,3 +211,33 @@ def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadran
         inside.append(bool(open_quadrant[tuple(game.positions[0, 0])]))
     first = inside.index(True)
     assert all(inside[first:]) and brains[0].area_guard.guarded > 0
+
+
+def memory_brain(agent, seed=0):
+    config = Config.from_dict({'game': {'agent_channels': 'self_others'},
+                               'model': {'memory': 'seen'}, 'learner': {'shared_params': True}})
+    torch.manual_seed(seed)
+    return ModelBrain(build_model(config, SHAPE, 4), config, seed + agent, 'cpu')
+
+
+def test_a_brain_with_a_memory_keeps_it_and_batches_as_separate_nodes():
+    """The seen memory advances once per decision, from the agent's own positions; composed
+    brains give the actions of separate ones."""
+    n = 4
+    batched = [_FakeNode(i, memory_brain(i)) for i in range(n)]
+    solo = [memory_brain(i) for i in range(n)]
+    batch = TeamBatch(batched, start_timer=lambda delay, run: (lambda: None))
+    game = Game(WORLD, GameConfig(), 1, 0)
+    dc = np.ones(SHAPE, bool)
+    adc = np.full(SHAPE, 3, np.float32)
+    for step in range(15):
+        objects, positions = game.objects[0].copy(), game.positions[0].copy()
+        for node in batched:
+            assert batch.submit(node, step, objects, positions, dc, adc)
+        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
+        assert [node.action for node in batched] == want
+        game.step(np.array([want]))
+    x, y = solo[0].seen.last_positions[0, 0]
+    assert solo[0].seen.ages[0, 0, x, y] == 0
+    assert (solo[0].seen.ages[0, 0] < 255).sum() >= 49
+    np.testing.assert_array_equal(solo[2].seen.ages, batched[2].brain.seen.ages)

@@ -240,3 +240,22 @@ def test_adapt_weights_to_one_shared_n_independent_network():
                     adc_scale=3.0)
     with pytest.raises(ValueError, match='does not fit'):
         adapt_weights(source.state_dict(), 'per_agent', 4, wrong, 'self_others')
+
+
+def test_a_memory_stream_is_one_more_conditional_stream():
+    net = make('sfda7', memory='seen').eval()
+    assert net.streams_order == ('position', 'dc', 'adc', 'memory')
+    assert stream_width(net.config) == 16                       # 64 / 4 streams
+    local_view, positions, dc, adc, taus = inputs()
+    memory = torch.rand(2, 3, *GRID)
+    with torch.inference_mode():
+        want = net(local_view, positions, dc, adc, taus, memory=memory)
+        other = net(local_view, positions, dc, adc, taus, memory=torch.zeros_like(memory))
+        with pytest.raises(ValueError, match='memory'):
+            net(local_view, positions, dc, adc, taus)
+    assert not torch.allclose(want, other)
+    got = ConditionalCache(net)(local_view, positions.numpy(), dc.numpy(), adc.numpy(), taus,
+                                memory.numpy())
+    assert torch.allclose(got, want, atol=1e-5)
+    with pytest.raises(ValueError, match='memory'):
+        ConditionalCache(net)(local_view, positions.numpy(), dc.numpy(), adc.numpy(), taus)

@@ -3,7 +3,8 @@ import numpy as np
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import Game
-from sfda_ros.core.observation import local_views, n_local_channels, positional_matrix
+from sfda_ros.core.observation import (local_views, n_local_channels, NEVER_SEEN,
+                                       positional_matrix, SeenMemory)
 from sfda_ros.core.world import load_world
 
 
@@ -59,3 +60,21 @@ def test_positional_matrix_is_one_hot():
     planes = positional_matrix(np.array([[[1, 2], [48, 24]]]), (49, 25))
     assert planes.shape == (1, 2, 49, 25)
     assert planes[0, 0, 1, 2] == 1 and planes[0, 1, 48, 24] == 1 and planes.sum() == 2
+
+
+def test_seen_memory_ages_every_cell_since_it_was_in_view():
+    memory = SeenMemory(1, 2, (12, 9), view_size=3)
+    memory.update(np.array([[[1, 1], [8, 6]]]))
+    memory.update(np.array([[[2, 1], [8, 6]]]))
+    ages = memory.ages[0, 0]
+    assert ages[3, 1] == 0 and ages[0, 0] == 1           # (0, 0) was seen one step ago
+    assert ages[4, 1] == NEVER_SEEN
+    assert memory.ages[0, 1, 8, 6] == 0 and memory.ages[0, 1, 7, 5] == 0
+    planes = memory.planes(0.5)
+    assert planes[0, 0, 0, 0] == 0.5 and planes[0, 0, 3, 1] == 1.0 and planes[0, 0, 4, 1] == 0
+    memory.update(np.array([[[9, 5], [8, 7]]]))          # agent 0 jumped: a new episode
+    assert (memory.ages[0, 0] < NEVER_SEEN).sum() == 9
+    assert memory.ages[0, 1, 8, 5] == 1 and memory.ages[0, 1, 8, 8] == 0
+    for _ in range(300):                                 # ages saturate, never wrap
+        memory.update(np.array([[[9, 5], [8, 7]]]))
+    assert memory.ages[0, 1, 8, 5] == NEVER_SEEN and memory.ages.max() == NEVER_SEEN

@@ -1,0 +1,193 @@
+"""Privileged-teacher imitation (beyond the paper): labels, the aggregated dataset, the loss.
+
+A full-state scripted teacher (`adc_greedy`: it sees every object, DC and ADC) labels each
+state the student visits with the set of its best first moves; the student, the sfDA7 network
+with the paper's observation (local view, position, DC, ADC), learns to rank one of them first
+(DAgger: Ross et al. 2011; the large-margin loss of DQfD, Hester et al. 2018). The training loop
+is `sfda_ros/training/imitate.py`.
+
+Labels are sets, not single moves: on a grid several first moves are often equally short, and
+forcing one of them at random would teach the student noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from sfda_ros.core.baselines import ScriptedPolicy
+from sfda_ros.core.observation import seen_planes
+
+UNLABELLED = 0
+"""A label mask with no bit set: the teacher has no target (nothing reachable)."""
+
+
+def teacher_labels(teacher: ScriptedPolicy, walls: np.ndarray, objects: np.ndarray,
+                   positions: np.ndarray, dcs: np.ndarray, adcs: np.ndarray) -> np.ndarray:
+    """The teacher's best first moves.
+
+    Args: as ScriptedPolicy.act (walls (X, Y), objects (B, X, Y), positions (B, N, 2), dcs and
+        adcs (B, N, X, Y)).
+    Returns:
+        (B, N, A) bool: the moves whose path to the teacher's nearest target is shortest; all
+        False where no target is reachable (the sample teaches nothing).
+    """
+    cost = teacher.first_step_costs(walls, objects, positions, dcs, adcs)
+    best = cost.min(axis=-1, keepdims=True)
+    reachable = best < np.iinfo(np.int32).max
+    return (cost == best) & reachable
+
+
+def pack_labels(best: np.ndarray) -> np.ndarray:
+    """(..., A) bool -> (...) uint8 bit masks (bit a set: move a is one of the best)."""
+    weights = (1 << np.arange(best.shape[-1])).astype(np.uint8)
+    return (best.astype(np.uint8) * weights).sum(axis=-1).astype(np.uint8)
+
+
+def unpack_labels(masks: torch.Tensor, n_actions: int) -> torch.Tensor:
+    """(...) uint8 / int bit masks -> (..., A) bool."""
+    bits = torch.arange(n_actions, device=masks.device)
+    return (masks.long().unsqueeze(-1) >> bits) & 1 == 1
+
+
+def imitation_loss(q_mean: torch.Tensor, best: torch.Tensor, kind: str = 'margin',
+                   margin: float = 0.8) -> torch.Tensor:
+    """Per-sample loss that is zero when one of the teacher's best moves leads.
+
+    Args:
+        q_mean: (b, A) the student's mean quantiles (its action values).
+        best: (b, A) bool, at least one True per row.
+        kind: 'margin': relu(max_{a not best} Q + margin - max_{a best} Q) (DQfD's margin with
+            a set of expert moves); 'ce': -log sum_{a best} softmax(Q)_a.
+    Returns:
+        (b,) float.
+    """
+    if kind == 'margin':
+        low = torch.finfo(q_mean.dtype).min
+        top_best = q_mean.masked_fill(~best, low).amax(dim=-1)
+        top_other = q_mean.masked_fill(best, low).amax(dim=-1)
+        all_best = best.all(dim=-1)
+        return torch.where(all_best, torch.zeros_like(top_best),
+                           F.relu(top_other + margin - top_best))
+    if kind == 'ce':
+        log_p = F.log_softmax(q_mean, dim=-1)
+        return -torch.logsumexp(log_p.masked_fill(~best, float('-inf')), dim=-1)
+    raise ValueError(f"imitation loss {kind!r}: expected 'margin' or 'ce'")
+
+
+class LabelledStates:
+    """Ring buffer of labelled agent-states (DAgger's aggregate), compact storage.
+
+    Per sample: the local view (C, R, R) uint8, the position (2,) int16, DC and ADC ids (int32
+    rows of the trainer's plane tables), the teacher's best moves as a uint8 bit mask and, for
+    a student with a memory, its seen-memory ages (X, Y) uint8 (core.observation.SeenMemory).
+    """
+
+    def __init__(self, capacity: int, n_channels: int, view_size: int,
+                 memory_shape: tuple[int, int] | None = None):
+        self.capacity = int(capacity)
+        self.memory = None if memory_shape is None else \
+            np.zeros((capacity,) + tuple(memory_shape), np.uint8)
+        self.local_view = np.zeros((capacity, n_channels, view_size, view_size), np.uint8)
+        self.positions = np.zeros((capacity, 2), np.int16)
+        self.dc_id = np.zeros(capacity, np.int32)
+        self.adc_id = np.zeros(capacity, np.int32)
+        self.labels = np.zeros(capacity, np.uint8)
+        self.cursor = 0
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def _stores(self) -> tuple[str, ...]:
+        names = ('local_view', 'positions', 'dc_id', 'adc_id', 'labels')
+        return names + (('memory',) if self.memory is not None else ())
+
+    def add(self, local_view, positions, dc_id, adc_id, labels, memory=None) -> int:
+        """Append M samples (leading axes are flattened); unlabelled ones are skipped.
+
+        local_view (..., C, R, R), positions (..., 2), dc_id / adc_id / labels (...) and
+        memory (..., X, Y) uint8 ages (a dataset with a memory) with the same leading axes.
+        Returns the number kept.
+        """
+        labels = np.asarray(labels, np.uint8).reshape(-1)
+        keep = labels != UNLABELLED
+        arrays = [np.asarray(local_view).reshape(-1, *self.local_view.shape[1:])[keep],
+                  np.asarray(positions).reshape(-1, 2)[keep],
+                  np.asarray(dc_id).reshape(-1)[keep], np.asarray(adc_id).reshape(-1)[keep],
+                  labels[keep]]
+        if self.memory is not None:
+            if memory is None:
+                raise ValueError('this dataset keeps the seen memory: pass memory=')
+            arrays.append(np.asarray(memory).reshape(-1, *self.memory.shape[1:])[keep])
+        m = int(keep.sum())
+        slots = (self.cursor + np.arange(m)) % self.capacity
+        for name, values in zip(self._stores(), arrays):
+            getattr(self, name)[slots] = values
+        self.cursor = int((self.cursor + m) % self.capacity)
+        self.size = min(self.capacity, self.size + m)
+        return m
+
+    def sample(self, batch_size: int, rng: np.random.Generator, device='cpu',
+               group: int = 1, window: int = 0, memory_decay: float = 0.98) -> dict:
+        """A random batch as tensors laid out for one shared network (G = 1, b, ...); with a
+        memory, 'memory' holds its planes (seen_planes of the ages with memory_decay).
+
+        group > 1: batch_size // group anchors are drawn uniformly, and each brings group - 1
+        more samples with the same DC and ADC ids drawn from the `window` samples around it
+        (one round's worth: the same agent's episode). The conditional streams then encode
+        batch_size / group planes instead of up to batch_size, the cost of the batch falls by
+        about a third and every sample is still drawn from the whole aggregate.
+        """
+        if group <= 1 or window <= 0:
+            idx = rng.integers(0, self.size, size=batch_size)
+        else:
+            anchors = rng.integers(0, self.size, size=-(-batch_size // group))
+            picks = []
+            for anchor in anchors:
+                lo, hi = max(0, anchor - window), min(self.size, anchor + window + 1)
+                near = np.arange(lo, hi)
+                same = near[(self.dc_id[lo:hi] == self.dc_id[anchor])
+                            & (self.adc_id[lo:hi] == self.adc_id[anchor])]
+                picks.append(anchor)
+                picks.extend(rng.choice(same, group - 1))
+            idx = np.asarray(picks[:batch_size])
+
+        def take(array, dtype):
+            return torch.as_tensor(array[idx]).to(device=device, dtype=dtype).unsqueeze(0)
+        batch = {'local_view': take(self.local_view, torch.float32),
+                 'positions': take(self.positions, torch.int64),
+                 'dc_id': take(self.dc_id, torch.int64), 'adc_id': take(self.adc_id, torch.int64),
+                 'labels': take(self.labels, torch.uint8)[0], 'memory': None}
+        if self.memory is not None:
+            planes = seen_planes(self.memory[idx], memory_decay)
+            batch['memory'] = torch.from_numpy(planes).to(device).unsqueeze(0)
+        return batch
+
+    def used_plane_ids(self) -> tuple[np.ndarray, np.ndarray]:
+        """The DC and ADC ids the kept samples reference."""
+        return self.dc_id[:self.size], self.adc_id[:self.size]
+
+    def remap_planes(self, dc_remap: np.ndarray, adc_remap: np.ndarray) -> None:
+        """Rewrite the ids after the plane tables were compacted (PlaneTable.compact)."""
+        self.dc_id[:self.size] = dc_remap[self.dc_id[:self.size]]
+        self.adc_id[:self.size] = adc_remap[self.adc_id[:self.size]]
+
+    def state_dict(self) -> dict:
+        n = self.size
+        state = {'capacity': self.capacity, 'cursor': self.cursor, 'size': n}
+        for name in self._stores():
+            state[name] = torch.from_numpy(getattr(self, name)[:n].copy())
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        n = int(state['size'])
+        if n > self.capacity:
+            raise ValueError(f'the saved dataset holds {n} samples; capacity is {self.capacity}')
+        if ('memory' in state) != (self.memory is not None):
+            raise ValueError('the saved dataset and this one disagree on the seen memory')
+        for name in self._stores():
+            getattr(self, name)[:n] = state[name].numpy()
+        self.size = n
+        self.cursor = int(state['cursor']) % self.capacity if n == self.capacity else n

@@ -1,0 +1,385 @@
+"""Privileged-teacher training of the users' policy: DAgger from the full-state adc_greedy.
+
+    imitate --config config/train/sfda7_teacher.yaml [--set section.key=value ...]
+            [--device cpu|cuda] [--resume CKPT] [--run-dir DIR] [--no-progress]
+
+Beyond the paper (the faithful pair is trained by `train`). The student is the sfDA7 network
+with the paper's observation and architecture: one network shared by all agents on the
+N-independent local view, so one checkpoint drives any team size. Each round plays
+train.n_envs episodes on rich DCs (core/dc_sampler.py) for every team size of
+imitation.team_sizes. In every state the teacher (imitation.teacher, which sees every object)
+names its best moves; each agent's move is the teacher's with probability beta and the
+student's otherwise (with the loop guard, as the policy node plays), beta decaying from
+imitation.beta_start to beta_end. Every labelled agent-state joins the aggregated dataset
+(DAgger), and imitation.updates_per_round gradient steps of imitation.loss follow. The result
+is an ordinary checkpoint (model sfda7, IQN head): `train --set train.init_from=...`
+fine-tunes it on the game's reward.
+
+Run directory: config.yaml, progress.csv (one row per round: beta, the team figures of the
+round's episodes, the student's agreement with the teacher on its own states, loss, samples
+per second), checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), last.pt,
+best.pt (the highest mean team reward, between two checkpoints, of rounds the student played
+almost alone: beta <= 0.05) and
+dataset.pt (the aggregate at last.pt, for an exact resume).
+
+Ctrl-C / SIGTERM: the round finishes, a checkpoint is written, exit 0; `--resume
+RUN_DIR/last.pt` goes on.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import glob
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+from sfda_ros.core.agent import act
+from sfda_ros.core.baselines import ScriptedPolicy
+from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_checkpoint,
+                                      save_checkpoint)
+from sfda_ros.core.config import Config, save_config
+from sfda_ros.core.dc_sampler import DCSampler
+from sfda_ros.core.game import Game, GameError
+from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
+                                     teacher_labels, unpack_labels)
+from sfda_ros.core.loops import layered_avoid, LoopGuard
+from sfda_ros.core.model import build_model, N_ACTIONS, Planes
+from sfda_ros.core.observation import n_local_channels, SeenMemory
+from sfda_ros.core.replay import PlaneTable
+from sfda_ros.core.world import load_world, WorldError
+from sfda_ros.training.train import (parse_args, resolve_run, run_until_signalled,
+                                     warm_start)
+
+PLANE_TABLE_COMPACT_AT = 6000
+LOOP_MEMORY = 8                 # the policy node's default loop_memory
+GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
+STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
+CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
+              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s')
+
+
+class ImitationTrainer:
+    """DAgger rounds until imitation.rounds are done; `run()` returns a summary."""
+
+    def __init__(self, config: Config, run_dir: str, device: str | None = None,
+                 resume: str | None = None, progress: bool = True):
+        if not config.learner.shared_params:
+            raise CheckpointError('imitate trains one network shared by all agents: set '
+                                  'learner.shared_params: true')
+        self.config = config
+        self.run_dir = run_dir
+        self.device = torch.device(device or config.train.device)
+        self.progress = progress
+        self.stop_requested = False
+        t, g, im = config.train, config.game, config.imitation
+        if t.threads > 0:
+            torch.set_num_threads(t.threads)
+        torch.manual_seed(t.seed)
+        self.rng = np.random.default_rng([t.seed, 2])
+        self.world = load_world(g.map, g.cell_size)
+        self.team_sizes = tuple(im.team_sizes) or (g.n_agents,)
+        self.n_channels = n_local_channels(g.n_agents, g.agent_channels)
+        self.net = build_model(config, self.world.shape, self.n_channels).to(self.device)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learner.lr,
+                                          eps=config.learner.adam_eps)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(t.seed + 1)
+        self.teacher = ScriptedPolicy(im.teacher, seed=t.seed + 2)
+        per_size = max(1, t.n_envs // len(self.team_sizes))
+        self.games = []
+        for k, n in enumerate(self.team_sizes):
+            game_config = dataclasses.replace(g, n_agents=n)
+            game = Game(self.world, game_config, n_envs=per_size, seed=t.seed * 1000 + k)
+            sampler = DCSampler(t.dc_sampler, t.dc_set, self.world.object_area, n)
+            self.games.append((game, sampler))
+        self.dataset = LabelledStates(im.dataset_capacity, self.n_channels, g.view_size,
+                                      self.world.shape if self.net.has_memory else None)
+        self._round_samples = sum(game.n_envs * game.n_agents for game, _ in self.games) * \
+            g.episode_steps
+        self.dc_table = PlaneTable(self.world.shape)
+        self.adc_table = PlaneTable(self.world.shape)
+        self.round = 0
+        self.episodes = 0
+        self.samples_seen = 0
+        self.beta = im.beta_start
+        self.best_reward = -math.inf
+        self.wall_before = 0.0
+        self.window_rewards: list[float] = []
+        os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
+        if resume:
+            self._resume(resume)
+        elif t.init_from:
+            warm_start(self.net, config, t.init_from, self.device)
+        save_config(config, os.path.join(run_dir, 'config.yaml'))
+        self.csv_path = os.path.join(run_dir, 'progress.csv')
+        if not os.path.exists(self.csv_path) or self.round == 0:
+            with open(self.csv_path, 'w', newline='', encoding='utf-8') as stream:
+                csv.writer(stream).writerow(CSV_FIELDS)
+
+    # ------------------------------------------------------------------ one round
+    def _adc_planes(self, game: Game) -> np.ndarray:
+        """(B, N, X, Y) ADCs rescaled so that the network's fixed adc_scale reads them as the
+        fraction of the other agents covering a cell, for any team size (as fit_team)."""
+        n = game.n_agents
+        return game.adcs * (self.net.adc_scale / max(1, n - 1))
+
+    def _play(self, game: Game, sampler: DCSampler) -> dict:
+        """One episode in each of the game's environments; the aggregate grows."""
+        b, n = game.n_envs, game.n_agents
+        game.reset(sampler.draw(self.rng, b))
+        dc_ids = self.dc_table.ids(game.dcs)
+        adc_ids = self.adc_table.ids(self._adc_planes(game))
+        dc = Planes(self.dc_table.tensor(self.device), dc_ids)
+        adc = Planes(self.adc_table.tensor(self.device), adc_ids)
+        guard = LoopGuard(b, n, LOOP_MEMORY) if self.config.imitation.loop_guard else None
+        seen = SeenMemory(b, n, self.world.shape, game.config.view_size) \
+            if self.net.has_memory else None
+        decay = self.config.model.memory_decay
+        figures = {k: np.zeros(b) for k in ('objects', 'reward', 'in_dc', 'collisions')}
+        agree = labelled = 0
+        while not game.done:
+            obs = game.observe(np.uint8)
+            ages = seen.update(game.positions) if seen is not None else None
+            best = teacher_labels(self.teacher, game.walls, game.objects, game.positions,
+                                  game.dcs, game.adcs)                         # (B, N, A)
+            avoid = None
+            if guard is not None:
+                hard, recent = guard.avoid_parts(game.positions)
+                avoid = layered_avoid(hard, recent)
+            student = act(self.net, obs.local_view, obs.positions, dc, adc, 0.0,
+                          self.config.learner.n_action_quantiles, self.rng, self.generator,
+                          self.device, avoid,
+                          None if ages is None else seen.planes(decay))
+            has_label = best.any(-1)
+            chosen = np.take_along_axis(best, student[..., None], -1)[..., 0]
+            agree += int((chosen & has_label).sum())
+            labelled += int(has_label.sum())
+            ties = best + self.rng.random(best.shape) * 0.5
+            teacher = ties.argmax(-1)
+            use_teacher = has_label & (self.rng.random((b, n)) < self.beta)
+            actions = np.where(use_teacher, teacher, student)
+            self.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
+                             ages)
+            if guard is not None:
+                guard.record(actions)
+            result = game.step(actions)
+            figures['objects'] += result.collected.sum(1)
+            figures['reward'] += result.rewards.sum(1)
+            figures['in_dc'] += result.collected_in_dc.sum(1)
+            figures['collisions'] += result.collided.sum(1)
+            self.samples_seen += b * n
+        figures['agree'], figures['labelled'] = agree, labelled
+        return figures
+
+    def _learn(self) -> float:
+        """imitation.updates_per_round gradient steps on the aggregate; the mean loss."""
+        im, lc = self.config.imitation, self.config.learner
+        if len(self.dataset) < im.batch_size or im.updates_per_round == 0:
+            return float('nan')
+        dc_table = self.dc_table.tensor(self.device)
+        adc_table = self.adc_table.tensor(self.device)
+        losses = []
+        self.net.train()
+        for _ in range(im.updates_per_round):
+            batch = self.dataset.sample(im.batch_size, self.rng, self.device, im.batch_group,
+                                        self._round_samples, self.config.model.memory_decay)
+            taus = torch.rand(1, im.batch_size, lc.n_quantiles, generator=self.generator,
+                              device=self.device)
+            quantiles = self.net(batch['local_view'], batch['positions'],
+                                 Planes(dc_table, batch['dc_id']),
+                                 Planes(adc_table, batch['adc_id']), taus,
+                                 memory=batch['memory'])                   # (1, b, T, A)
+            best = unpack_labels(batch['labels'], N_ACTIONS)
+            loss = imitation_loss(quantiles[0].mean(dim=1), best, im.loss, im.margin).mean()
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.net.parameters(), GRAD_CLIP)
+            self.optimizer.step()
+            losses.append(float(loss.detach()))
+        self.net.eval()
+        return float(np.mean(losses))
+
+    def _round(self) -> dict:
+        if len(self.dc_table) + len(self.adc_table) > PLANE_TABLE_COMPACT_AT:
+            self._compact_plane_tables()
+        parts = [self._play(game, sampler) for game, sampler in self.games]
+        figures = {k: np.concatenate([p[k] for p in parts])
+                   for k in ('objects', 'reward', 'in_dc', 'collisions')}
+        labelled = sum(p['labelled'] for p in parts)
+        figures['agreement'] = sum(p['agree'] for p in parts) / max(1, labelled)
+        figures['beta'] = self.beta
+        figures['loss'] = self._learn()
+        self.round += 1
+        self.episodes += len(figures['objects'])
+        im = self.config.imitation
+        self.beta = max(im.beta_end, self.beta * im.beta_decay)
+        return figures
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> dict:
+        rounds = self.config.imitation.rounds
+        start = time.time()
+        samples_start = self.samples_seen
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=rounds, initial=self.round, unit='round', dynamic_ncols=True,
+                       file=sys.stderr)
+        every = self.config.train.checkpoint_every
+        figures = {}
+        try:
+            while self.round < rounds:
+                episodes_before = self.episodes
+                figures = self._round()
+                elapsed = time.time() - start
+                wall = self.wall_before + elapsed
+                rate = (self.samples_seen - samples_start) / max(1e-9, elapsed)
+                self._log(figures, rate, wall)
+                if figures['beta'] <= STUDENT_BETA:
+                    self.window_rewards.extend(figures['reward'].tolist())
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(reward=f"{figures['reward'].mean():.1f}",
+                                    agree=f"{figures['agreement']:.2f}",
+                                    beta=f"{figures['beta']:.2f}")
+                crossed = self.episodes // every > episodes_before // every
+                if crossed or self.round == rounds or self.stop_requested:
+                    self.save(wall)
+                if self.stop_requested:
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
+        return {'rounds': self.round, 'episodes': self.episodes, 'samples': self.samples_seen,
+                'wall_s': self.wall_before + time.time() - start,
+                'last_reward_mean': float(figures['reward'].mean()) if figures else None,
+                'run_dir': self.run_dir}
+
+    def _log(self, figures: dict, rate: float, wall: float) -> None:
+        row = [self.round, self.episodes, round(figures['beta'], 5),
+               float(figures['objects'].mean()), float(figures['reward'].mean()),
+               float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
+               round(figures['agreement'], 4), figures['loss'], len(self.dataset),
+               round(rate, 1), round(wall, 1)]
+        with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
+            csv.writer(stream).writerow(row)
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, wall: float) -> str:
+        """Write ckpt_<episode>.pt, last.pt, maybe best.pt and dataset.pt."""
+        t = self.config.train
+        if self.window_rewards:
+            score = float(np.mean(self.window_rewards))
+            self.window_rewards = []
+            if score > self.best_reward:
+                self.best_reward = score
+                save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config, self.net,
+                                {'counters': {'episodes': self.episodes, 'round': self.round,
+                                              'reward_mean': score}})
+        state = {'optimizer': self.optimizer.state_dict(),
+                 'counters': {'round': self.round, 'episodes': self.episodes,
+                              'samples': self.samples_seen, 'beta': self.beta,
+                              'best_reward': self.best_reward, 'wall_s': wall},
+                 'rng': self.rng.bit_generator.state,
+                 'teacher_rng': self.teacher.rng.bit_generator.state,
+                 'generator': self.generator.get_state(),
+                 'game_rngs': [[r.bit_generator.state for r in game.rngs]
+                               for game, _ in self.games],
+                 'game_episodes': [game.episode for game, _ in self.games],
+                 'dc_table': self.dc_table.state_dict(),
+                 'adc_table': self.adc_table.state_dict(),
+                 'torch_rng': torch.get_rng_state()}
+        path = os.path.join(self.run_dir, 'checkpoints', f'ckpt_{self.episodes:07d}.pt')
+        save_checkpoint(path, self.config, self.net, state)
+        save_checkpoint(os.path.join(self.run_dir, 'last.pt'), self.config, self.net, state)
+        atomic_torch_save({'round': self.round, 'dataset': self.dataset.state_dict()},
+                          os.path.join(self.run_dir, 'dataset.pt'))
+        periodic = sorted(glob.glob(os.path.join(self.run_dir, 'checkpoints', 'ckpt_*.pt')))
+        for old in periodic[:-max(1, t.keep_checkpoints)]:
+            os.unlink(old)
+        return path
+
+    def _compact_plane_tables(self) -> None:
+        dc_used, adc_used = self.dataset.used_plane_ids()
+        self.dataset.remap_planes(self.dc_table.compact(dc_used),
+                                  self.adc_table.compact(adc_used))
+
+    def _resume(self, path: str) -> None:
+        data = load_checkpoint(path, self.device)
+        state = data.get('training')
+        if not state or 'optimizer' not in state or 'game_episodes' not in state:
+            raise CheckpointError(f'checkpoint {path!r} holds no imitation state to resume '
+                                  'from')
+        self.net.load_state_dict(data['weights'])
+        self.optimizer.load_state_dict(state['optimizer'])
+        c = state['counters']
+        self.round, self.episodes = c['round'], c['episodes']
+        self.samples_seen, self.beta = c['samples'], c['beta']
+        self.best_reward, self.wall_before = c['best_reward'], c['wall_s']
+        self.rng.bit_generator.state = state['rng']
+        self.teacher.rng.bit_generator.state = state['teacher_rng']
+        self.generator.set_state(state['generator'])
+        if len(state['game_rngs']) != len(self.games) or any(
+                len(saved) != len(game.rngs)
+                for saved, (game, _) in zip(state['game_rngs'], self.games)):
+            raise CheckpointError(f'checkpoint {path!r} was trained with other team sizes or '
+                                  'environment counts')
+        for saved, episode, (game, _) in zip(state['game_rngs'], state['game_episodes'],
+                                             self.games):
+            for r, s in zip(game.rngs, saved):
+                r.bit_generator.state = s
+            game.episode = episode
+        self.dc_table.load_state_dict(state['dc_table'])
+        self.adc_table.load_state_dict(state['adc_table'])
+        torch.set_rng_state(state['torch_rng'])
+        dataset_path = os.path.join(self.run_dir, 'dataset.pt')
+        saved = torch.load(dataset_path, weights_only=True) \
+            if os.path.exists(dataset_path) else None
+        if saved is not None and saved['round'] == self.round:
+            self.dataset.load_state_dict(saved['dataset'])
+        else:
+            print(f'warning: no dataset saved at round {self.round} next to {path}; resuming '
+                  'with an empty aggregate (not an exact resume)', file=sys.stderr)
+        csv_path = os.path.join(self.run_dir, 'progress.csv')
+        if os.path.exists(csv_path):         # drop rows logged after the checkpoint
+            with open(csv_path, newline='', encoding='utf-8') as stream:
+                rows = list(csv.reader(stream))
+            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= self.round]
+            with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
+                csv.writer(stream).writerows(kept)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv, prog='imitate', description=__doc__.split('\n')[0])
+    resolved = resolve_run(args, 'imitate')
+    if resolved is None:
+        return 2
+    config, run_dir = resolved
+    os.makedirs(run_dir, exist_ok=True)
+    try:
+        trainer = ImitationTrainer(config, run_dir, resume=args.resume,
+                                   progress=not args.no_progress)
+    except (CheckpointError, GameError, WorldError) as exc:
+        print(f'imitate: {exc}', file=sys.stderr)
+        return 2
+    print(f'imitate: run directory {run_dir}', file=sys.stderr)
+    summary, status = run_until_signalled(trainer, 'imitate', config.train.n_envs)
+    if summary is None:
+        return status
+    if trainer.stop_requested:
+        print(f"imitate: stopped after round {summary['rounds']}; resume with --resume "
+              f"{os.path.join(run_dir, 'last.pt')}", file=sys.stderr)
+    print(f"imitate: done, {summary['rounds']} rounds, {summary['episodes']} episodes, "
+          f"{summary['samples']} labelled agent-states in {summary['wall_s']:.0f} s; last "
+          f"reward/episode {summary['last_reward_mean']}", file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

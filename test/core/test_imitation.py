@@ -1,0 +1,148 @@
+"""Privileged-teacher imitation: labels, the aggregate, the loss and the DAgger trainer."""
+import numpy as np
+import pytest
+import torch
+
+from sfda_ros.core.baselines import make_scripted_policy
+from sfda_ros.core.checkpoint import load_checkpoint
+from sfda_ros.core.config import ConfigError, load_config
+from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
+                                     teacher_labels, unpack_labels)
+from sfda_ros.training.imitate import ImitationTrainer, main
+
+from core_helpers import box_game, place  # noqa: I100
+
+TINY = 'config/train/tiny.yaml'
+QUICK = ['game.agent_channels=self_others', 'learner.shared_params=true',
+         'train.n_envs=2', 'train.dc_sampler=rich', 'train.checkpoint_every=2',
+         'imitation.rounds=2', 'imitation.updates_per_round=3', 'imitation.batch_size=16',
+         'imitation.dataset_capacity=2000']
+
+
+def test_labels_are_every_shortest_first_move_toward_the_teachers_target():
+    game = box_game(1)
+    place(game, [(3, 2)], objects=[(5, 3)])
+    teacher = make_scripted_policy('greedy')
+    best = teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
+                          game.adcs)
+    # (3, 2) -> (5, 3): up and right are both on a shortest path; down and left are not.
+    assert best[0, 0].tolist() == [True, False, False, True]
+    game.objects[0] = False                            # nothing to go to: no label
+    best = teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
+                          game.adcs)
+    assert not best.any()
+
+
+def test_label_masks_round_trip():
+    best = np.array([[True, False, False, True], [False, False, False, False],
+                     [False, True, True, True]])
+    masks = pack_labels(best)
+    assert masks.tolist() == [9, 0, 14]
+    assert unpack_labels(torch.as_tensor(masks), 4).numpy().tolist() == best.tolist()
+
+
+@pytest.mark.parametrize('kind', ['margin', 'ce'])
+def test_loss_accepts_any_best_move_and_punishes_the_others(kind):
+    q = torch.tensor([[0.0, 5.0, 0.0, 0.0], [0.0, 5.0, 0.0, 0.0]])
+    best = torch.tensor([[False, True, True, False], [True, False, False, False]])
+    loss = imitation_loss(q, best, kind, margin=0.8)
+    assert loss[0] < 0.05 and loss[1] > 4.0
+    all_best = imitation_loss(q[:1], torch.ones(1, 4, dtype=torch.bool), kind)
+    assert float(all_best) == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(ValueError, match='imitation loss'):
+        imitation_loss(q, best, 'hinge')
+
+
+def test_dataset_skips_unlabelled_states_wraps_and_saves_with_the_memory():
+    data = LabelledStates(5, 2, 3, memory_shape=(4, 2))
+    views = np.arange(4 * 2 * 3 * 3, dtype=np.uint8).reshape(4, 2, 3, 3)
+    labels = np.array([1, 0, 2, 4], dtype=np.uint8)
+    ages = np.full((4, 4, 2), 7, dtype=np.uint8)
+    assert data.add(views, np.ones((4, 2)), np.arange(4), np.arange(4), labels, ages) == 3
+    assert len(data) == 3 and data.dc_id[:3].tolist() == [0, 2, 3]
+    data.add(views, np.ones((4, 2)), np.arange(4) + 10, np.arange(4), labels, ages)
+    assert len(data) == 5 and data.cursor == 1 and data.dc_id[0] == 13
+    with pytest.raises(ValueError, match='memory'):
+        data.add(views, np.ones((4, 2)), np.arange(4), np.arange(4), labels)
+    batch = data.sample(6, np.random.default_rng(0), memory_decay=0.5)
+    assert batch['memory'].shape == (1, 6, 4, 2)
+    assert torch.allclose(batch['memory'], torch.full((1, 6, 4, 2), 0.5 ** 7))
+    copy = LabelledStates(5, 2, 3, memory_shape=(4, 2))
+    copy.load_state_dict(data.state_dict())
+    assert copy.cursor == data.cursor and (copy.labels == data.labels).all()
+    with pytest.raises(ValueError, match='seen memory'):
+        LabelledStates(5, 2, 3).load_state_dict(data.state_dict())
+
+
+def test_grouped_batches_share_planes_and_cover_the_aggregate():
+    data = LabelledStates(1000, 1, 3)
+    dc = np.repeat(np.arange(10), 100)                 # ten agent-episodes of 100 states
+    data.add(np.zeros((1000, 1, 3, 3)), np.zeros((1000, 2)), dc, dc, np.ones(1000))
+    rng = np.random.default_rng(0)
+    batch = data.sample(64, rng, group=8, window=100)
+    ids = batch['dc_id'][0].numpy()
+    assert len(ids) == 64 and len(np.unique(ids)) <= 8
+    assert (ids.reshape(8, 8) == ids.reshape(8, 8)[:, :1]).all()   # each group one plane
+    seen = set()
+    for _ in range(20):
+        seen |= set(data.sample(64, rng, group=8, window=100)['dc_id'][0].tolist())
+    assert seen == set(range(10))
+
+
+def test_config_refuses_a_bad_imitation_section():
+    with pytest.raises(ConfigError, match='imitation.loss'):
+        load_config(TINY, ['imitation.loss=l2'])
+    with pytest.raises(ConfigError, match='imitation.team_sizes'):
+        load_config(TINY, ['imitation.team_sizes=[2, 4]'])     # per-agent view: one size
+    with pytest.raises(ConfigError, match='model.memory'):
+        load_config(TINY, ['model.memory=lstm'])
+
+
+def test_trainer_needs_a_shared_network(tmp_path):
+    config = load_config(TINY, ['imitation.rounds=1'])
+    from sfda_ros.core.checkpoint import CheckpointError
+    with pytest.raises(CheckpointError, match='shared_params'):
+        ImitationTrainer(config, str(tmp_path), progress=False)
+
+
+def _weights(path):
+    return load_checkpoint(path)['weights']
+
+
+@pytest.mark.parametrize('memory', ['', 'seen'])
+def test_resume_equals_uninterrupted(tmp_path, memory):
+    extra = QUICK + [f'model.memory={memory}', 'imitation.team_sizes=[2, 3]',
+                     'imitation.beta_decay=0.5']
+    sets = sum((['--set', o] for o in extra), [])
+    whole = tmp_path / 'whole'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(whole)] + sets +
+                ['--set', 'imitation.rounds=4']) == 0
+    part = tmp_path / 'part'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(part)] + sets) == 0
+    assert main(['--resume', str(part / 'last.pt'), '--no-progress', '--set',
+                 'imitation.rounds=4']) == 0
+    a, b = _weights(whole / 'last.pt'), _weights(part / 'last.pt')
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    rows = (part / 'progress.csv').read_text().strip().splitlines()
+    assert [r.split(',')[0] for r in rows[1:]] == ['1', '2', '3', '4']
+
+
+def test_bad_command_lines_exit_2(tmp_path, capsys):
+    assert main(['--config', str(tmp_path / 'none.yaml'), '--run-dir', str(tmp_path)]) == 2
+    assert 'does not exist' in capsys.readouterr().err
+    assert main(['--config', TINY, '--run-dir', str(tmp_path), '--no-progress']) == 2
+    assert 'shared_params' in capsys.readouterr().err
+
+
+def test_the_student_learns_the_teacher_on_its_own_states(tmp_path):
+    """Agreement with the teacher on the states the student visits grows well above what an
+    untrained network reaches (tiny map, a few hundred steps)."""
+    config = load_config(TINY, QUICK + ['train.n_envs=8', 'imitation.rounds=12',
+                                        'imitation.updates_per_round=40',
+                                        'imitation.batch_size=64', 'learner.lr=0.002',
+                                        'imitation.dataset_capacity=50000'])
+    trainer = ImitationTrainer(config, str(tmp_path), progress=False)
+    trainer.run()
+    rows = (tmp_path / 'progress.csv').read_text().strip().splitlines()[1:]
+    agreement = [float(r.split(',')[7]) for r in rows]
+    assert np.mean(agreement[-3:]) > np.mean(agreement[:1]) + 0.2, agreement
