@@ -43,6 +43,7 @@ setup(
             'standin_robot = sfda_ros.launcher:standin_robot',
             'bringup = sfda_ros.launcher:bringup',
             'train = sfda_ros.launcher:train',
+            'imitate = sfda_ros.launcher:imitate',
             'evaluate = sfda_ros.launcher:evaluate',
             'baselines = sfda_ros.launcher:baselines',
             'reproduce = sfda_ros.launcher:reproduce',

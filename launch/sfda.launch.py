@@ -21,7 +21,8 @@ ARGUMENTS = {
     'n_agents': ('4', 'N, number of agents and policy nodes'),
     'scenario': ('pattern1', 'DC scenario in config/scenarios/'),
     'case': ('0', 'case of the scenario (index or name)'),
-    'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | random | untrained_sfda7'),
+    'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | local_greedy | '
+                             'local_adc_greedy | random | untrained_sfda7'),
     'checkpoint': ('', "checkpoint file for policy:=checkpoint; '': the shipped policy "
                        '(models/sfda7_rich.pt, else models/sfda7_iqn.pt)'),
     'episodes': ('0', 'episodes to play (0: forever)'),
@@ -29,9 +30,16 @@ ARGUMENTS = {
     'seed': ('0', 'game seed'),
     'mode': ('lockstep', 'lockstep | realtime'),
     'use_sim_time': ('false', 'policy and manager nodes follow /clock'),
+    'dc_guard': ('true', 'model policies keep instructed agents in their DC (a shield)'),
+    'gap_guard': ('false', 'model policies hold an uninstructed agent to the area no other DC '
+                           'covers'),
     'compose': ('false', 'true: the N policy nodes in one process (one batched forward pass)'),
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
 }
+
+
+def _true(text: str) -> bool:
+    return text.lower() in ('1', 'true', 'yes')
 
 
 def _nodes(context):
@@ -39,7 +47,7 @@ def _nodes(context):
     params_file = value['params_file'] or os.path.join(
         get_package_share_directory('sfda_ros'), 'config', 'ros', 'sfda.yaml')
     n_agents = int(value['n_agents'])
-    sim_time = value['use_sim_time'].lower() in ('1', 'true', 'yes')
+    sim_time = _true(value['use_sim_time'])
     sim = {'n_agents': n_agents, 'episodes': int(value['episodes']),
            'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
            'mode': value['mode']}
@@ -61,8 +69,9 @@ def _nodes(context):
                  'use_sim_time': sim_time}]),
     ]
     policy = {'policy': value['policy'], 'checkpoint': value['checkpoint'], 'n_agents': n_agents,
-              'seed': int(value['seed']), 'use_sim_time': sim_time}
-    if value['compose'].lower() in ('1', 'true', 'yes'):
+              'seed': int(value['seed']), 'use_sim_time': sim_time,
+              'dc_guard': _true(value['dc_guard']), 'gap_guard': _true(value['gap_guard'])}
+    if _true(value['compose']):
         # One process, namespaces agent_0..: the executable sets each node's agent_id itself.
         nodes.append(Node(package='sfda_ros', executable='policy', output='screen',
                           arguments=['--agents', ','.join(map(str, range(n_agents)))],
@@ -71,9 +80,7 @@ def _nodes(context):
     for i in range(n_agents):
         nodes.append(Node(
             package='sfda_ros', executable='policy', name='policy', namespace=f'agent_{i}',
-            output='screen', parameters=[params_file, {
-                'agent_id': i, 'policy': value['policy'], 'checkpoint': value['checkpoint'],
-                'n_agents': n_agents, 'seed': int(value['seed']), 'use_sim_time': sim_time}]))
+            output='screen', parameters=[params_file, {**policy, 'agent_id': i}]))
     return nodes
 
 

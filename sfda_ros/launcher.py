@@ -34,6 +34,7 @@ EXECUTABLES = {
     'standin_robot': 'sfda_ros.ros.standin_robot_node',
     'bringup': 'sfda_ros.ros.bringup',
     'train': 'sfda_ros.training.train',
+    'imitate': 'sfda_ros.training.imitate',
     'evaluate': 'sfda_ros.training.evaluate',
     'baselines': 'sfda_ros.training.baselines_table',
     'reproduce': 'sfda_ros.training.reproduce',

@@ -57,7 +57,8 @@ manager:
                              # step back in a 2-cycle, no move onto the last loop_memory cells);
                              # false: the paper's pure greedy
     loop_memory: 8
-    dc_guard: false          # model policies: keep an instructed agent in its DC (beyond the
-                             # paper; for areas that are hard constraints)
+    dc_guard: true           # model policies: keep an instructed agent in its DC, a shield
+                             # like nav2's keepout filter (beyond the paper; false: the
+                             # network's own choice)
     gap_guard: false         # model policies: hold an uninstructed agent to the area no
                              # other agent's DC covers, when there is one (beyond the paper)

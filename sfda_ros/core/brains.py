@@ -16,6 +16,7 @@ a policy node with a scripted baseline starts without loading torch.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -23,6 +24,7 @@ import numpy as np
 from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.core.guards import PAPER_EXECUTION
 
 
 class ScriptedBrain:
@@ -72,46 +74,44 @@ class ModelBrain:
         self.n_taus = config.learner.n_action_quantiles
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
-        self.guard = None           # core.loops.LoopGuard of this agent, when enabled
-        self.area_guard = None      # core.dc_guard.DCGuard, when enabled
-        self.area_rules = {}        # its guard_areas options (keep_dc, fill_gaps)
+        self.execution = PAPER_EXECUTION    # core.guards options, set by enable_*
+        self.walls = None
+        self.guards = None          # core.guards.Guards of this agent, when any is enabled
         self.seen = None            # core.observation.SeenMemory (networks with a memory)
         if net.has_memory:
             from sfda_ros.core.observation import SeenMemory
             self.seen = SeenMemory(1, 1, net.grid_shape, config.game.view_size)
 
     def enable_loop_guard(self, memory: int) -> None:
-        from sfda_ros.core.loops import LoopGuard
-        self.guard = LoopGuard(1, 1, memory)
+        self._execute(dataclasses.replace(self.execution, loop_guard=True, loop_memory=memory))
 
     def enable_dc_guard(self, walls: np.ndarray, keep_dc: bool = True,
                         fill_gaps: bool = False) -> None:
         """Guard this agent's area (core.dc_guard) on the map with these walls (X, Y):
         keep_dc holds an instructed agent to its DC, fill_gaps an uninstructed one to the area
         no other DC covers."""
-        from sfda_ros.core.dc_guard import DCGuard
-        self.area_guard = DCGuard(walls)
-        self.area_rules = {'keep_dc': keep_dc, 'fill_gaps': fill_gaps}
+        self.walls = np.asarray(walls, dtype=bool)
+        self._execute(dataclasses.replace(self.execution, dc_guard=keep_dc,
+                                          gap_guard=fill_gaps))
+
+    def _execute(self, execution) -> None:
+        from sfda_ros.core.guards import Guards
+        self.execution = execution
+        walls = self.walls if self.walls is not None else np.zeros(self.net.grid_shape, bool)
+        self.guards = Guards(execution, 1, 1, walls)
 
     def avoid(self, agent: int, positions, dc, adc):
-        """(1, 1, A) bool tensor of the moves the loop and DC guards forbid now, or None.
+        """(1, 1, A) bool tensor of the moves the guards forbid now, or None.
         positions (N, 2); dc, adc (X, Y) of this agent."""
-        if self.guard is None and self.area_guard is None:
+        if self.guards is None or not self.guards.active:
             return None
-        from sfda_ros.core.loops import layered_avoid
         here = positions[agent][None, None]                                  # (1, 1, 2)
-        hard = recent = in_area = None
-        if self.guard is not None:
-            hard, recent = self.guard.avoid_parts(here)
-        if self.area_guard is not None:
-            from sfda_ros.core.dc_guard import guard_areas
-            area = guard_areas(dc, adc, self.area_guard.walls, **self.area_rules)
-            in_area = self.area_guard.avoid(here, area[None, None])
-        return self.torch.as_tensor(layered_avoid(hard, in_area, recent))
+        mask = self.guards.avoid(here, dc[None, None], adc[None, None])
+        return None if mask is None else self.torch.as_tensor(mask)
 
     def record(self, action: int) -> None:
-        if self.guard is not None:
-            self.guard.record(np.array([[action]]))
+        if self.guards is not None:
+            self.guards.record(np.array([[action]]))
 
     def fit_team(self, n_agents: int, path: str) -> None:
         """Check that this network can drive a team of n_agents (CheckpointError otherwise)

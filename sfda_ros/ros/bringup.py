@@ -51,6 +51,12 @@ def parse_args(argv):
                              'adc_greedy, local_greedy, local_adc_greedy, random, '
                              'untrained_sfda7, untrained_sfda6')
     parser.add_argument('--checkpoint', default='', help='checkpoint for --policy checkpoint')
+    parser.add_argument('--dc-guard', action=argparse.BooleanOptionalAction, default=None,
+                        help="model policies keep instructed agents in their DC (the node's "
+                             'default: on)')
+    parser.add_argument('--gap-guard', action=argparse.BooleanOptionalAction, default=None,
+                        help='model policies hold an uninstructed agent to the area no other '
+                             "DC covers (the node's default: off)")
     parser.add_argument('--compose', action='store_true',
                         help='run the N policy nodes in one process (one executor)')
     parser.add_argument('--mode', default=None, choices=('lockstep', 'realtime'))
@@ -92,7 +98,7 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
                'case': None if args.case is None else str(args.case),
                'n_agents': args.n_agents}
     policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
-              'n_agents': args.n_agents}
+              'n_agents': args.n_agents, 'dc_guard': args.dc_guard, 'gap_guard': args.gap_guard}
     cmds = [('sim', [py, '-m', 'sfda_ros.launcher', 'sim', *head, *ros_params(sim)]),
             ('manager', [py, '-m', 'sfda_ros.launcher', 'manager', *head, *ros_params(manager)])]
     if args.compose:

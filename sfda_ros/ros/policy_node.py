@@ -40,6 +40,7 @@ from sfda_ros.core.brains import untrained_brain
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.core.guards import NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.core.protocol import Backlog
 from sfda_ros.ros import conversions as cv
@@ -61,14 +62,18 @@ PARAMETERS = {
     'device': ('cpu', 'torch device of the model'),
     'threads': (1, 'torch.set_num_threads for the model (1 suits one process per agent)'),
     'dc_wait': (5.0, 'seconds after /map to wait for the latched DC/ADC before using entire'),
-    'loop_guard': (True, 'model policies: detected-loop fallback (no repeated blocked move, no '
-                   'step back in a 2-cycle, no move onto the last loop_memory cells); false: '
-                   "the paper's pure greedy"),
-    'loop_memory': (8, 'with loop_guard: cells of the last this many positions not to step on'),
-    'dc_guard': (False, 'model policies: keep the agent in its DC (no step out of it; from '
-                 'outside, only moves that bring it closer); beyond the paper, for areas that '
-                 'are hard constraints'),
-    'gap_guard': (False, 'model policies: hold an uninstructed agent (DC entire) to the area no '
+    'loop_guard': (NODE_EXECUTION.loop_guard,
+                   'model policies: detected-loop fallback (no repeated blocked move, no step '
+                   'back in a 2-cycle, no move onto the last loop_memory cells); false: the '
+                   "paper's pure greedy"),
+    'loop_memory': (NODE_EXECUTION.loop_memory,
+                    'with loop_guard: cells of the last this many positions not to step on'),
+    'dc_guard': (NODE_EXECUTION.dc_guard,
+                 'model policies: keep the agent in its DC (no step out of it; from outside, '
+                 "only moves that bring it closer), a shield like nav2's keepout filter; "
+                 "beyond the paper; false: the network's own choice"),
+    'gap_guard': (NODE_EXECUTION.gap_guard,
+                  'model policies: hold an uninstructed agent (DC entire) to the area no '
                   "other agent's DC covers, when there is one; beyond the paper"),
 }
 

@@ -31,9 +31,8 @@ from sfda_ros.core.baselines import SCRIPTED_POLICIES
 from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
-from sfda_ros.core.dc_guard import DCGuard, guard_areas
 from sfda_ros.core.game import GameError
-from sfda_ros.core.loops import layered_avoid, LoopGuard
+from sfda_ros.core.guards import Execution, Guards
 from sfda_ros.core.model import Planes
 from sfda_ros.core.observation import SeenMemory
 from sfda_ros.core.plots import save_heatmaps
@@ -58,13 +57,16 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     shape = net.grid_shape
     dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
     k = config.learner.n_action_quantiles
-    guard = None
-    area_guard = None
+    execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
+                          gap_guard=gap_guard)
+    guards = None
     seen = None
 
     def act_fn(game):
-        nonlocal guard, area_guard, seen
-        hard = in_area = recent = None
+        nonlocal guards, seen
+        if guards is None or game.t == 0:         # a new game (run_episodes plays one at a time)
+            guards = Guards(execution, *game.positions.shape[:2], game.walls)
+        avoid = guards.avoid(game.positions, game.dcs, game.adcs) if guards.active else None
         memory = None
         if net.has_memory:
             if seen is None or game.t == 0:
@@ -72,16 +74,6 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
                                   game.config.view_size)
             seen.update(game.positions)
             memory = seen.planes(net.config.memory_decay)
-        if loop_guard:
-            if guard is None or game.t == 0:      # a new game (run_episodes plays one at a time)
-                guard = LoopGuard(*game.positions.shape[:2], loop_memory)
-            hard, recent = guard.avoid_parts(game.positions)
-        if dc_guard or gap_guard:
-            if area_guard is None:
-                area_guard = DCGuard(game.walls)
-            in_area = area_guard.avoid(game.positions, guard_areas(
-                game.dcs, game.adcs, game.walls, keep_dc=dc_guard, fill_gaps=gap_guard))
-        avoid = layered_avoid(hard, in_area, recent)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls
         dc = Planes(dc_table.tensor(device), dc_ids)
@@ -91,8 +83,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
             adc = Planes(adc_table.tensor(device), adc_ids)
         actions = act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
                       device, avoid, memory)
-        if guard is not None:
-            guard.record(actions)
+        guards.record(actions)
         return actions
     return act_fn
 
@@ -348,11 +339,19 @@ def main(argv=None) -> int:
     parser.add_argument('--gap-guard', action='store_true',
                         help="keep uninstructed agents in the area no other agent's DC covers, "
                         'when there is one (core/dc_guard.py); beyond the paper')
+    parser.add_argument('--node-defaults', action='store_true',
+                        help="play the policy node's default execution (core.guards."
+                        'NODE_EXECUTION: loop guard, loop memory, DC and gap guard as the '
+                        'node runs them); the guard options above are then ignored')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch threads (default 1: small batches gain nothing from more, '
                         'and spinning threads crawl on a busy core; 0 = torch default)')
     args = parser.parse_args(argv)
+    if args.node_defaults:
+        from sfda_ros.core.guards import NODE_EXECUTION
+        args.loop_guard, args.loop_memory = NODE_EXECUTION.loop_guard, NODE_EXECUTION.loop_memory
+        args.dc_guard, args.gap_guard = NODE_EXECUTION.dc_guard, NODE_EXECUTION.gap_guard
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     scenarios = args.scenario or ['paper_biased']

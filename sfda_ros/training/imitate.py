@@ -46,9 +46,9 @@ from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_c
 from sfda_ros.core.config import Config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game, GameError
+from sfda_ros.core.guards import Guards, NODE_EXECUTION, PAPER_EXECUTION
 from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
                                      teacher_labels, unpack_labels)
-from sfda_ros.core.loops import layered_avoid, LoopGuard
 from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
@@ -57,7 +57,8 @@ from sfda_ros.training.train import (parse_args, resolve_run, run_until_signalle
                                      warm_start)
 
 PLANE_TABLE_COMPACT_AT = 6000
-LOOP_MEMORY = 8                 # the policy node's default loop_memory
+STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
+"""The student acts with the node's loop guard and no area guard: the area is what it learns."""
 GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
@@ -137,7 +138,8 @@ class ImitationTrainer:
         adc_ids = self.adc_table.ids(self._adc_planes(game))
         dc = Planes(self.dc_table.tensor(self.device), dc_ids)
         adc = Planes(self.adc_table.tensor(self.device), adc_ids)
-        guard = LoopGuard(b, n, LOOP_MEMORY) if self.config.imitation.loop_guard else None
+        guards = Guards(STUDENT_EXECUTION if self.config.imitation.loop_guard
+                        else PAPER_EXECUTION, b, n, game.walls)
         seen = SeenMemory(b, n, self.world.shape, game.config.view_size) \
             if self.net.has_memory else None
         decay = self.config.model.memory_decay
@@ -148,10 +150,7 @@ class ImitationTrainer:
             ages = seen.update(game.positions) if seen is not None else None
             best = teacher_labels(self.teacher, game.walls, game.objects, game.positions,
                                   game.dcs, game.adcs)                         # (B, N, A)
-            avoid = None
-            if guard is not None:
-                hard, recent = guard.avoid_parts(game.positions)
-                avoid = layered_avoid(hard, recent)
+            avoid = guards.avoid(game.positions) if guards.active else None
             student = act(self.net, obs.local_view, obs.positions, dc, adc, 0.0,
                           self.config.learner.n_action_quantiles, self.rng, self.generator,
                           self.device, avoid,
@@ -166,8 +165,7 @@ class ImitationTrainer:
             actions = np.where(use_teacher, teacher, student)
             self.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
                              ages)
-            if guard is not None:
-                guard.record(actions)
+            guards.record(actions)
             result = game.step(actions)
             figures['objects'] += result.collected.sum(1)
             figures['reward'] += result.rewards.sum(1)

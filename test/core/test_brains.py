@@ -90,7 +90,7 @@ def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
         assert [node.action for node in batched] == want
         game.step(np.array([want]))
     if memory is not None:       # the guard did step in (an untrained net loops at once)
-        assert sum(brain.guard.guarded for brain in solo) > 0
+        assert sum(brain.guards.loops.guarded for brain in solo) > 0
 
 
 def test_model_brain_acts_as_the_network_forward(tmp_path):
@@ -188,7 +188,7 @@ def test_model_brain_with_the_dc_guard_keeps_its_agent_in_the_dc():
         game.step(np.array([actions]))
         inside.append(bool(dc[tuple(game.positions[0, 0])]))
     first = inside.index(True)
-    assert all(inside[first:]) and brains[0].area_guard.guarded > 0
+    assert all(inside[first:]) and brains[0].guards.areas.guarded > 0
 
 
 def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadrant():
@@ -210,7 +210,7 @@ def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadran
         game.step(np.array([actions]))
         inside.append(bool(open_quadrant[tuple(game.positions[0, 0])]))
     first = inside.index(True)
-    assert all(inside[first:]) and brains[0].area_guard.guarded > 0
+    assert all(inside[first:]) and brains[0].guards.areas.guarded > 0
 
 
 def memory_brain(agent, seed=0):

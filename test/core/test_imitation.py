@@ -146,3 +146,10 @@ def test_the_student_learns_the_teacher_on_its_own_states(tmp_path):
     rows = (tmp_path / 'progress.csv').read_text().strip().splitlines()[1:]
     agreement = [float(r.split(',')[7]) for r in rows]
     assert np.mean(agreement[-3:]) > np.mean(agreement[:1]) + 0.2, agreement
+
+
+def test_the_iqn_trainer_refuses_a_network_with_a_memory(tmp_path, capsys):
+    from sfda_ros.training.train import main as train_main
+    assert train_main(['--config', TINY, '--set', 'model.memory=seen', '--run-dir',
+                       str(tmp_path), '--no-progress']) == 2
+    assert 'imitate' in capsys.readouterr().err

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from std_msgs.msg import String
 
 from sfda_ros.core.baselines import make_scripted_policy
@@ -26,6 +27,7 @@ def core_reference(scenario, policy_name, n_agents=4):
     episodes = []
     for _ in range(EPISODES):
         game.reset(dcs[None])
+        policy.reset()
         reward = np.zeros(n_agents)
         objects = np.zeros(n_agents, int)
         trajectory = [game.positions[0].tolist()]
@@ -81,8 +83,11 @@ def test_lockstep_equals_core_game_separate_processes(ros):
         assert 0 < got['wall_s']
 
 
-def test_lockstep_equals_core_game_composed_adc_greedy(ros):
-    """The same with the 4 policies composed in one process, adc_greedy on paper_biased."""
+@pytest.mark.parametrize('policy', ['adc_greedy', 'local_adc_greedy'])
+def test_lockstep_equals_core_game_composed(ros, policy):
+    """The same with the 4 policies composed in one process on paper_biased: the full-state
+    adc_greedy, and local_adc_greedy, whose memory each node keeps for its own agent (and
+    starts afresh when its agent is put back on its start cell)."""
     collect = []
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: collect.append(json.loads(m.data)), qos.EPISODE)
@@ -90,9 +95,9 @@ def test_lockstep_equals_core_game_composed_adc_greedy(ros):
                                   'record_trajectory': True, 'action_timeout': 5.0})
     ros.start('manager_node', params={'scenario': 'paper_biased', 'case': 'k1_entire0'})
     ros.start('policy_node', extra=['--agents', '0,1,2,3'],
-              params={'policy': 'adc_greedy', 'seed': POLICY_SEED})
+              params={'policy': policy, 'seed': POLICY_SEED})
     assert ros.spin_until(lambda: len(collect) >= EPISODES, 90), ros.logs()
-    expected = core_reference('paper_biased', 'adc_greedy')
+    expected = core_reference('paper_biased', policy)
     for got, want in zip(collect, expected):
         assert got['trajectory'] == want['trajectory']
         assert got['objects'] == want['objects']

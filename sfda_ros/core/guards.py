@@ -1,0 +1,90 @@
+"""How a network's choices are executed: the loop guard and the area guards, composed once.
+
+Beyond the paper (its agents act purely greedy). `Execution` names the options; the policy
+node's parameters of the same names take their defaults from NODE_EXECUTION and
+`evaluate --node-defaults` plays it. `Guards` holds the guards' state for B x N agents and
+returns, per decision, the moves the network may not take, layered in priority order
+(core.loops.layered_avoid): no repeated blocked move and no step back in a 2-cycle, then the
+DC / gap guard (core.dc_guard), then no move onto the last `loop_memory` cells. A rule that
+would leave an agent no move is dropped for that decision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sfda_ros.core.dc_guard import DCGuard, guard_areas
+from sfda_ros.core.loops import layered_avoid, LoopGuard
+
+
+@dataclass(frozen=True)
+class Execution:
+    """The execution options of a network policy."""
+
+    loop_guard: bool = True
+    """No repeated blocked move, no step back in a 2-cycle, no move onto the last cells."""
+    loop_memory: int = 8
+    """Cells of the last this many positions the loop guard keeps the agent off."""
+    dc_guard: bool = True
+    """The shield: an instructed agent stays in its DC (in the spirit of nav2's keepout
+    filter); from outside it, only moves that bring it closer."""
+    gap_guard: bool = False
+    """An uninstructed agent (DC entire) is held to the area no other agent's DC covers."""
+
+
+NODE_EXECUTION = Execution()
+"""The policy node's defaults (its parameters loop_guard, loop_memory, dc_guard, gap_guard)."""
+PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap_guard=False)
+"""The paper's pure greedy."""
+
+
+class Guards:
+    """The guards of `execution` for B x N agents on a map with `walls` (X, Y).
+
+    The loop guard's history follows each agent across calls and starts afresh where an agent
+    jumped (a new episode); `reset()` forgets it for all.
+    """
+
+    def __init__(self, execution: Execution, n_envs: int, n_agents: int, walls: np.ndarray):
+        self.execution = execution
+        self.loops = LoopGuard(n_envs, n_agents, execution.loop_memory) \
+            if execution.loop_guard else None
+        self.areas = DCGuard(walls) if execution.dc_guard or execution.gap_guard else None
+        self.walls = np.asarray(walls, dtype=bool)
+
+    @property
+    def active(self) -> bool:
+        return self.loops is not None or self.areas is not None
+
+    def reset(self) -> None:
+        if self.loops is not None:
+            self.loops.reset()
+
+    def avoid(self, positions: np.ndarray, dcs: np.ndarray | None = None,
+              adcs: np.ndarray | None = None) -> np.ndarray | None:
+        """(B, N, A) bool moves not to take now, or None when no guard is on.
+
+        positions (B, N, 2); dcs, adcs (B, N, X, Y) (needed by the area guards). Call once per
+        decision, then `record` the actions taken.
+        """
+        hard = recent = in_area = None
+        if self.loops is not None:
+            hard, recent = self.loops.avoid_parts(positions)
+        if self.areas is not None:
+            area = guard_areas(dcs, adcs, self.walls, keep_dc=self.execution.dc_guard,
+                               fill_gaps=self.execution.gap_guard)
+            in_area = self.areas.avoid(np.asarray(positions), area)
+        return layered_avoid(hard, in_area, recent)
+
+    def record(self, actions: np.ndarray) -> None:
+        """The (B, N) actions taken after the last `avoid`."""
+        if self.loops is not None:
+            self.loops.record(actions)
+
+    @property
+    def guarded(self) -> int:
+        """Decisions on which some guard forbade a move (loop and area guards counted apart)."""
+        return (self.loops.guarded if self.loops is not None else 0) + \
+            (self.areas.guarded if self.areas is not None else 0)
