@@ -82,6 +82,11 @@ class ModelConfig:
     """Beyond the paper: '' (none, the paper) or 'seen', one more conditional stream over the
     agent's seen memory (core.observation.SeenMemory: decay ** steps since each cell was last
     in its view), the memory a memoryless network lacks for exploring its area."""
+    local_planes: bool = False
+    """Beyond the paper: the 7 x 7 windows of the DC, the ADC (and the seen memory) around the
+    agent join its local view as channels, so the local encoder sees which cells in view are
+    in its DC. Computed inside the network from the planes and the position it already gets:
+    the observation is the paper's."""
     memory_decay: float = 0.98
     """Per-step decay of the seen memory (0.98: a cell seen 34 steps ago reads 0.5)."""
 

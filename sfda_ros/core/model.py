@@ -11,7 +11,9 @@ Structure (paper notation)::
 
 sfDA7-X is sfDA6-X plus the ADC stream; nothing else differs (phi's input grows with it).
 Beyond the paper, model.memory 'seen' adds one more stream of the same kind over the agent's
-seen memory (core.observation.SeenMemory), given densely: it changes every step.
+seen memory (core.observation.SeenMemory), given densely: it changes every step; and
+model.local_planes appends the R x R windows of the DC, ADC and memory planes around the agent
+to its local view (the local encoder then sees which cells in view lie in its DC).
 
 Ensembles: every parameter carries a leading member axis G, so G independent networks (the
 paper's one network per agent) run as one batched computation; G = 1 is a single network.
@@ -257,6 +259,9 @@ class SfdaNet(nn.Module):
         self.n_actions = n_actions
         self.streams_order = stream_names(config.kind, config.memory)
         self.has_memory = 'memory' in self.streams_order
+        # local_planes: the windows of the DC (, ADC, memory) planes join the local channels
+        self.local_plane_names = tuple(n for n in self.streams_order if n != 'position') \
+            if config.local_planes else ()
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -265,7 +270,8 @@ class SfdaNet(nn.Module):
         self.phi = BLinear(n_members, width * len(self.streams_order), d)
         p = config.local_patch
         assert view_size % p == 0, (view_size, p)
-        self.local_embed = BLinear(n_members, n_local_channels * p * p, d)
+        self.local_embed = BLinear(
+            n_members, (n_local_channels + len(self.local_plane_names)) * p * p, d)
         self.local = Encoder(n_members, (view_size // p) ** 2, d, config.local_layers,
                              config.n_heads, config.mlp_ratio, learned_cls=False)
         self.tau_embed = BLinear(n_members, config.n_cosines, d)
@@ -356,8 +362,47 @@ class SfdaNet(nn.Module):
                                         self.view_size), local_view.shape
         assert positions.shape == (g, b, 2), positions.shape
         v_sal, saliency = self.conditional(positions, dc, adc, want_saliency, memory)
+        local_view = self.with_local_planes(local_view, positions, dc, adc, memory)
         h, saliency['local'] = self.embed_local(local_view, v_sal, want_saliency)
         return h, saliency
+
+    def with_local_planes(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
+                          memory: torch.Tensor | None = None) -> torch.Tensor:
+        """The local view (G, B, C, R, R) with the R x R windows of the DC, ADC (/ adc_scale)
+        and memory planes around each position appended as channels (model.local_planes);
+        cells off the map read 0. Unchanged without local_planes.
+
+        dc / adc: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y).
+        """
+        if not self.local_plane_names:
+            return local_view
+        given = {'dc': dc, 'adc': adc, 'memory': memory}
+        r = self.view_size
+        half = r // 2
+        pos = positions.long()
+        offsets = torch.arange(r, device=pos.device)
+        xs = pos[..., 0, None] + offsets                                        # (G, B, R)
+        ys = pos[..., 1, None] + offsets
+        width = self.grid_shape[1] + 2 * half
+        index = (xs[..., :, None] * width + ys[..., None, :]).flatten(2)         # (G, B, R*R)
+        windows = []
+        for name in self.local_plane_names:
+            planes = given[name]
+            if planes is None:
+                raise ValueError(f'model.local_planes needs the {name} planes')
+            if isinstance(planes, EncodedPlanes):
+                raise ValueError('model.local_planes needs the planes themselves, not their '
+                                 'encodings')
+            if isinstance(planes, Planes):
+                padded = F.pad(planes.table.float(), (half, half, half, half))  # (U, X', Y')
+                padded = padded[planes.index]                                  # (G, B, X', Y')
+            else:
+                padded = F.pad(planes.float(), (half, half, half, half))
+            if name == 'adc':
+                padded = padded / self.adc_scale
+            window = torch.gather(padded.flatten(2), 2, index)
+            windows.append(window.view(*pos.shape[:2], 1, r, r))
+        return torch.cat([local_view] + windows, dim=2)
 
     def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,
                     want_saliency: bool = False):
@@ -370,7 +415,8 @@ class SfdaNet(nn.Module):
         cls = self.phi(v_sal)                                                  # (G, B, d)
         p = self.config.local_patch
         r = self.view_size
-        patches = local_view.reshape(g, b, self.n_local_channels, r // p, p, r // p, p)
+        channels = local_view.shape[2]
+        patches = local_view.reshape(g, b, channels, r // p, p, r // p, p)
         patches = patches.permute(0, 1, 3, 5, 2, 4, 6).reshape(g, b, (r // p) ** 2, -1)
         return self.local(self.local_embed(patches), cls, want_saliency)
 
@@ -480,6 +526,13 @@ class ConditionalCache:
         tensor, positions / dc / adc / memory as in v_sal, taus (G, B, T)."""
         with torch.inference_mode():
             view = torch.as_tensor(local_view, dtype=torch.float32, device=self.device)
+            if self.net.local_plane_names:
+                def dense(planes):
+                    return None if planes is None else torch.as_tensor(
+                        np.asarray(planes, dtype=np.float32), device=self.device)
+                view = self.net.with_local_planes(
+                    view, torch.as_tensor(np.asarray(positions), device=self.device),
+                    dense(dc), dense(adc), dense(memory))
             h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc, memory))
             return self.net.head(h, taus)
 

@@ -59,10 +59,10 @@ class Trainer:
 
     def __init__(self, config: Config, run_dir: str, device: str | None = None,
                  resume: str | None = None, progress: bool = True):
-        if config.model.memory:
-            raise CheckpointError(f'model.memory = {config.model.memory!r}: the IQN trainer '
-                                  'keeps no seen memory in its replay; train such a network '
-                                  'with imitate')
+        if config.model.memory or config.model.local_planes:
+            raise CheckpointError('model.memory / model.local_planes: the IQN trainer keeps no '
+                                  'seen memory in its replay and encodes the target planes '
+                                  'once; train such a network with imitate')
         self.config = config
         self.run_dir = run_dir
         self.device = torch.device(device or config.train.device)

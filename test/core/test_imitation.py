@@ -109,10 +109,10 @@ def _weights(path):
     return load_checkpoint(path)['weights']
 
 
-@pytest.mark.parametrize('memory', ['', 'seen'])
-def test_resume_equals_uninterrupted(tmp_path, memory):
-    extra = QUICK + [f'model.memory={memory}', 'imitation.team_sizes=[2, 3]',
-                     'imitation.beta_decay=0.5']
+@pytest.mark.parametrize('memory, local_planes', [('', False), ('seen', True)])
+def test_resume_equals_uninterrupted(tmp_path, memory, local_planes):
+    extra = QUICK + [f'model.memory={memory}', f'model.local_planes={local_planes}',
+                     'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5']
     sets = sum((['--set', o] for o in extra), [])
     whole = tmp_path / 'whole'
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(whole)] + sets +

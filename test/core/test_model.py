@@ -259,3 +259,33 @@ def test_a_memory_stream_is_one_more_conditional_stream():
     assert torch.allclose(got, want, atol=1e-5)
     with pytest.raises(ValueError, match='memory'):
         ConditionalCache(net)(local_view, positions.numpy(), dc.numpy(), adc.numpy(), taus)
+
+
+def test_local_planes_append_the_windows_of_the_conditional_planes():
+    """model.local_planes: channel C + k holds the window of plane k around the agent (0 off
+    the map, the ADC divided by adc_scale); Planes, dense and the node's cache agree."""
+    net = make('sfda7', memory='seen', local_planes=True).eval()
+    local_view, positions, dc, adc, taus = inputs()
+    positions[0, 0] = torch.tensor([0, 24])                     # a corner: the window spills
+    memory = torch.rand(2, 3, *GRID)
+    view = net.with_local_planes(local_view, positions, dc, adc, memory)
+    assert view.shape == (2, 3, 6 + 3, 7, 7)
+    assert torch.equal(view[:, :, :6], local_view)
+    for g, b in ((0, 0), (1, 2)):
+        x, y = positions[g, b].tolist()
+        for i in range(7):
+            for j in range(7):
+                cx, cy = x + i - 3, y + j - 3
+                inside = 0 <= cx < GRID[0] and 0 <= cy < GRID[1]
+                want = [dc[g, b, cx, cy], adc[g, b, cx, cy] / 3.0, memory[g, b, cx, cy]] \
+                    if inside else [0.0, 0.0, 0.0]
+                assert torch.allclose(view[g, b, 6:, i, j], torch.tensor(want))
+    with torch.inference_mode():
+        dense = net(local_view, positions, dc, adc, taus, memory=memory)
+        table = Planes(dc.reshape(6, *GRID), torch.arange(6).view(2, 3))
+        adc_table = Planes(adc.reshape(6, *GRID), torch.arange(6).view(2, 3))
+        planes = net(local_view, positions, table, adc_table, taus, memory=memory)
+    cached = ConditionalCache(net)(local_view, positions.numpy(), dc.numpy(), adc.numpy(),
+                                   taus, memory.numpy())
+    assert torch.allclose(dense, planes, atol=1e-5) and torch.allclose(dense, cached, atol=1e-5)
+    assert net.local_embed.weight.shape[1] == 9                 # (6 + 3) channels x 1 x 1
