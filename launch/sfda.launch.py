@@ -17,17 +17,20 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from sfda_ros.core.team import TEAM
+
 ARGUMENTS = {
-    'n_agents': ('4', 'N, number of agents and policy nodes'),
-    'scenario': ('pattern1', 'DC scenario in config/scenarios/'),
-    'case': ('0', 'case of the scenario (index or name)'),
+    'n_agents': (str(TEAM.n_agents), 'N, number of agents and policy nodes'),
+    'map': (TEAM.map, "the sim's map (config/maps/<name> or a map file)"),
+    'scenario': (TEAM.scenario, 'DC scenario in config/scenarios/'),
+    'case': (TEAM.case, 'case of the scenario (index or name)'),
     'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | local_greedy | '
                              'local_adc_greedy | random | untrained_sfda7'),
     'checkpoint': ('', "checkpoint file for policy:=checkpoint; '': the shipped policy "
                        '(models/sfda7_rich.pt, else models/sfda7_iqn.pt)'),
     'episodes': ('0', 'episodes to play (0: forever)'),
     'episode_steps': ('200', 'H, steps per episode'),
-    'seed': ('0', 'game seed'),
+    'seed': (str(TEAM.seed), 'game seed'),
     'mode': ('lockstep', 'lockstep | realtime'),
     'use_sim_time': ('false', 'policy and manager nodes follow /clock'),
     'dc_guard': ('true', 'model policies keep instructed agents in their DC (a shield)'),
@@ -48,10 +51,11 @@ def _nodes(context):
         get_package_share_directory('sfda_ros'), 'config', 'ros', 'sfda.yaml')
     n_agents = int(value['n_agents'])
     sim_time = _true(value['use_sim_time'])
-    sim = {'n_agents': n_agents, 'episodes': int(value['episodes']),
+    sim = {'map': value['map'], 'n_agents': n_agents, 'episodes': int(value['episodes']),
            'episode_steps': int(value['episode_steps']), 'seed': int(value['seed']),
            'mode': value['mode']}
     from sfda_ros.core.dc import reassigns_during_play
+    from sfda_ros.core.protocol import agent_ns
     if reassigns_during_play(value['scenario']):
         sim['episode_dcs'] = True      # random draws, schedules: state 0 waits for the DCs
     # episodes > 0: the sim exits after the last one and the whole launch ends with it
@@ -79,7 +83,7 @@ def _nodes(context):
         return nodes
     for i in range(n_agents):
         nodes.append(Node(
-            package='sfda_ros', executable='policy', name='policy', namespace=f'agent_{i}',
+            package='sfda_ros', executable='policy', name='policy', namespace=agent_ns(i),
             output='screen', parameters=[params_file, {**policy, 'agent_id': i}]))
     return nodes
 

@@ -59,3 +59,8 @@ class Backlog:
         for handler, args in items:
             handler(*args)
         return dropped
+
+
+def agent_ns(agent: int) -> str:
+    """'agent_3' for agent 3: the namespace of agent 3's topics (/agent_3/dc, ...) and node."""
+    return f'agent_{int(agent)}'

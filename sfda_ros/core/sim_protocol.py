@@ -32,7 +32,7 @@ import numpy as np
 
 from sfda_ros.core import game as core_game
 from sfda_ros.core.dc import aggregate_adc
-from sfda_ros.core.protocol import limited, Log
+from sfda_ros.core.protocol import agent_ns, limited, Log
 
 HOLD = 'hold'
 
@@ -100,10 +100,6 @@ def latency_summary(samples_ms) -> dict:
             'p99': round(float(p99), 3), 'max': round(float(values.max()), 3)}
 
 
-def _agent(i: int) -> str:
-    return f'agent_{int(i)}'
-
-
 class SimProtocol:
     """The sim's protocol around a core Game (B = 1); see the module docstring.
 
@@ -149,7 +145,7 @@ class SimProtocol:
     # -- start-up --------------------------------------------------------------------------
 
     def missing_dcs(self) -> list[str]:
-        return [f'{_agent(i)} DC' for i in range(self.n) if not self.dc_received[i]]
+        return [f'{agent_ns(i)} DC' for i in range(self.n) if not self.dc_received[i]]
 
     def try_start(self, now: float, waited: float, missing: list[str]) -> list:
         """State 0 once nothing is `missing` (what the node still waits for on the graph, plus
@@ -258,7 +254,7 @@ class SimProtocol:
     def reject(self, i: int, kind: str, detail: str) -> list:
         if self.running:
             self.stats['rejected'][i] += 1
-        return limited(self.counters, f'goal_{kind}', f'rejected goal of {_agent(i)}: '
+        return limited(self.counters, f'goal_{kind}', f'rejected goal of {agent_ns(i)}: '
                        f'{detail}; the agent holds still', level='warning')
 
     def goal_to_action(self, i: int, cell, error: str | None):
@@ -336,7 +332,7 @@ class SimProtocol:
             if goal is None:
                 self.stats['late'][i] += 1
                 out += limited(self.counters, 'late', (
-                    f'{_agent(i)} sent no goal for state {self.state_stamp_ns() * 1e-9:.3f} s '
+                    f'{agent_ns(i)} sent no goal for state {self.state_stamp_ns() * 1e-9:.3f} s '
                     f'within {self.s.action_timeout} s: it holds still'), level='warning')
                 self.goals[i] = HOLD
         return out + self.advance(now)
@@ -412,7 +408,7 @@ class SimProtocol:
             return False, []
         if now - self.stats['started'] > self.s.episode_dc_timeout:
             self.counters['episode_dc_timeout'] += 1
-            missing = ', '.join(_agent(i) for i in sorted(self.awaiting_dcs))
+            missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
             self.awaiting_dcs = set()
             return False, [Log('warning', (
                 f'no new DC for {missing} within {self.s.episode_dc_timeout} s of the '

@@ -24,6 +24,8 @@ import sys
 import time
 
 from sfda_ros.core.dc import reassigns_during_play
+from sfda_ros.core.protocol import agent_ns
+from sfda_ros.core.team import TEAM
 from sfda_ros.launcher import DUMP_STACKS, exit_if_stuck
 
 
@@ -39,13 +41,14 @@ def parse_args(argv):
     parser.add_argument('--params-file', default='',
                         help='ROS parameter file for every node (e.g. config/ros/sfda.yaml); '
                              'the options below override it')
-    parser.add_argument('--scenario', default=None, help='config/scenarios/<name>')
-    parser.add_argument('--case', default=None, help='case index or name of the scenario')
+    parser.add_argument('--scenario', default=TEAM.scenario, help='config/scenarios/<name> '
+                        f'(default {TEAM.scenario})')
+    parser.add_argument('--case', default=TEAM.case, help='case index or name of the scenario')
     parser.add_argument('--episodes', type=int, default=3)
     parser.add_argument('--episode-steps', type=int, default=None, help='H (paper: 200)')
-    parser.add_argument('--n-agents', type=int, default=4)
-    parser.add_argument('--map', default='central_room')
-    parser.add_argument('--seed', type=int, default=None)
+    parser.add_argument('--n-agents', type=int, default=TEAM.n_agents)
+    parser.add_argument('--map', default=TEAM.map)
+    parser.add_argument('--seed', type=int, default=TEAM.seed)
     parser.add_argument('--policy', default='auto',
                         help='auto (shipped checkpoint, else greedy), checkpoint, greedy, '
                              'adc_greedy, local_greedy, local_adc_greedy, random, '
@@ -93,9 +96,9 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
            'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
            'action_timeout': args.action_timeout,
            # a manager re-assigning DCs by itself: state 0 waits for each episode's DCs
-           'episode_dcs': True if reassigns_during_play(args.scenario or 'exp2') else None}
+           'episode_dcs': True if reassigns_during_play(args.scenario) else None}
     manager = {'scenario': args.scenario,
-               'case': None if args.case is None else str(args.case),
+               'case': str(args.case),
                'n_agents': args.n_agents}
     policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
               'n_agents': args.n_agents, 'dc_guard': args.dc_guard, 'gap_guard': args.gap_guard}
@@ -107,8 +110,8 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
                                   *head, *ros_params(policy)]))
     else:
         for i in range(args.n_agents):
-            cmds.append((f'agent_{i}', [py, '-m', 'sfda_ros.launcher', 'policy', *head,
-                                        '-r', f'__ns:=/agent_{i}', *ros_params(policy)]))
+            cmds.append((agent_ns(i), [py, '-m', 'sfda_ros.launcher', 'policy', *head,
+                                       '-r', f'__ns:=/{agent_ns(i)}', *ros_params(policy)]))
     return cmds
 
 
@@ -210,7 +213,7 @@ def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int)
         world.shape)
     return save_heatmaps(counts, os.path.join(out, 'heatmaps.png'),
                          f'where each agent collected ({len(episodes)} episodes)', world.walls,
-                         agent_paths=[os.path.join(out, f'heatmap_agent_{i}.png')
+                         agent_paths=[os.path.join(out, f'heatmap_{agent_ns(i)}.png')
                                       for i in range(n_agents)])
 
 
@@ -259,7 +262,7 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     log_dir = os.path.join(args.out, 'logs')
     os.makedirs(log_dir, exist_ok=True)
-    print(f'bringup: {args.n_agents} agents, scenario {args.scenario or "(default)"} case '
+    print(f'bringup: {args.n_agents} agents, scenario {args.scenario} case '
           f'{args.case or 0}, policy {args.policy}'
           f'{" " + args.checkpoint if args.checkpoint else ""}, {args.episodes} episodes; '
           f'logs in {log_dir}', flush=True)

@@ -38,11 +38,12 @@ from rclpy.node import Node
 
 from sfda_ros.core import maps
 from sfda_ros.core.fleet import FleetError, FleetTracker, load_fleet
+from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import (accept_dc, agent_ns, check, declare, log_limited,
+from sfda_ros.ros.params import (accept_dc, check, declare, log_limited,
                                  ParameterError, report_unknown_agents, spin_single_node)
 
 PARAMETERS = {

@@ -33,10 +33,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
-from sfda_ros.core.protocol import Backlog
+from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, agent_ns, check, declare
+from sfda_ros.ros.params import accept_dc, check, declare
 from sfda_ros.ros.params import log_limited, report_unknown_agents
 from sfda_ros.ros.params import spin_single_node, take_up_backlog
 

@@ -8,6 +8,7 @@ from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+from sfda_ros.core.protocol import agent_ns
 from sfda_ros.launcher import exit_if_stuck
 
 AGENT_NAMESPACE = re.compile(r'(?:^|/)agent_(\d+)$')
@@ -87,11 +88,6 @@ def agent_id_from_namespace(namespace: str) -> int | None:
     """3 for '/agent_3' (or '/robots/agent_3'), None when the namespace names no agent."""
     match = AGENT_NAMESPACE.search(namespace.rstrip('/'))
     return int(match.group(1)) if match else None
-
-
-def agent_ns(agent: int) -> str:
-    """'agent_3' for agent 3: the namespace of agent 3's topics (/agent_3/dc, ...)."""
-    return f'agent_{int(agent)}'
 
 
 def run_checked(build: Callable[[], Any], logger_name: str):

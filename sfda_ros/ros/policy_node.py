@@ -42,7 +42,7 @@ from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.guards import NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
-from sfda_ros.core.protocol import Backlog
+from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
@@ -97,7 +97,7 @@ class PolicyNode(Node):
                     f'cannot tell which agent this node drives: namespace '
                     f'{self.get_namespace()!r} is not agent_<i> and parameter agent_id is unset')
         self.agent = agent
-        self.ns = f'agent_{agent}'
+        self.ns = agent_ns(agent)
         check(p['policy'] in SCRIPTED_POLICIES + MODEL_POLICIES, 'policy', p['policy'],
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
         check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
@@ -238,7 +238,7 @@ class PolicyNode(Node):
         except cv.ConversionError as exc:
             log_limited(self, 'bad_state', f'rejected /agents/poses: {exc}')
             return
-        run = bytes(((info or {}).get('publisher_gid') or {}).get('data', b'')) or None
+        run = qos.publisher_gid(info)
         self.emit(self.protocol.on_poses(cv.stamp_to_ns(msg.header.stamp), positions, run,
                                          time.monotonic()))
 
@@ -313,7 +313,7 @@ def main(args=None):
         if ours.agents:
             ids = [int(a) for a in ours.agents.split(',') if a.strip()]
             for agent in ids:
-                nodes.append(PolicyNode(subscribe_state=False, namespace=f'agent_{agent}',
+                nodes.append(PolicyNode(subscribe_state=False, namespace=agent_ns(agent),
                                         parameter_overrides=[Parameter('agent_id',
                                                                        value=agent)]))
             share_state(nodes)

@@ -42,6 +42,13 @@ CLOCK = QoSProfile(
 LIVE = STATE
 
 
+def publisher_gid(info) -> bytes | None:
+    """The publisher GID of a message info (a subscription callback's second argument), or
+    None where the middleware gives none."""
+    gid = (info or {}).get('publisher_gid') or {}
+    return bytes(gid.get('data', b'')) or None
+
+
 def subscribe_any_durability(node, msg_type, topic: str, callback):
     """Subscribe `callback(msg, publisher_gid: bytes | None)` to `topic` for latched *and*
     volatile publishers, each message once.
@@ -52,15 +59,11 @@ def subscribe_any_durability(node, msg_type, topic: str, callback):
     """
     topic = node.resolve_topic_name(topic)
 
-    def gid_of(info):
-        gid = (info or {}).get('publisher_gid') or {}
-        return bytes(gid.get('data', b'')) or None
-
     def latched(msg, info):
-        callback(msg, gid_of(info))
+        callback(msg, publisher_gid(info))
 
     def live(msg, info):
-        gid = gid_of(info)
+        gid = publisher_gid(info)
         if gid is not None:
             for endpoint in node.get_publishers_info_by_topic(topic):
                 if bytes(endpoint.endpoint_gid) == gid:

@@ -29,14 +29,14 @@ from std_msgs.msg import String
 
 from sfda_ros.core import game as core_game
 from sfda_ros.core.config import GameConfig
-from sfda_ros.core.protocol import Log
+from sfda_ros.core.protocol import agent_ns, Log
 from sfda_ros.core.sim_protocol import EpisodeDone, Finished, PublishClock, PublishState
 from sfda_ros.core.sim_protocol import SimProtocol, SimSettings
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import EpisodeSummary
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, agent_ns, check, declare, ParameterError
+from sfda_ros.ros.params import accept_dc, check, declare, ParameterError
 from sfda_ros.ros.params import log_line, report_unknown_agents
 from sfda_ros.ros.params import spin_single_node
 

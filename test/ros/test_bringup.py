@@ -153,7 +153,7 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
     assert executables == {'sim', 'manager', 'policy'}
     names = {kw.value.value for call in calls for kw in call.keywords if kw.arg == 'name'}
     assert names == {'sim', 'manager', 'policy'}
-    assert "namespace=f'agent_{i}'" in source
+    assert 'namespace=agent_ns(i)' in source
     assert 'generate_launch_description' in source
     from sfda_ros.launcher import module_of
     setup = open(os.path.join(REPO, 'setup.py')).read()
@@ -161,6 +161,18 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
                         ('policy', 'policy_node'), ('dc', 'dc_cli'), ('bringup', 'bringup')):
         assert f"'{exe} = sfda_ros.launcher:{exe}'" in setup
         assert module_of(exe) == f'sfda_ros.ros.{module}'
+
+
+def test_launch_file_and_bringup_start_the_same_team_by_default(monkeypatch):
+    """Both read core.team.TEAM: the same agents, map, scenario, case and seed."""
+    from sfda_ros.core.team import TEAM
+    from sfda_ros.ros.bringup import parse_args
+    launch = load_launch_file_with_stub_launch(monkeypatch)
+    args = parse_args([])
+    defaults = {name: value for name, (value, _help) in launch.ARGUMENTS.items()}
+    for field, got in (('n_agents', args.n_agents), ('map', args.map),
+                       ('scenario', args.scenario), ('case', args.case), ('seed', args.seed)):
+        assert str(got) == defaults[field] == str(getattr(TEAM, field)), field
 
 
 @pytest.mark.parametrize('module', ['sim_node', 'manager_node', 'policy_node'])
