@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field, fields
+import math
 import os
 import typing
 from typing import Any, Mapping
@@ -356,24 +357,46 @@ def _build_section(section_cls: type, section: str, values: Any):
     return section_cls(**kwargs)
 
 
+INT64 = (-2 ** 63, 2 ** 63 - 1)
+
+
+def coerce_scalar(key: str, kind: type, value: Any, error: type[Exception] = ConfigError):
+    """`value` as a bool / int / float / str, the one rule of config files and ROS parameters.
+
+    What a user obviously meant is accepted: an integer for a float (`lr: 1`), a whole float
+    for an integer (`seed: 2.0`), a number for a string (`case:=999`). Floats must be finite,
+    integers fit 64 bits; nothing else converts (`n_agents: four`, `seed: 1.5`, `true` for a
+    number). Raises `error` naming `key` otherwise.
+    """
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise error(f'{key} = {value!r}: expected true or false')
+    if kind is int:
+        if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+            value = int(value)
+        if isinstance(value, int) and not isinstance(value, bool) and \
+                INT64[0] <= value <= INT64[1]:
+            return value
+        raise error(f'{key} = {value!r}: expected an integer')
+    if kind is float:
+        if number and math.isfinite(float(value)):
+            return float(value)
+        raise error(f'{key} = {value!r}: expected a finite number')
+    if kind is str:
+        if isinstance(value, str):
+            return value
+        if number:
+            return str(value)
+        raise error(f'{key} = {value!r}: expected a string')
+    raise TypeError(f'{key}: no rule for {kind.__name__}')
+
+
 def _coerce(key: str, hint: type, value: Any):
-    """Check `value` against the field type; ints are accepted for floats, lists for tuples."""
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f'{key} = {value!r}: expected true or false')
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f'{key} = {value!r}: expected an integer')
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f'{key} = {value!r}: expected a number')
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f'{key} = {value!r}: expected a string')
-        return value
+    """Check `value` against the field type (coerce_scalar; lists for tuples)."""
+    if hint in (bool, int, float, str):
+        return coerce_scalar(key, hint, value)
     if hint is tuple:
         if isinstance(value, str) or not isinstance(value, (list, tuple)):
             raise ConfigError(f'{key} = {value!r}: expected a list')

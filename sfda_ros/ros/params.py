@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import re
 from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import ParameterDescriptor
 
+from sfda_ros.core.config import coerce_scalar
 from sfda_ros.core.protocol import agent_ns
 from sfda_ros.launcher import exit_if_stuck
 
@@ -18,40 +18,12 @@ class ParameterError(ValueError):
     """A node parameter has a value outside what the node accepts."""
 
 
-INT64 = (-2 ** 63, 2 ** 63 - 1)
-
-
 def coerce(name: str, value: Any, default: Any) -> Any:
-    """`value` as the type of `default`, or ParameterError naming the parameter.
-
-    What a user obviously meant is accepted: an integer for a float (`action_timeout:=1`), a
-    whole float for an integer (`seed:=2.0`), a number for a string (`case:=999`). Floats must
-    be finite; integers must fit 64 bits; nothing else converts (`n_agents:=four`, `seed:=1.5`).
-    """
-    kind = type(default)
-    if kind is bool:
-        if isinstance(value, bool):
-            return value
-        raise ParameterError(f'parameter {name!r} = {value!r}: expected true or false')
-    if kind is int:
-        if isinstance(value, float) and math.isfinite(value) and value.is_integer():
-            value = int(value)
-        if isinstance(value, int) and not isinstance(value, bool) and \
-                INT64[0] <= value <= INT64[1]:
-            return value
-        raise ParameterError(f'parameter {name!r} = {value!r}: expected an integer')
-    if kind is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and \
-                math.isfinite(float(value)):
-            return float(value)
-        raise ParameterError(f'parameter {name!r} = {value!r}: expected a finite number')
-    if kind is str:
-        if isinstance(value, str):
-            return value
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return str(value)
-        raise ParameterError(f'parameter {name!r} = {value!r}: expected a string')
-    return value
+    """`value` as the type of `default` (core.config.coerce_scalar, the rule of config files
+    too), or ParameterError naming the parameter."""
+    if type(default) not in (bool, int, float, str):
+        return value
+    return coerce_scalar(f'parameter {name!r}', type(default), value, ParameterError)
 
 
 def declare(node, spec: Mapping[str, tuple[Any, str]], live: tuple = ()) -> dict:

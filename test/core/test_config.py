@@ -62,3 +62,17 @@ def test_core_imports_without_rclpy():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert int(out.stdout) >= 6
+
+
+def test_config_files_take_numbers_by_the_rule_ros_parameters_use():
+    """core.config.coerce_scalar is the one rule (ros/params.coerce calls it): a whole float
+    for an integer, an integer for a float, a number for a string; nothing else."""
+    from sfda_ros.core.config import coerce_scalar, Config, ConfigError
+    config = Config().with_overrides(['train.seed=2.0', 'learner.lr=1', 'game.map=7'])
+    assert config.train.seed == 2 and isinstance(config.train.seed, int)
+    assert config.learner.lr == 1.0 and config.game.map == '7'
+    for bad in ('train.seed=1.5', 'train.seed=true', 'learner.lr=.inf', 'game.n_agents=four'):
+        with pytest.raises(ConfigError, match=bad.split('=')[0]):
+            Config().with_overrides([bad])
+    with pytest.raises(ValueError, match="'seed'"):
+        coerce_scalar("'seed'", int, 1.5, ValueError)
