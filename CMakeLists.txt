@@ -39,7 +39,7 @@ install(DIRECTORY config launch models DESTINATION share/${PROJECT_NAME})
 # Executables where `ros2 run` looks (lib/<package>): thin wrappers of sfda_ros.launcher, the
 # same names as its EXECUTABLES (test/test_launcher.py checks the two lists agree).
 set(SFDA_EXECUTABLES sim manager policy dc fleet_bridge standin_robot bringup train imitate
-    evaluate baselines reproduce)
+    evaluate compare baselines reproduce)
 foreach(exe ${SFDA_EXECUTABLES})
   file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/bin/${exe}"
        "#!/usr/bin/env python3\nimport sys\n\nfrom sfda_ros.launcher import run\n\n"

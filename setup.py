@@ -45,6 +45,7 @@ setup(
             'train = sfda_ros.launcher:train',
             'imitate = sfda_ros.launcher:imitate',
             'evaluate = sfda_ros.launcher:evaluate',
+            'compare = sfda_ros.launcher:compare',
             'baselines = sfda_ros.launcher:baselines',
             'reproduce = sfda_ros.launcher:reproduce',
         ],

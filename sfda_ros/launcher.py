@@ -36,6 +36,7 @@ EXECUTABLES = {
     'train': 'sfda_ros.training.train',
     'imitate': 'sfda_ros.training.imitate',
     'evaluate': 'sfda_ros.training.evaluate',
+    'compare': 'sfda_ros.training.compare',
     'baselines': 'sfda_ros.training.baselines_table',
     'reproduce': 'sfda_ros.training.reproduce',
 }

@@ -100,13 +100,14 @@ class ModelBrain:
         walls = self.walls if self.walls is not None else np.zeros(self.net.grid_shape, bool)
         self.guards = Guards(execution, 1, 1, walls)
 
-    def avoid(self, agent: int, positions, dc, adc):
+    def avoid(self, agent: int, positions, dc, adc, objects=None):
         """(1, 1, A) bool tensor of the moves the guards forbid now, or None.
-        positions (N, 2); dc, adc (X, Y) of this agent."""
+        positions (N, 2); dc, adc, objects (X, Y) of this agent."""
         if self.guards is None or not self.guards.active:
             return None
         here = positions[agent][None, None]                                  # (1, 1, 2)
-        mask = self.guards.avoid(here, dc[None, None], adc[None, None])
+        mask = self.guards.avoid(here, dc[None, None], adc[None, None],
+                                 None if objects is None else objects[None])
         return None if mask is None else self.torch.as_tensor(mask)
 
     def record(self, action: int) -> None:
@@ -150,7 +151,8 @@ class ModelBrain:
                                                             dc, adc)
         quantiles = self.cache(view, position, dc_in, adc_in, self.taus(),
                                memory)                                     # (1, 1, T, A)
-        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc))[0, 0])
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc,
+                                                          objects))[0, 0])
         self.record(action)
         return action
 
@@ -203,7 +205,7 @@ class TeamBatch:
             self.run()                          # a new state: finish the previous batch
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
-        avoid = node.brain.avoid(node.agent, positions, dc, adc)
+        avoid = node.brain.avoid(node.agent, positions, dc, adc, objects)
         self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
         if len(self.pending) == len(self.nodes):
             self.run()

@@ -4,9 +4,15 @@ Beyond the paper (its agents act purely greedy). `Execution` names the options; 
 node's parameters of the same names take their defaults from NODE_EXECUTION and
 `evaluate --node-defaults` plays it. `Guards` holds the guards' state for B x N agents and
 returns, per decision, the moves the network may not take, layered in priority order
-(core.loops.layered_avoid): no repeated blocked move and no step back in a 2-cycle, then the
-DC / gap guard (core.dc_guard), then no move onto the last `loop_memory` cells. A rule that
-would leave an agent no move is dropped for that decision.
+(core.loops.layered_avoid): no repeated blocked move and no step back in a 2-cycle; then (DC
+guard) no step onto an object outside the agent's own DC; then the DC / gap guard
+(core.dc_guard); then no move onto the last `loop_memory` cells. A rule that would leave an
+agent no move is dropped for that decision.
+
+The object rule exists because an instructed agent on its way into its DC would otherwise pick
+up the objects on its path: they earn it nothing and are taken from the agents whose area they
+lie in (rects with an untrained network: 2-8 % of the guarded collections). It comes before
+the area rule so that such an object is walked around, one sideways step, rather than taken.
 """
 
 from __future__ import annotations
@@ -40,6 +46,24 @@ PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap
 """The paper's pure greedy."""
 
 
+def foreign_object_moves(positions: np.ndarray, dcs: np.ndarray, objects: np.ndarray,
+                         walls: np.ndarray) -> np.ndarray:
+    """(B, N, A) bool: for instructed agents (a DC other than entire), the moves onto a cell
+    holding an object outside their own DC. positions (B, N, 2), dcs (B, N, X, Y), objects
+    (B, X, Y)."""
+    from sfda_ros.core.game import ACTION_DELTAS
+    shape = walls.shape
+    targets = positions[..., None, :] + ACTION_DELTAS                        # (B, N, A, 2)
+    inside = ((targets >= 0) & (targets < shape)).all(-1)
+    x = np.clip(targets[..., 0], 0, shape[0] - 1)
+    y = np.clip(targets[..., 1], 0, shape[1] - 1)
+    env = np.arange(len(positions))[:, None, None]
+    agent = np.arange(positions.shape[1])[None, :, None]
+    instructed = ~(dcs | walls).all(axis=(-2, -1))                           # (B, N)
+    foreign = objects[env, x, y] & ~dcs[env, agent, x, y] & inside
+    return foreign & instructed[..., None]
+
+
 class Guards:
     """The guards of `execution` for B x N agents on a map with `walls` (X, Y).
 
@@ -63,20 +87,26 @@ class Guards:
             self.loops.reset()
 
     def avoid(self, positions: np.ndarray, dcs: np.ndarray | None = None,
-              adcs: np.ndarray | None = None) -> np.ndarray | None:
+              adcs: np.ndarray | None = None,
+              objects: np.ndarray | None = None) -> np.ndarray | None:
         """(B, N, A) bool moves not to take now, or None when no guard is on.
 
-        positions (B, N, 2); dcs, adcs (B, N, X, Y) (needed by the area guards). Call once per
-        decision, then `record` the actions taken.
+        positions (B, N, 2); dcs, adcs (B, N, X, Y) (needed by the area guards); objects
+        (B, X, Y) bool (the DC guard's no-foreign-object rule; skipped when None). Call once
+        per decision, then `record` the actions taken.
         """
-        hard = recent = in_area = None
+        hard = recent = in_area = foreign = None
+        positions = np.asarray(positions)
         if self.loops is not None:
             hard, recent = self.loops.avoid_parts(positions)
         if self.areas is not None:
             area = guard_areas(dcs, adcs, self.walls, keep_dc=self.execution.dc_guard,
                                fill_gaps=self.execution.gap_guard)
-            in_area = self.areas.avoid(np.asarray(positions), area)
-        return layered_avoid(hard, in_area, recent)
+            in_area = self.areas.avoid(positions, area)
+        if self.execution.dc_guard and objects is not None:
+            foreign = foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
+                                           np.asarray(objects, dtype=bool), self.walls)
+        return layered_avoid(hard, foreign, in_area, recent)
 
     def record(self, actions: np.ndarray) -> None:
         """The (B, N) actions taken after the last `avoid`."""

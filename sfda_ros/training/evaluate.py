@@ -66,7 +66,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
         nonlocal guards, seen
         if guards is None or game.t == 0:         # a new game (run_episodes plays one at a time)
             guards = Guards(execution, *game.positions.shape[:2], game.walls)
-        avoid = guards.avoid(game.positions, game.dcs, game.adcs) if guards.active else None
+        avoid = guards.avoid(game.positions, game.dcs, game.adcs, game.objects) \
+            if guards.active else None
         memory = None
         if net.has_memory:
             if seen is None or game.t == 0:

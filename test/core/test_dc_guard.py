@@ -65,13 +65,13 @@ def test_layered_avoid_drops_a_rule_that_would_leave_no_move():
     assert layered_avoid(None, None) is None
 
 
-def guarded_game(starts, dcs, seed=0, **guards):
+def guarded_game(starts, dcs, seed=0, n_objects=6, **guards):
     """A 2-agent box game (9 x 7) of an untrained network (weights from `seed`) under the given
     guards (network_policy keywords), agents at `starts` with `dcs`; 3 parallel envs, reset."""
     torch.manual_seed(seed)
     config = load_config('config/train/tiny.yaml')
     world = open_world(width=9, height=7, starts=starts)
-    config = config.with_overrides(['game.n_agents=2', 'game.n_objects=6'])
+    config = config.with_overrides(['game.n_agents=2', f'game.n_objects={n_objects}'])
     net = build_model(config, world.shape, 4)
     act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, **guards)
     game = Game(world, config.game, n_envs=3, seed=0)
@@ -99,10 +99,11 @@ def assert_goes_there_and_stays(world, game, act_fn, agent, area):
 
 def test_guarded_network_agent_goes_to_its_dc_by_a_shortest_path_and_stays():
     """An untrained network wanders; with the DC guard an instructed agent goes to its DC by a
-    shortest path and stays there."""
+    shortest path and stays there. (No objects: one outside the DC on the path would be walked
+    around, core.guards, test_guards.py.)"""
     top_right, bottom_left = rect_dc((9, 7), 5, 3, 7, 5), rect_dc((9, 7), 1, 1, 2, 2)
     world, game, act_fn = guarded_game(((1, 5), (1, 1)), (top_right, bottom_left),
-                                       dc_guard=True)
+                                       n_objects=0, dc_guard=True)
     assert (distance_to_dc(world.walls, top_right)[1, 5] == 4)
     assert_goes_there_and_stays(world, game, act_fn, 0, top_right)
     assert bottom_left[tuple(game.positions[:, 1].T)].all()

@@ -1,0 +1,145 @@
+"""The product figures: a policy as the node plays it, beside the scripts that see what it sees.
+
+    compare --checkpoint models/sfda7_teacher.pt [--seeds 101 102 103 104]
+            [--scenario paper_biased ...] [--episodes-per-seed 16] [--out FILE.md] [--json F]
+
+For every scenario (default: the paper's and the users' families) and every held-out seed, one
+rollout per player; each player's figures are the mean +- standard error over the seeds:
+- `default`: the checkpoint with the policy node's default execution (core.guards.NODE_EXECUTION:
+  loop guard, DC guard on) - what `ros2 launch sfda_ros sfda.launch.py` runs;
+- `default + gap guard`: the same with gap_guard on (the measurement behind its default);
+- `network alone`: the loop guard only, no area guard (what the network itself does);
+- `local_adc_greedy`: the script with the network's information (core.baselines);
+- `adc_greedy`: the full-state script (the teacher).
+Every scenario plays ceil(episodes_per_seed / cases) episodes per case and seed, so each seed
+weighs alike. Printed: reward per episode, instructed agents' compliance (share of their
+collections inside their DC) and the uninstructed agents' share in the open area.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import torch
+
+from sfda_ros.core.checkpoint import build_net, CheckpointError, load_checkpoint
+from sfda_ros.core.dc import DCError, load_scenario
+from sfda_ros.core.guards import Execution, NODE_EXECUTION
+from sfda_ros.core.world import load_world, WorldError
+from sfda_ros.training.evaluate import (evaluate_scenario, network_policy, scripted_policy,
+                                        summarize)
+
+FAMILIES = ('paper_biased', 'pattern1', 'pattern2', 'exp2', 'quadrants', 'three_quadrants',
+            'rects')
+HELD_OUT_SEEDS = (101, 102, 103, 104)
+NETWORK_ALONE = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
+PLAYERS = ('default', 'default + gap guard', 'network alone', 'local_adc_greedy', 'adc_greedy')
+
+
+def network_player(net, config, execution: Execution, seed: int):
+    return network_policy(net, config, seed, loop_guard=execution.loop_guard,
+                          loop_memory=execution.loop_memory, dc_guard=execution.dc_guard,
+                          gap_guard=execution.gap_guard)
+
+
+def act_fn(player: str, net, config, seed: int):
+    """The rollout act function of one player (module docstring)."""
+    if player == 'default':
+        return network_player(net, config, NODE_EXECUTION, seed)
+    if player == 'default + gap guard':
+        return network_player(net, config, dataclasses.replace(NODE_EXECUTION, gap_guard=True),
+                              seed)
+    if player == 'network alone':
+        return network_player(net, config, NETWORK_ALONE, seed)
+    return scripted_policy(player, seed)
+
+
+def run(net, config, players, scenarios, seeds, episodes_per_seed: int, n_envs: int = 16):
+    """{scenario: {player: [summarize() record per seed]}}."""
+    game = config.game
+    world = load_world(game.map, game.cell_size)
+    out = {}
+    for scenario in scenarios:
+        cases = len(load_scenario(scenario, world.shape, game.n_agents).cases) or 1
+        episodes = max(1, math.ceil(episodes_per_seed / cases))
+        out[scenario] = {}
+        for player in players:
+            records = []
+            for seed in seeds:
+                _, stats, parts = evaluate_scenario(world, game, scenario,
+                                                    act_fn(player, net, config, seed),
+                                                    episodes, seed, n_envs)
+                records.append(summarize(scenario, stats, parts))
+            out[scenario][player] = records
+    return out
+
+
+def mean_se(values):
+    values = [v for v in values if v is not None]
+    if not values:
+        return None, None
+    values = np.asarray(values, dtype=float)
+    se = values.std(ddof=1) / math.sqrt(len(values)) if len(values) > 1 else 0.0
+    return float(values.mean()), float(se)
+
+
+def table(results: dict) -> str:
+    """Markdown: one table per scenario, a row per player."""
+    lines = []
+    for scenario, players in results.items():
+        episodes = players[next(iter(players))][0]['episodes']
+        seeds = len(players[next(iter(players))])
+        lines += [f'**{scenario}** ({seeds} seeds x {episodes} episodes)', '',
+                  '| player | reward / episode | objects / episode | instructed in DC | '
+                  'free agent in the open area |', '|---|---|---|---|---|']
+        for player, records in players.items():
+            cells = []
+            for key, digits in (('reward_mean', 1), ('objects_mean', 1),
+                                ('instructed_compliance', 3),
+                                ('uninstructed_outside_share', 3)):
+                mean, se = mean_se([r[key] for r in records])
+                cells.append('-' if mean is None else f'{mean:.{digits}f} ± {se:.{digits}f}')
+            lines.append(f'| {player} | ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='compare', description=__doc__.split('\n')[0])
+    parser.add_argument('--checkpoint', required=True)
+    parser.add_argument('--scenario', action='append', default=None,
+                        help=f'repeatable (default: {", ".join(FAMILIES)})')
+    parser.add_argument('--seeds', type=int, nargs='+', default=list(HELD_OUT_SEEDS))
+    parser.add_argument('--players', nargs='+', default=list(PLAYERS), choices=PLAYERS)
+    parser.add_argument('--episodes-per-seed', type=int, default=16)
+    parser.add_argument('--n-envs', type=int, default=16)
+    parser.add_argument('--out', help='write the markdown tables here as well')
+    parser.add_argument('--json', help='write every record here')
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        data = load_checkpoint(args.checkpoint)
+        net = build_net(data, args.checkpoint)
+        results = run(net, data['config_object'], args.players, args.scenario or FAMILIES,
+                      args.seeds, args.episodes_per_seed, args.n_envs)
+    except (CheckpointError, DCError, WorldError, FileNotFoundError) as exc:
+        print(f'compare: {exc}', file=sys.stderr)
+        return 2
+    text = table(results)
+    print(text)
+    for path, body in ((args.out, text), (args.json, json.dumps(results, indent=1))):
+        if path:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            with open(path, 'w', encoding='utf-8') as stream:
+                stream.write(body + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
