@@ -8,6 +8,8 @@
 #                    episodes, and the team reward above zero
 #   team_sizes:      (N-independent policies) other team sizes it must drive, each at
 #                    min_vs_random times the random policy's objects
+#   min_vs_local_adc_greedy: the network alone (loop guard, no area guard) earns at least this
+#                    share of the reward of local_adc_greedy, the script with its information
 sfda7_iqn.pt:
   kind: sfda7
   min_compliance: 0.9

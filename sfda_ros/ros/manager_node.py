@@ -36,7 +36,7 @@ from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, check, declare
+from sfda_ros.ros.params import accept_dc, check, coerce, declare, ParameterError
 from sfda_ros.ros.params import log_limited, report_unknown_agents
 from sfda_ros.ros.params import spin_single_node, take_up_backlog
 
@@ -182,10 +182,14 @@ class ManagerNode(Node):
     def on_set_parameters(self, params) -> SetParametersResult:
         scenario, case = self.p['scenario'], self.p['case']
         for param in params:
+            try:
+                value = coerce(param.name, param.value, '')
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
             if param.name == 'scenario':
-                scenario = param.value
+                scenario = value
             elif param.name == 'case':
-                case = str(param.value)
+                case = value
             # every other parameter is declared read-only: rclpy refuses it before this
         if (scenario, case) == (self.p['scenario'], self.p['case']):
             return SetParametersResult(successful=True)

@@ -43,9 +43,12 @@ def declare(node, spec: Mapping[str, tuple[Any, str]], live: tuple = ()) -> dict
         node.undeclare_parameter(name)
         read_only = name not in live
         text = description + ('' if not read_only else ' (read at start-up; read-only)')
-        node.declare_parameter(name, value, ParameterDescriptor(description=text,
-                                                                read_only=read_only),
-                               ignore_override=True)
+        # A live string parameter takes a number too (`ros2 param set /manager case 1` sends
+        # an integer); the node's callback converts it by the same rule.
+        dynamic = not read_only and isinstance(default, str)
+        node.declare_parameter(name, value, ParameterDescriptor(
+            description=text, read_only=read_only, dynamic_typing=dynamic),
+            ignore_override=True)
         values[name] = value
     return values
 

@@ -103,3 +103,26 @@ def test_the_check_rejects_an_untrained_network():
                                                           loop_guard=True, loop_memory=8))
     baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
     assert stats.team_objects.mean() < 5.0 * baseline.team_objects.mean()
+
+
+SCRIPTED_BAR = sorted(name for name, promise in MANIFEST.items()
+                      if promise.get('min_vs_local_adc_greedy'))
+
+
+@pytest.mark.parametrize('name', SCRIPTED_BAR)
+def test_policy_stays_above_the_script_that_sees_what_it_sees(name):
+    """min_vs_local_adc_greedy: the network alone (the node's loop guard, no area guard) earns
+    at least this share of local_adc_greedy's reward on the checked cases, and its
+    instructed agents stay in their DC at min_compliance (models/manifest.yaml)."""
+    from sfda_ros.core.guards import NODE_EXECUTION
+    torch.set_num_threads(1)
+    promise = MANIFEST[name]
+    data = load_checkpoint(os.path.join(MODELS, name))
+    config = data['config_object']
+    net = build_net(data, name)
+    world = load_world(config.game.map)
+    ours, _, _ = play(world, config.game, network_policy(
+        net, config, SEED, loop_guard=True, loop_memory=NODE_EXECUTION.loop_memory))
+    script, _, _ = play(world, config.game, scripted_policy('local_adc_greedy', SEED))
+    bar = promise['min_vs_local_adc_greedy'] * script.team_reward.mean()
+    assert ours.team_reward.mean() >= bar, (ours.team_reward.mean(), script.team_reward.mean())

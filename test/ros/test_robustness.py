@@ -348,8 +348,10 @@ def set_parameter(ros, node_name, name, value):
     client = ros.node.create_client(SetParameters, f'/{node_name}/set_parameters')
     assert client.wait_for_service(timeout_sec=10)
     request = SetParameters.Request()
-    request.parameters = [ParameterMsg(name=name, value=ParameterValue(
-        type=ParameterType.PARAMETER_STRING, string_value=value))]
+    typed = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value) \
+        if isinstance(value, int) else \
+        ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    request.parameters = [ParameterMsg(name=name, value=typed)]
     future = client.call_async(request)
     assert ros.spin_until(future.done, 10)
     return future.result().results[0]
@@ -383,6 +385,14 @@ def test_broken_scenario_keeps_the_last_good_assignment(ros, tmp_path):
     assert np.array_equal(cv.msg_to_grid(seen[0]) > 0, want)     # last good stays
     assert 'bad_scenario #4' in manager.output()
     assert manager.popen.poll() is None
+    # `ros2 param set /manager case 1` sends an integer: an index, as the docs say
+    assert set_parameter(ros, 'manager', 'scenario', 'paper_biased').successful
+    result = set_parameter(ros, 'manager', 'case', 4)                  # k2_entire0
+    assert result.successful, result.reason
+    want = named_dc('right', SHAPE)
+    assert ros.spin_until(lambda: np.array_equal(cv.msg_to_grid(seen[1]) > 0, want), 10)
+    result = set_parameter(ros, 'manager', 'case', 99)
+    assert not result.successful and 'cases 0..15' in result.reason, result.reason
 
 
 @pytest.mark.parametrize('delay', [0.3, 4.0])
