@@ -194,6 +194,9 @@ class ImitationConfig:
     """Gradient steps after every round."""
     batch_size: int = 256
     """Labelled agent-states per gradient step."""
+    lr_end: float = 0.0
+    """The learning rate falls linearly from learner.lr at round 0 to this at the last round
+    (imitation.rounds); 0 keeps learner.lr throughout."""
     batch_group: int = 8
     """Samples per batch that share one agent-episode's DC and ADC (core.imitation
     LabelledStates.sample): fewer planes to encode per batch; 1 draws every sample alone."""
@@ -278,6 +281,7 @@ class Config:
             (im.updates_per_round >= 0, 'imitation.updates_per_round', im.updates_per_round,
              '>= 0'),
             (im.batch_group >= 1, 'imitation.batch_group', im.batch_group, '>= 1'),
+            (im.lr_end >= 0, 'imitation.lr_end', im.lr_end, '>= 0'),
             (im.loss in ('margin', 'ce'), 'imitation.loss', im.loss, "'margin' or 'ce'"),
             (im.margin > 0, 'imitation.margin', im.margin, '> 0'),
             (all(isinstance(n, int) and not isinstance(n, bool) and n >= 1

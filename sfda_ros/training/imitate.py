@@ -62,7 +62,7 @@ STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guar
 GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
-              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s')
+              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr')
 
 
 class ImitationTrainer:
@@ -182,6 +182,8 @@ class ImitationTrainer:
             return float('nan')
         dc_table = self.dc_table.tensor(self.device)
         adc_table = self.adc_table.tensor(self.device)
+        for group in self.optimizer.param_groups:
+            group['lr'] = self.learning_rate()
         losses = []
         self.net.train()
         for _ in range(im.updates_per_round):
@@ -203,6 +205,14 @@ class ImitationTrainer:
         self.net.eval()
         return float(np.mean(losses))
 
+    def learning_rate(self) -> float:
+        """learner.lr, falling linearly to imitation.lr_end at the last round (if set)."""
+        lr, end = self.config.learner.lr, self.config.imitation.lr_end
+        if not end:
+            return lr
+        done = min(1.0, self.round / max(1, self.config.imitation.rounds - 1))
+        return lr + (end - lr) * done
+
     def _round(self) -> dict:
         if len(self.dc_table) + len(self.adc_table) > PLANE_TABLE_COMPACT_AT:
             self._compact_plane_tables()
@@ -212,6 +222,7 @@ class ImitationTrainer:
         labelled = sum(p['labelled'] for p in parts)
         figures['agreement'] = sum(p['agree'] for p in parts) / max(1, labelled)
         figures['beta'] = self.beta
+        figures['lr'] = self.learning_rate()
         figures['loss'] = self._learn()
         self.round += 1
         self.episodes += len(figures['objects'])
@@ -264,7 +275,7 @@ class ImitationTrainer:
                float(figures['objects'].mean()), float(figures['reward'].mean()),
                float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
                round(figures['agreement'], 4), figures['loss'], len(self.dataset),
-               round(rate, 1), round(wall, 1)]
+               round(rate, 1), round(wall, 1), figures['lr']]
         with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
             csv.writer(stream).writerow(row)
 
@@ -348,7 +359,7 @@ class ImitationTrainer:
         if os.path.exists(csv_path):         # drop rows logged after the checkpoint
             with open(csv_path, newline='', encoding='utf-8') as stream:
                 rows = list(csv.reader(stream))
-            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= self.round]
+            kept = [list(CSV_FIELDS)] + [r for r in rows[1:] if int(r[0]) <= self.round]
             with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
                 csv.writer(stream).writerows(kept)
 

@@ -153,3 +153,15 @@ def test_the_iqn_trainer_refuses_a_network_with_a_memory(tmp_path, capsys):
     assert train_main(['--config', TINY, '--set', 'model.memory=seen', '--run-dir',
                        str(tmp_path), '--no-progress']) == 2
     assert 'imitate' in capsys.readouterr().err
+
+
+def test_the_learning_rate_falls_linearly_to_lr_end(tmp_path):
+    config = load_config(TINY, QUICK + ['learner.lr=0.001', 'imitation.lr_end=0.0001',
+                                        'imitation.rounds=3'])
+    trainer = ImitationTrainer(config, str(tmp_path), progress=False)
+    rates = []
+    for _ in range(3):
+        rates.append(trainer.learning_rate())
+        trainer._round()
+    assert rates == pytest.approx([0.001, 0.00055, 0.0001])
+    assert trainer.optimizer.param_groups[0]['lr'] == pytest.approx(0.0001)
