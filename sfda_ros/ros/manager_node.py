@@ -138,10 +138,12 @@ class ManagerNode(Node):
     def assign(self, dcs, dc_names, what: str) -> None:
         self.dcs = np.array(dcs, dtype=bool)
         self.dc_names = list(dc_names)
+        # Saved before it is published: a Ctrl-C raises KeyboardInterrupt wherever the callback
+        # is, and once anyone has seen an assignment a restart must take it up.
+        self.save_state()
         for i in range(self.n):
             self.publish_dc(i)
         self.publish_adcs()
-        self.save_state()
         self.get_logger().info(f'{what}: '
                                f'{dict(zip(map(agent_ns, range(self.n)), self.dc_names))}')
 
@@ -301,9 +303,9 @@ class ManagerNode(Node):
         self.counters['external_dc'] += 1
         self.dcs[i] = dc
         self.dc_names[i] = 'external'
+        self.save_state()                 # before publishing (assign says why)
         self.publish_dc(i)
         self.publish_adcs()
-        self.save_state()
         log_limited(self, 'external_dc_lines', f'{agent_ns(i)} re-directed by an external DC '
                     f'({int(dc.sum())} cells); every ADC updated', level='info')
 

@@ -91,3 +91,32 @@ def test_a_dc_latched_before_the_map_arrives_is_taken_up(ros, tmp_path):
     assert assignment_is(ros, ('entire', 'lower', 'half1', 'half2')), manager.output()
     # the manager logs after it published (and saved): the line may trail the message
     assert manager.wait_for_output('re-directed by an external DC', 10), manager.output()
+
+
+def test_an_assignment_is_saved_before_anyone_sees_it(ros, tmp_path):
+    """A Ctrl-C raises KeyboardInterrupt wherever the manager's callback is: once a DC has
+    been published (the test saw it, then sent SIGINT) it must already be in the state file.
+    The manager's publish is made to raise right away: the adopted DC is saved all the same."""
+    from sfda_ros.ros.manager_node import ManagerNode
+    from rclpy.parameter import Parameter
+    state = tmp_path / 'state.npz'
+    assert ros.node is not None                      # the test's rclpy context, initialised
+    node = ManagerNode(context=ros._context, parameter_overrides=[
+        Parameter('state_file', value=str(state))])
+    try:
+        node.on_map(cv.walls_to_msg(WORLD.walls, INFO))
+        with np.load(state) as data:
+            assert list(data['dc_names']) == list(EXP2)
+
+        def interrupted(_i):
+            raise KeyboardInterrupt
+        node.publish_dc = interrupted
+        try:
+            node.on_dc(2, cv.dc_to_msg(named_dc('upper', SHAPE), INFO), gid=b'outsider')
+        except KeyboardInterrupt:
+            pass
+        with np.load(state) as data:
+            assert data['dc_names'][2] == 'external'
+            assert np.array_equal(data['dcs'][2], named_dc('upper', SHAPE))
+    finally:
+        node.destroy_node()
