@@ -35,3 +35,9 @@ sfda6_iqn_cont.pt:
   kind: sfda6
   min_compliance: 0.65
   min_vs_random: 5.0
+sfda7_teacher.pt:
+  kind: sfda7
+  min_compliance: 0.95
+  min_vs_random: 5.0
+  team_sizes: [2, 6]
+  min_vs_local_adc_greedy: 0.9

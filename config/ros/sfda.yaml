@@ -44,9 +44,10 @@ manager:
 /**/policy:
   ros__parameters:
     agent_id: -1             # -1: from the namespace agent_<i>
-    policy: checkpoint       # checkpoint | greedy | adc_greedy | random | untrained_sfda7 | untrained_sfda6
-    checkpoint: ''           # for policy: checkpoint; '': the shipped models/sfda7_rich.pt
-                             # (else models/sfda7_iqn.pt)
+    policy: checkpoint       # checkpoint | greedy | adc_greedy | local_greedy | local_adc_greedy
+                             # | random | untrained_sfda7 | untrained_sfda6
+    checkpoint: ''           # for policy: checkpoint; '': the shipped models/sfda7_teacher.pt
+                             # (else models/sfda7_rich.pt, models/sfda7_iqn.pt)
     n_agents: 0              # untrained models: N (0: 4)
     seed: 0
     device: cpu

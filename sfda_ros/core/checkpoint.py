@@ -176,9 +176,10 @@ def fit_team(net: SfdaNet, config: Config, n_agents: int, path: str = '<checkpoi
     net.adc_scale = team_adc_scale(config, n_agents)
 
 
-SHIPPED_POLICIES = ('sfda7_rich.pt', 'sfda7_iqn.pt')
+SHIPPED_POLICIES = ('sfda7_teacher.pt', 'sfda7_rich.pt', 'sfda7_iqn.pt')
 """The shipped models/ files a node or `make demo` takes when no checkpoint is named, in order:
-the users' policy (rich DCs, any DC shape), then the faithful sfDA7."""
+the users' policy (trained by the privileged teacher, any DC shape and team size), the earlier
+IQN users' policy, then the faithful sfDA7."""
 
 
 def shipped_policy() -> str:

@@ -56,7 +56,7 @@ PARAMETERS = {
     'agent_id': (-1, 'agent this node drives; -1: from the namespace agent_<i>'),
     'policy': ('checkpoint', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
     'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'; '': the shipped policy "
-                       '(models/sfda7_rich.pt, else models/sfda7_iqn.pt)'),
+                       '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt)'),
     'n_agents': (0, 'N of untrained models; 0: the default GameConfig N'),
     'seed': (0, 'seed of scripted tie-breaks / IQN tau samples / untrained weights'),
     'device': ('cpu', 'torch device of the model'),

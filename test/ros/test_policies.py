@@ -235,7 +235,7 @@ def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_st
 def test_a_bare_policy_node_drives_with_the_shipped_policy(ros):
     from sfda_ros.core.checkpoint import shipped_policy
     path = shipped_policy()
-    assert path.endswith(('sfda7_rich.pt', 'sfda7_iqn.pt'))
+    assert path.endswith('sfda7_teacher.pt')
     policy = ros.start('policy_node', ns='/agent_1', bare=True)
     assert policy.wait_for_output(f'policy checkpoint ({path})', 60), policy.output()
     assert policy.popen.poll() is None
