@@ -34,8 +34,8 @@ ARGUMENTS = {
     'mode': ('lockstep', 'lockstep | realtime'),
     'use_sim_time': ('false', 'policy and manager nodes follow /clock'),
     'dc_guard': ('true', 'model policies keep instructed agents in their DC (a shield)'),
-    'gap_guard': ('false', 'model policies hold an uninstructed agent to the area no other DC '
-                           'covers'),
+    'gap_guard': ('true', 'model policies hold an uninstructed agent to the area no other DC '
+                          'covers'),
     'compose': ('false', 'true: the N policy nodes in one process (one batched forward pass)'),
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
 }

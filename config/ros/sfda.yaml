@@ -61,5 +61,5 @@ manager:
     dc_guard: true           # model policies: keep an instructed agent in its DC, a shield
                              # like nav2's keepout filter (beyond the paper; false: the
                              # network's own choice)
-    gap_guard: false         # model policies: hold an uninstructed agent to the area no
+    gap_guard: true          # model policies: hold an uninstructed agent to the area no
                              # other agent's DC covers, when there is one (beyond the paper)

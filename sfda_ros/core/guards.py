@@ -36,12 +36,15 @@ class Execution:
     dc_guard: bool = True
     """The shield: an instructed agent stays in its DC (in the spirit of nav2's keepout
     filter); from outside it, only moves that bring it closer."""
-    gap_guard: bool = False
-    """An uninstructed agent (DC entire) is held to the area no other agent's DC covers."""
+    gap_guard: bool = True
+    """An uninstructed agent (DC entire) is held to the area no other agent's DC covers, when
+    there is one."""
 
 
 NODE_EXECUTION = Execution()
-"""The policy node's defaults (its parameters loop_guard, loop_memory, dc_guard, gap_guard)."""
+"""The policy node's defaults (its parameters loop_guard, loop_memory, dc_guard, gap_guard).
+gap_guard on: with models/sfda7_teacher.pt it earned as much or more on every scenario family
+of `compare` on the tuning seed 201 (pattern2 +7 %, pattern1 +3 %; docs/REPRODUCTION.md §10)."""
 PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap_guard=False)
 """The paper's pure greedy."""
 

@@ -59,7 +59,7 @@ def parse_args(argv):
                              'default: on)')
     parser.add_argument('--gap-guard', action=argparse.BooleanOptionalAction, default=None,
                         help='model policies hold an uninstructed agent to the area no other '
-                             "DC covers (the node's default: off)")
+                             "DC covers (the node's default: on)")
     parser.add_argument('--compose', action='store_true',
                         help='run the N policy nodes in one process (one executor)')
     parser.add_argument('--mode', default=None, choices=('lockstep', 'realtime'))

@@ -7,7 +7,8 @@ For every scenario (default: the paper's and the users' families) and every held
 rollout per player; each player's figures are the mean +- standard error over the seeds:
 - `default`: the checkpoint with the policy node's default execution (core.guards.NODE_EXECUTION:
   loop guard, DC guard on) - what `ros2 launch sfda_ros sfda.launch.py` runs;
-- `default + gap guard`: the same with gap_guard on (the measurement behind its default);
+- `default, gap guard off` (or `on`, whichever the default is not): the measurement behind
+  gap_guard's default;
 - `network alone`: the loop guard only, no area guard (what the network itself does);
 - `local_adc_greedy`: the script with the network's information (core.baselines);
 - `adc_greedy`: the full-state script (the teacher).
@@ -39,7 +40,8 @@ FAMILIES = ('paper_biased', 'pattern1', 'pattern2', 'exp2', 'quadrants', 'three_
             'rects')
 HELD_OUT_SEEDS = (101, 102, 103, 104)
 NETWORK_ALONE = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
-PLAYERS = ('default', 'default + gap guard', 'network alone', 'local_adc_greedy', 'adc_greedy')
+OTHER_GAP = f"default, gap guard {'off' if NODE_EXECUTION.gap_guard else 'on'}"
+PLAYERS = ('default', OTHER_GAP, 'network alone', 'local_adc_greedy', 'adc_greedy')
 
 
 def network_player(net, config, execution: Execution, seed: int):
@@ -52,9 +54,9 @@ def act_fn(player: str, net, config, seed: int):
     """The rollout act function of one player (module docstring)."""
     if player == 'default':
         return network_player(net, config, NODE_EXECUTION, seed)
-    if player == 'default + gap guard':
-        return network_player(net, config, dataclasses.replace(NODE_EXECUTION, gap_guard=True),
-                              seed)
+    if player == OTHER_GAP:
+        return network_player(net, config, dataclasses.replace(
+            NODE_EXECUTION, gap_guard=not NODE_EXECUTION.gap_guard), seed)
     if player == 'network alone':
         return network_player(net, config, NETWORK_ALONE, seed)
     return scripted_policy(player, seed)

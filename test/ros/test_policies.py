@@ -260,26 +260,25 @@ def test_one_shot_timer_fires_once_and_cancels_quietly(ros):
     never()
 
 
-@pytest.mark.parametrize('scenario, policy, gap_guard', [
-    # no dc_guard given: the DC guard is on by default (the shield)
-    ('quadrants', 'untrained_sfda7', None),
+@pytest.mark.parametrize('scenario, policy', [
+    ('quadrants', 'untrained_sfda7'),
     # the gap guard reads the ADC although the sfDA6 network does not
-    ('three_quadrants', 'untrained_sfda6', True),
+    ('three_quadrants', 'untrained_sfda6'),
 ])
-def test_area_guards_keep_every_agent_in_its_area(ros, scenario, policy, gap_guard):
-    """The node's default dc_guard (and gap_guard:=true): untrained networks wander, the guarded
+def test_area_guards_keep_every_agent_in_its_area(ros, scenario, policy):
+    """The node's defaults (dc_guard and gap_guard on): untrained networks wander, the guarded
     agents go to their quadrant (the free agent: to the open one) and never leave."""
+    from sfda_ros.core.guards import NODE_EXECUTION
+    assert NODE_EXECUTION.dc_guard and NODE_EXECUTION.gap_guard
     episodes = episodes_of(ros)
     ros.start('sim_node', params={'episodes': 1, 'episode_steps': 60,
                                   'record_trajectory': True})
     ros.start('manager_node', params={'scenario': scenario})
-    ros.start('policy_node', extra=['--agents', '0,1,2,3'],
-              params={'policy': policy} if gap_guard is None else
-              {'policy': policy, 'gap_guard': gap_guard})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'], params={'policy': policy})
     assert ros.spin_until(lambda: episodes, 90), ros.logs()
     trajectory = np.array(episodes[0]['trajectory'])                  # (H + 1, N, 2)
     dcs = load_scenario(scenario, SHAPE, 4).cases[0].dcs
-    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, fill_gaps=bool(gap_guard))
+    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, fill_gaps=True)
     assert not areas.all(axis=(1, 2)).any()                 # every agent is held somewhere
     for i in range(4):
         inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
