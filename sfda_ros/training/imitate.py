@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import glob
 import math
 import os
 import sys
@@ -45,15 +44,15 @@ from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_c
                                       save_checkpoint)
 from sfda_ros.core.config import Config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
-from sfda_ros.core.game import Game, GameError
+from sfda_ros.core.game import Game
 from sfda_ros.core.guards import Guards, NODE_EXECUTION, PAPER_EXECUTION
 from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
                                      teacher_labels, unpack_labels)
 from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
-from sfda_ros.core.world import load_world, WorldError
-from sfda_ros.training.train import (parse_args, resolve_run, run_until_signalled,
+from sfda_ros.core.world import load_world
+from sfda_ros.training.train import (parse_args, save_periodic, trainer_main, trim_progress,
                                      warm_start)
 
 PLANE_TABLE_COMPACT_AT = 6000
@@ -282,7 +281,6 @@ class ImitationTrainer:
     # ------------------------------------------------------------------ checkpoints
     def save(self, wall: float) -> str:
         """Write ckpt_<episode>.pt, last.pt, maybe best.pt and dataset.pt."""
-        t = self.config.train
         if self.window_rewards:
             score = float(np.mean(self.window_rewards))
             self.window_rewards = []
@@ -304,15 +302,10 @@ class ImitationTrainer:
                  'dc_table': self.dc_table.state_dict(),
                  'adc_table': self.adc_table.state_dict(),
                  'torch_rng': torch.get_rng_state()}
-        path = os.path.join(self.run_dir, 'checkpoints', f'ckpt_{self.episodes:07d}.pt')
-        save_checkpoint(path, self.config, self.net, state)
-        save_checkpoint(os.path.join(self.run_dir, 'last.pt'), self.config, self.net, state)
+        # the aggregate first: a checkpoint never points at a round the dataset has not reached
         atomic_torch_save({'round': self.round, 'dataset': self.dataset.state_dict()},
                           os.path.join(self.run_dir, 'dataset.pt'))
-        periodic = sorted(glob.glob(os.path.join(self.run_dir, 'checkpoints', 'ckpt_*.pt')))
-        for old in periodic[:-max(1, t.keep_checkpoints)]:
-            os.unlink(old)
-        return path
+        return save_periodic(self.run_dir, self.episodes, self.config, self.net, state)
 
     def _compact_plane_tables(self) -> None:
         dc_used, adc_used = self.dataset.used_plane_ids()
@@ -355,39 +348,16 @@ class ImitationTrainer:
         else:
             print(f'warning: no dataset saved at round {self.round} next to {path}; resuming '
                   'with an empty aggregate (not an exact resume)', file=sys.stderr)
-        csv_path = os.path.join(self.run_dir, 'progress.csv')
-        if os.path.exists(csv_path):         # drop rows logged after the checkpoint
-            with open(csv_path, newline='', encoding='utf-8') as stream:
-                rows = list(csv.reader(stream))
-            kept = [list(CSV_FIELDS)] + [r for r in rows[1:] if int(r[0]) <= self.round]
-            with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
-                csv.writer(stream).writerows(kept)
+        trim_progress(self.run_dir, self.round, CSV_FIELDS)
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv, prog='imitate', description=__doc__.split('\n')[0])
-    resolved = resolve_run(args, 'imitate')
-    if resolved is None:
-        return 2
-    config, run_dir = resolved
-    os.makedirs(run_dir, exist_ok=True)
-    try:
-        trainer = ImitationTrainer(config, run_dir, resume=args.resume,
-                                   progress=not args.no_progress)
-    except (CheckpointError, GameError, WorldError) as exc:
-        print(f'imitate: {exc}', file=sys.stderr)
-        return 2
-    print(f'imitate: run directory {run_dir}', file=sys.stderr)
-    summary, status = run_until_signalled(trainer, 'imitate', config.train.n_envs)
-    if summary is None:
-        return status
-    if trainer.stop_requested:
-        print(f"imitate: stopped after round {summary['rounds']}; resume with --resume "
-              f"{os.path.join(run_dir, 'last.pt')}", file=sys.stderr)
-    print(f"imitate: done, {summary['rounds']} rounds, {summary['episodes']} episodes, "
-          f"{summary['samples']} labelled agent-states in {summary['wall_s']:.0f} s; last "
-          f"reward/episode {summary['last_reward_mean']}", file=sys.stderr)
-    return 0
+    return trainer_main(
+        parse_args(argv, prog='imitate', description=__doc__.split('\n')[0]), 'imitate',
+        ImitationTrainer, lambda s: f"round {s['rounds']}",
+        lambda s: f"{s['rounds']} rounds, {s['episodes']} episodes, {s['samples']} labelled "
+                  f"agent-states in {s['wall_s']:.0f} s; last reward/episode "
+                  f"{s['last_reward_mean']}")
 
 
 if __name__ == '__main__':

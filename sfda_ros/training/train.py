@@ -260,16 +260,11 @@ class Trainer:
                                           'env_steps': self.env_steps,
                                           'reward_mean': score}})
         state = self.training_state(wall)
-        path = os.path.join(self.run_dir, 'checkpoints', f'ckpt_{self.episodes:07d}.pt')
-        save_checkpoint(path, self.config, self.learner.online, state)
-        save_checkpoint(os.path.join(self.run_dir, 'last.pt'), self.config,
-                        self.learner.online, state)
+        path = save_periodic(self.run_dir, self.episodes, self.config, self.learner.online,
+                             state)
         if t.save_replay:
             atomic_torch_save({'episodes': self.episodes, 'replay': self.replay.state_dict()},
                               os.path.join(self.run_dir, 'replay.pt'))
-        periodic = sorted(glob.glob(os.path.join(self.run_dir, 'checkpoints', 'ckpt_*.pt')))
-        for old in periodic[:-max(1, t.keep_checkpoints)]:
-            os.unlink(old)
         return path
 
     def _compact_plane_tables(self) -> None:
@@ -317,13 +312,32 @@ class Trainer:
         else:
             print(f'warning: no replay buffer saved at episode {self.episodes} next to {path}; '
                   'resuming with an empty replay (not an exact resume)', file=sys.stderr)
-        csv_path = os.path.join(self.run_dir, 'progress.csv')
-        if os.path.exists(csv_path):   # drop rows logged after the checkpoint
-            with open(csv_path, newline='', encoding='utf-8') as stream:
-                rows = list(csv.reader(stream))
-            kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= self.episodes]
-            with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
-                csv.writer(stream).writerows(kept)
+        trim_progress(self.run_dir, self.episodes, CSV_FIELDS)
+
+
+def save_periodic(run_dir: str, episodes: int, config: Config, net, state: dict) -> str:
+    """Write RUN_DIR/checkpoints/ckpt_<episodes>.pt and last.pt with the resume `state`, keep
+    the last train.keep_checkpoints periodic ones; returns the periodic path."""
+    path = os.path.join(run_dir, 'checkpoints', f'ckpt_{episodes:07d}.pt')
+    save_checkpoint(path, config, net, state)
+    save_checkpoint(os.path.join(run_dir, 'last.pt'), config, net, state)
+    periodic = sorted(glob.glob(os.path.join(run_dir, 'checkpoints', 'ckpt_*.pt')))
+    for old in periodic[:-max(1, config.train.keep_checkpoints)]:
+        os.unlink(old)
+    return path
+
+
+def trim_progress(run_dir: str, last: int, fields) -> None:
+    """Drop the rows of RUN_DIR/progress.csv logged after the resumed checkpoint (first column
+    above `last`); the header becomes `fields`."""
+    csv_path = os.path.join(run_dir, 'progress.csv')
+    if not os.path.exists(csv_path):
+        return
+    with open(csv_path, newline='', encoding='utf-8') as stream:
+        rows = list(csv.reader(stream))
+    kept = [list(fields)] + [r for r in rows[1:] if int(r[0]) <= last]
+    with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
+        csv.writer(stream).writerows(kept)
 
 
 def warm_start(net, config: Config, path: str, device='cpu') -> None:
@@ -438,30 +452,39 @@ def resolve_run(args: argparse.Namespace, prog: str) -> tuple[Config, str] | Non
     return config, run_dir
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    resolved = resolve_run(args, 'train')
+def trainer_main(args: argparse.Namespace, prog: str, trainer_class, stopped, done) -> int:
+    """The main() of `train` and `imitate`: resolve the run, build the trainer, run it until
+    done or signalled, and say so; `stopped(summary)` / `done(summary)` word the last lines."""
+    resolved = resolve_run(args, prog)
     if resolved is None:
         return 2
     config, run_dir = resolved
     os.makedirs(run_dir, exist_ok=True)
     try:
-        trainer = Trainer(config, run_dir, resume=args.resume, progress=not args.no_progress)
+        trainer = trainer_class(config, run_dir, resume=args.resume,
+                                progress=not args.no_progress)
     except (CheckpointError, GameError, WorldError) as exc:
-        print(f'train: {exc}', file=sys.stderr)
+        print(f'{prog}: {exc}', file=sys.stderr)
         return 2
-    print(f'train: run directory {run_dir}', file=sys.stderr)
-
-    summary, status = run_until_signalled(trainer, 'train', config.train.n_envs)
+    print(f'{prog}: run directory {run_dir}', file=sys.stderr)
+    summary, status = run_until_signalled(trainer, prog, config.train.n_envs)
     if summary is None:
         return status
     if trainer.stop_requested:
-        print(f"train: stopped after episode {summary['episodes']}; resume with --resume "
-              f"{os.path.join(run_dir, 'last.pt')}", file=sys.stderr)
-    print(f"train: done, {summary['episodes']} episodes, {summary['env_steps']} env steps, "
-          f"{summary['updates']} updates in {summary['wall_s']:.0f} s; last objects/episode "
-          f"{summary['last_objects_mean']}", file=sys.stderr)
+        last = os.path.join(run_dir, 'last.pt')
+        print(f'{prog}: stopped after {stopped(summary)}; resume with --resume {last}',
+              file=sys.stderr)
+    print(f'{prog}: done, {done(summary)}', file=sys.stderr)
     return 0
+
+
+def main(argv=None) -> int:
+    return trainer_main(
+        parse_args(argv), 'train', Trainer,
+        lambda s: f'episode {s["episodes"]}',
+        lambda s: f"{s['episodes']} episodes, {s['env_steps']} env steps, {s['updates']} "
+                  f"updates in {s['wall_s']:.0f} s; last objects/episode "
+                  f"{s['last_objects_mean']}")
 
 
 if __name__ == '__main__':

@@ -69,6 +69,22 @@ class _FakeNode:
         self.action = action
 
 
+def assert_batched_acts_as_separate(batched, solo, steps):
+    """Composed in one TeamBatch, the nodes `batched` act as the brains `solo` acting alone."""
+    n = len(solo)
+    batch = TeamBatch(batched, start_timer=lambda delay, run: (lambda: None))
+    game = Game(WORLD, GameConfig(), 1, 0)
+    dc = np.ones(SHAPE, bool)
+    adc = np.full(SHAPE, 3, np.float32)
+    for step in range(steps):
+        objects, positions = game.objects[0].copy(), game.positions[0].copy()
+        for node in batched:
+            assert batch.submit(node, step, objects, positions, dc, adc)
+        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
+        assert [node.action for node in batched] == want
+        game.step(np.array([want]))
+
+
 @pytest.mark.parametrize('kind, memory', [('sfda7', None), ('sfda6', None), ('sfda7', 8)])
 def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
     """Also with the loop guard (memory 8): each member keeps its own guard state."""
@@ -78,17 +94,7 @@ def test_team_batch_gives_the_actions_of_separate_nodes(kind, memory):
     if memory is not None:
         for brain in [node.brain for node in batched] + solo:
             brain.enable_loop_guard(memory)
-    batch = TeamBatch(batched, start_timer=lambda delay, run: (lambda: None))
-    game = Game(WORLD, GameConfig(), 1, 0)
-    dc = np.ones(SHAPE, bool)
-    adc = np.full(SHAPE, 3, np.float32)
-    for step in range(20):
-        objects, positions = game.objects[0].copy(), game.positions[0].copy()
-        for node in batched:
-            assert batch.submit(node, step, objects, positions, dc, adc)
-        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
-        assert [node.action for node in batched] == want
-        game.step(np.array([want]))
+    assert_batched_acts_as_separate(batched, solo, 20)
     if memory is not None:       # the guard did step in (an untrained net loops at once)
         assert sum(brain.guards.loops.guarded for brain in solo) > 0
 
@@ -226,17 +232,7 @@ def test_a_brain_with_a_memory_keeps_it_and_batches_as_separate_nodes():
     n = 4
     batched = [_FakeNode(i, memory_brain(i)) for i in range(n)]
     solo = [memory_brain(i) for i in range(n)]
-    batch = TeamBatch(batched, start_timer=lambda delay, run: (lambda: None))
-    game = Game(WORLD, GameConfig(), 1, 0)
-    dc = np.ones(SHAPE, bool)
-    adc = np.full(SHAPE, 3, np.float32)
-    for step in range(15):
-        objects, positions = game.objects[0].copy(), game.positions[0].copy()
-        for node in batched:
-            assert batch.submit(node, step, objects, positions, dc, adc)
-        want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(n)]
-        assert [node.action for node in batched] == want
-        game.step(np.array([want]))
+    assert_batched_acts_as_separate(batched, solo, 15)
     x, y = solo[0].seen.last_positions[0, 0]
     assert solo[0].seen.ages[0, 0, x, y] == 0
     assert (solo[0].seen.ages[0, 0] < 255).sum() >= 49
