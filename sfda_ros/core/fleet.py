@@ -17,6 +17,7 @@ ROS-free: the bridge node (ros/fleet_bridge_node.py) and the `dc` CLI (robot nam
 from __future__ import annotations
 
 from dataclasses import dataclass
+import enum
 import math
 import re
 
@@ -150,6 +151,29 @@ class RobotState:
     timeouts: int = 0
 
 
+class PoseEvent(str, enum.Enum):
+    """What a robot's pose told the tracker (FleetTracker.on_pose); the value names the
+    bridge's counter."""
+
+    BACK = 'back'                          # it was stale and reports again
+    COLLECTED = 'collected'                # a task at its cell, outside its DC
+    COLLECTED_IN_DC = 'collected_in_dc'    # a task at its cell, inside its DC
+    REACHED = 'reached'                    # it is on its goal cell
+
+
+class GoalVerdict(str, enum.Enum):
+    """What to do with a policy's goal (FleetTracker.on_goal); the value names the bridge's
+    counter (goal_<value>)."""
+
+    FORWARD = 'forward'            # send it to the robot
+    HOLD = 'hold'                  # its own cell: the robot asks again after `retry`
+    BLOCKED = 'blocked'            # another robot's cell or goal: asks again after `retry`
+    WALL = 'wall'                  # a wall: asks again after `retry`
+    STALE_ROBOT = 'stale_robot'    # ignored: the robot reports no pose
+    NOT_WAITING = 'not_waiting'    # ignored: the robot has a goal
+    OLD_STATE = 'old_state'        # ignored: the answer to an older state
+
+
 class FleetTracker:
     """The fleet bridge's logic without ROS: robot cells, open tasks, goals and their timeouts.
 
@@ -180,23 +204,22 @@ class FleetTracker:
     def inside(self, cell) -> bool:
         return 0 <= cell[0] < self.shape[0] and 0 <= cell[1] < self.shape[1]
 
-    def on_pose(self, agent: int, cell: tuple[int, int], now: float) -> list[str]:
-        """A robot's pose, as a cell inside the grid. Returns events: 'back' (it was stale),
-        'collected' / 'collected_in_dc' (a task at its cell), 'reached' (its goal)."""
+    def on_pose(self, agent: int, cell: tuple[int, int], now: float) -> list[PoseEvent]:
+        """A robot's pose, as a cell inside the grid. Returns its PoseEvents, in order."""
         robot, events = self.robots[agent], []
         if robot.stale:
             robot.stale = False
-            events.append('back')
+            events.append(PoseEvent.BACK)
         robot.cell, robot.pose_time = (int(cell[0]), int(cell[1])), now
         if self.objects[robot.cell]:
             self.objects[robot.cell] = False
             robot.collected += 1
             in_dc = bool(self.dcs[agent][robot.cell])
             robot.collected_in_dc += in_dc
-            events.append('collected_in_dc' if in_dc else 'collected')
+            events.append(PoseEvent.COLLECTED_IN_DC if in_dc else PoseEvent.COLLECTED)
         if robot.goal is not None and robot.cell == robot.goal:
             robot.goal = None
-            events.append('reached')
+            events.append(PoseEvent.REACHED)
         if robot.goal is None and robot.awaiting_since is None:
             robot.awaiting_since, robot.covered_by = now, None
         return events
@@ -271,31 +294,30 @@ class FleetTracker:
             if self.robots[agent].covered_by is None:
                 self.robots[agent].covered_by = stamp
 
-    def on_goal(self, agent: int, stamp: int, cell: tuple[int, int], now: float) -> str:
-        """A policy's answer (a cell inside the grid). Returns 'forward' (send `cell` to the
-        robot); 'hold', 'blocked' (another robot's cell or goal) or 'wall' (the robot asks again
-        after `retry`); or why it is ignored: 'stale_robot', 'not_waiting', 'old_state'."""
+    def on_goal(self, agent: int, stamp: int, cell: tuple[int, int],
+                now: float) -> GoalVerdict:
+        """A policy's answer (a cell inside the grid); what to do with it (GoalVerdict)."""
         robot = self.robots[agent]
         if robot.stale:
-            return 'stale_robot'
+            return GoalVerdict.STALE_ROBOT
         if robot.awaiting_since is None:
-            return 'not_waiting'
+            return GoalVerdict.NOT_WAITING
         if robot.covered_by is None or stamp < robot.covered_by:
-            return 'old_state'
+            return GoalVerdict.OLD_STATE
         self.in_flight.discard(agent)
         cell = (int(cell[0]), int(cell[1]))
         if self.walls[cell]:
             robot.hold_until, robot.covered_by = now + self.retry, None
-            return 'wall'
+            return GoalVerdict.WALL
         if cell == robot.cell:
             robot.hold_until, robot.covered_by = now + self.retry, None
-            return 'hold'
+            return GoalVerdict.HOLD
         taken = {r.cell for k, r in enumerate(self.robots) if k != agent} | \
             {r.goal for k, r in enumerate(self.robots) if k != agent and r.goal is not None}
         if cell in taken:
             robot.hold_until, robot.covered_by = now + self.retry, None
-            return 'blocked'
+            return GoalVerdict.BLOCKED
         robot.goal, robot.goal_time = cell, now
         robot.awaiting_since, robot.covered_by = None, None
         robot.goals += 1
-        return 'forward'
+        return GoalVerdict.FORWARD

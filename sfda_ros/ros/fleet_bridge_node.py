@@ -37,7 +37,7 @@ import numpy as np
 from rclpy.node import Node
 
 from sfda_ros.core import maps
-from sfda_ros.core.fleet import FleetError, FleetTracker, load_fleet
+from sfda_ros.core.fleet import FleetError, FleetTracker, GoalVerdict, load_fleet, PoseEvent
 from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import FleetStatus, RobotStatus
@@ -181,13 +181,13 @@ class FleetBridge(Node):
                         f'{position.y:.2f}) lies outside the map; ignored', level='warning')
             return
         events = self.tracker.on_pose(agent, cell, time.monotonic())
-        if 'back' in events:
+        if PoseEvent.BACK in events:
             self.get_logger().info(f'{name} reports again: back in the team')
-        if 'reached' in events:
+        if PoseEvent.REACHED in events:
             self.reached_at[agent] = time.perf_counter()
-        for event in ('collected', 'collected_in_dc'):
+        for event in (PoseEvent.COLLECTED, PoseEvent.COLLECTED_IN_DC):
             if event in events:
-                self.counters[event] += 1
+                self.counters[event.value] += 1
                 self.publish_state_if_needed(force=True)  # the others see the task gone
                 return
         self.publish_state_if_needed()
@@ -202,8 +202,8 @@ class FleetBridge(Node):
             return
         now = time.monotonic()
         verdict = self.tracker.on_goal(agent, cv.stamp_to_ns(msg.header.stamp), cell, now)
-        self.counters[f'goal_{verdict}'] += 1
-        if verdict != 'forward':
+        self.counters[f'goal_{verdict.value}'] += 1
+        if verdict is not GoalVerdict.FORWARD:
             self.publish_state_if_needed()     # the state in flight may be answered now
             return
         robot = self.tracker.robots[agent]

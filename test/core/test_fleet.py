@@ -2,7 +2,7 @@
 
 import pytest
 
-from sfda_ros.core.fleet import FleetError, load_fleet, parse_fleet
+from sfda_ros.core.fleet import FleetError, GoalVerdict, load_fleet, parse_fleet, PoseEvent
 
 
 def test_example_fleet_file():
@@ -67,10 +67,10 @@ def test_tracker_asks_once_per_robot_and_forwards_the_answer_to_a_newer_state():
     assert not t.wants_state(0.1, 0.5)                      # covered, not yet resent
     assert t.wants_state(0.6, 0.5)                          # re-ask after resend_period
     assert t.on_goal(0, 99, (2, 1), now=0.1) == 'old_state'
-    assert t.on_goal(0, 100, (2, 1), now=0.1) == 'forward'
+    assert t.on_goal(0, 100, (2, 1), now=0.1) is GoalVerdict.FORWARD
     assert t.on_goal(0, 100, (2, 1), now=0.1) == 'not_waiting'
     assert t.robots[0].goal == (2, 1) and t.waiting(0.1) == [1]
-    assert t.on_pose(0, (2, 1), now=0.3) == ['reached']
+    assert t.on_pose(0, (2, 1), now=0.3) == [PoseEvent.REACHED]
     assert t.waiting(0.3) == [0, 1] and t.wants_state(0.3, 0.5)
 
 
