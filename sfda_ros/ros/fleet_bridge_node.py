@@ -43,8 +43,10 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import (accept_dc, check, declare, log_limited,
-                                 ParameterError, report_unknown_agents, spin_single_node)
+from sfda_ros.ros.intake import accept_dc, report_unknown_agents
+from sfda_ros.ros.logs import log_limited
+from sfda_ros.ros.parameters import check, declare, ParameterError
+from sfda_ros.ros.process import spin_single_node
 
 PARAMETERS = {
     'fleet': ('fleet', 'fleet YAML: robots, their pose / goal topics and agent ids'),

@@ -36,9 +36,10 @@ from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, check, coerce, declare, ParameterError
-from sfda_ros.ros.params import log_limited, report_unknown_agents
-from sfda_ros.ros.params import spin_single_node, take_up_backlog
+from sfda_ros.ros.intake import accept_dc, report_unknown_agents, take_up_backlog
+from sfda_ros.ros.logs import log_limited
+from sfda_ros.ros.parameters import check, coerce, declare, ParameterError
+from sfda_ros.ros.process import spin_single_node
 
 PARAMETERS = {
     'scenario': ('exp2', 'scenario in config/scenarios/ (paper_biased, pattern1, pattern2, exp2, '

@@ -45,10 +45,10 @@ from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import accept_dc, agent_id_from_namespace, check, declare
-from sfda_ros.ros.params import log_limited, log_line, make_executor, one_shot_timer
-from sfda_ros.ros.params import ParameterError
-from sfda_ros.ros.params import shut_down_by_signal, take_up_backlog, tear_down
+from sfda_ros.ros.intake import accept_dc, agent_id_from_namespace, take_up_backlog
+from sfda_ros.ros.logs import log_limited, log_line
+from sfda_ros.ros.parameters import check, declare, ParameterError
+from sfda_ros.ros.process import make_executor, one_shot_timer, shut_down_by_signal, tear_down
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 

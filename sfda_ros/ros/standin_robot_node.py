@@ -20,7 +20,9 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from sfda_ros.ros import qos
-from sfda_ros.ros.params import check, declare, log_limited, spin_single_node
+from sfda_ros.ros.logs import log_limited
+from sfda_ros.ros.parameters import check, declare
+from sfda_ros.ros.process import spin_single_node
 
 PARAMETERS = {
     'x': (0.0, 'start x in the map frame (m)'),

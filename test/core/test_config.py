@@ -65,7 +65,7 @@ def test_core_imports_without_rclpy():
 
 
 def test_config_files_take_numbers_by_the_rule_ros_parameters_use():
-    """core.config.coerce_scalar is the one rule (ros/params.coerce calls it): a whole float
+    """core.config.coerce_scalar is the one rule (ros/parameters.coerce calls it): a whole float
     for an integer, an integer for a float, a number for a string; nothing else."""
     from sfda_ros.core.config import coerce_scalar, Config, ConfigError
     config = Config().with_overrides(['train.seed=2.0', 'learner.lr=1', 'game.map=7'])

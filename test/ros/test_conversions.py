@@ -270,7 +270,7 @@ def test_dc_in_another_frame_is_refused_and_an_empty_frame_is_the_maps():
 
 def test_log_limited_counts_everything_and_prints_the_first_five_then_every_hundredth():
     import collections
-    from sfda_ros.ros.params import log_limited
+    from sfda_ros.ros.logs import log_limited
 
     class FakeNode:
         counters = collections.Counter()
@@ -293,7 +293,7 @@ def test_log_limited_mixes_severities_on_a_real_rclpy_logger():
     import collections
     import rclpy
     from rclpy.node import Node
-    from sfda_ros.ros.params import log_limited
+    from sfda_ros.ros.logs import log_limited
     context = rclpy.Context()
     rclpy.init(context=context)
     try:

@@ -7,7 +7,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
 from sfda_ros.ros import manager_node, policy_node, sim_node
-from sfda_ros.ros.params import coerce, ParameterError
+from sfda_ros.ros.parameters import coerce, ParameterError
 
 
 @pytest.mark.parametrize('value, default, want', [

@@ -419,7 +419,7 @@ def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
     import sys
     code = ('import rclpy\n'
             'from rclpy.node import Node\n'
-            'from sfda_ros.ros.params import spin_single_node\n'
+            'from sfda_ros.ros.process import spin_single_node\n'
             'def interrupted():\n'
             '    rclpy.shutdown()\n'
             '    return Node("late")\n'

@@ -1,0 +1,53 @@
+"""What comes in on the agents' topics: agent namespaces, DCs, the backlog before /map."""
+
+from __future__ import annotations
+
+import re
+
+from sfda_ros.core.protocol import agent_ns
+from sfda_ros.ros.logs import log_limited
+
+AGENT_NAMESPACE = re.compile(r'(?:^|/)agent_(\d+)$')
+
+
+def agent_id_from_namespace(namespace: str) -> int | None:
+    """3 for '/agent_3' (or '/robots/agent_3'), None when the namespace names no agent."""
+    match = AGENT_NAMESPACE.search(namespace.rstrip('/'))
+    return int(match.group(1)) if match else None
+
+
+def accept_dc(node, agent: int, msg, info, frame_id: str | None = None):
+    """The DC grid (X, Y) bool of a message on /agent_<agent>/dc, or None when it is bad.
+
+    A bad DC is counted in `node.counters['bad_dc']` and logged (rate-limited); the caller
+    keeps the agent's last good DC. `frame_id`: the map's frame, which the DC must share.
+    """
+    from sfda_ros.ros import conversions as cv
+    try:
+        return cv.msg_to_dc(msg, info, f'DC on /{agent_ns(agent)}/dc', frame_id=frame_id)
+    except cv.ConversionError as exc:
+        log_limited(node, 'bad_dc', f'rejected {exc}; {agent_ns(agent)} keeps its last good DC')
+        return None
+
+
+def take_up_backlog(node, backlog, what: str) -> None:
+    """Handle what came before /map (core.protocol.Backlog); log how much had to be dropped."""
+    dropped = backlog.drain()
+    if dropped:
+        log_limited(node, 'early_dropped', f'{dropped} {what} message(s) that came before /map '
+                    f'were dropped (the last {backlog.maxlen} are kept)', level='warning')
+
+
+def report_unknown_agents(node, suffix: str, n_agents: int, reported: set) -> None:
+    """Log once (error, counter `unknown_agent`) each topic `/agent_<k><suffix>` on the graph
+    with k >= n_agents: nothing in the team reads it (`reported` remembers the topics)."""
+    for name, _types in node.get_topic_names_and_types():
+        if not name.endswith(suffix):
+            continue
+        match = AGENT_NAMESPACE.search(name[:-len(suffix)])
+        if match and int(match.group(1)) >= n_agents and name not in reported:
+            reported.add(name)
+            node.counters['unknown_agent'] += 1
+            node.get_logger().error(
+                f'{name}: agent {match.group(1)} is not in the team (agents 0..{n_agents - 1});'
+                f' ignored (unknown_agent #{node.counters["unknown_agent"]})')
