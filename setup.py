@@ -1,4 +1,11 @@
-"""ament_python package sfda_ros: executables land in lib/sfda_ros (what `ros2 run` looks up)."""
+"""`pip install .`: the ROS-free core and trainer (sfda_ros.core, sfda_ros.training) with their
+executables (train, imitate, evaluate, compare, baselines, reproduce) and the data they read
+(config/, models/ under <prefix>/share/sfda_ros).
+
+The ROS 2 package is built by colcon from CMakeLists.txt (ament_cmake: the msg/ interfaces
+and lib/sfda_ros/<exe> wrappers for `ros2 run`); the node executables listed here need rclpy
+and the generated messages of that build.
+"""
 from glob import glob
 import os
 
@@ -26,9 +33,11 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + tree('config') + tree('models'),
-    # ROS wheels are never listed here: on a distro they would shadow the system rclpy.
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'Pillow'],
-    zip_safe=True,
+    # ROS wheels are never listed here: on a distro they would shadow the system rclpy. torch is
+    # pinned as in requirements.txt: an unpinned torch pulls a multi-GB CUDA build.
+    install_requires=['numpy>=1.26', 'PyYAML>=6', 'Pillow>=10', 'torch==2.13.0',
+                      'matplotlib>=3.8', 'tqdm>=4.60', 'tensorboard>=2.14'],
+    zip_safe=False,
     maintainer='sfda_ros maintainers',
     maintainer_email='maintainers@sfda-ros.invalid',
     description='sfDA7-X / sfDA6-X multi-agent object collection with ROS 2 nodes.',

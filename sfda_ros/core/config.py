@@ -431,7 +431,8 @@ def save_config(config: Config, path: str | os.PathLike) -> None:
 
 
 def package_share_dir() -> str:
-    """Folder holding config/ (and models/): the source tree or share/sfda_ros when installed."""
+    """Folder holding config/ (and models/): the source tree, or share/sfda_ros of a colcon
+    install (ament index, AMENT_PREFIX_PATH) or of `pip install .` (sys.prefix)."""
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     if os.path.isdir(os.path.join(here, 'config', 'maps')):
         return here
@@ -440,7 +441,8 @@ def package_share_dir() -> str:
         return get_package_share_directory('sfda_ros')
     except Exception:  # noqa: BLE001 - ament index absent or package not installed
         pass
-    prefix = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    import sys
+    prefix = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) + [sys.prefix]
     for root in prefix:
         candidate = os.path.join(root, 'share', 'sfda_ros')
         if os.path.isdir(os.path.join(candidate, 'config')):
