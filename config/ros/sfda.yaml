@@ -39,7 +39,8 @@ manager:
     seed: 0                  # random scenario draws
     cycle_cases: false       # next case after every episode
     step_period: 0.1         # = the sim's step_period (scheduled DCs count steps on /clock)
-    state_file: ''           # '': $ROS_HOME/sfda_ros/manager_state.npz (ROS_HOME: ~/.ros)
+    state_file: ''           # '': $ROS_HOME/sfda_ros/manager_state_d<domain>_<node>.npz
+                             # (ROS_HOME: ~/.ros; one file per domain id and node name)
     restore_within: 120.0    # s: a restart within this takes up the saved assignment (0: never)
 /**/policy:
   ros__parameters:

@@ -50,7 +50,8 @@ PARAMETERS = {
     'cycle_cases': (False, 'advance to the next case after every episode'),
     'step_period': (0.1, "sim seconds per step, the sim's step_period (for scheduled DCs)"),
     'state_file': ('', 'where the current assignment is saved on every change; default '
-                       '$ROS_HOME/sfda_ros/manager_state.npz (ROS_HOME: ~/.ros)'),
+                       '$ROS_HOME/sfda_ros/manager_state_d<domain>_<node>.npz (ROS_HOME: '
+                       '~/.ros; one file per domain id and node name)'),
     'restore_within': (120.0, 'on start, take the saved assignment instead of the scenario when '
                               'it was saved at most this many seconds ago for the same map and '
                               'team (a restart); 0: always start from the scenario'),
@@ -85,7 +86,8 @@ class ManagerNode(Node):
         self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
         self.backlog = Backlog()      # on_dc calls of DCs that arrived before /map
-        self.state_file = p['state_file'] or default_state_file()
+        self.state_file = p['state_file'] or default_state_file(
+            self.context.get_domain_id(), self.get_fully_qualified_name())
 
         self.pub_dc = [self.create_publisher(OccupancyGrid, f'{agent_ns(i)}/dc', qos.LATCHED)
                        for i in range(self.n)]
@@ -342,9 +344,13 @@ class ManagerNode(Node):
         report_unknown_agents(self, '/dc', self.n, self.reported_unknown)
 
 
-def default_state_file() -> str:
+def default_state_file(domain_id: int, fully_qualified_name: str) -> str:
+    """$ROS_HOME/sfda_ros/manager_state_d<domain>_<node>.npz: one file per system, so two
+    systems on one host (other ROS_DOMAIN_IDs, or managers in other namespaces) never read or
+    overwrite each other's assignment."""
     home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
-    return os.path.join(home, 'sfda_ros', 'manager_state.npz')
+    node = fully_qualified_name.strip('/').replace('/', '__') or 'manager'
+    return os.path.join(home, 'sfda_ros', f'manager_state_d{int(domain_id)}_{node}.npz')
 
 
 def main(args=None):

@@ -120,3 +120,26 @@ def test_an_assignment_is_saved_before_anyone_sees_it(ros, tmp_path):
             assert np.array_equal(data['dcs'][2], named_dc('upper', SHAPE))
     finally:
         node.destroy_node()
+
+
+def test_two_systems_on_one_host_keep_their_own_saved_assignment(ros, tmp_path):
+    """No state_file given: the default file is per domain id and node name, so managers in
+    two namespaces (or domains) of one host never take up each other's assignment."""
+    ros.env['ROS_HOME'] = str(tmp_path)
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    first = ros.start('manager_node', ns='/site_a', params={'scenario': 'pattern1'},
+                      extra=['--ros-args', '-r', 'map:=/map'])
+    second = ros.start('manager_node', ns='/site_b', params={'scenario': 'pattern2'},
+                       extra=['--ros-args', '-r', 'map:=/map'])
+    for proc in (first, second):
+        assert proc.wait_for_output("case 'pattern", 20), proc.output()
+    files = sorted(p.name for p in (tmp_path / 'sfda_ros').iterdir())
+    assert files == [f'manager_state_d{ros.domain}_site_a__manager.npz',
+                     f'manager_state_d{ros.domain}_site_b__manager.npz'], files
+    names = {}
+    for name in files:
+        with np.load(tmp_path / 'sfda_ros' / name) as data:
+            names[name] = list(data['dc_names'])
+    assert sorted(map(tuple, names.values())) == [
+        ('entire', 'half2', 'half2', 'half2'), ('half1', 'half1', 'half1', 'entire')]
