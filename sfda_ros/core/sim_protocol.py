@@ -100,6 +100,74 @@ def latency_summary(samples_ms) -> dict:
             'p99': round(float(p99), 3), 'max': round(float(values.max()), 3)}
 
 
+@dataclass
+class EpisodeStats:
+    """What one episode of the sim records; arrays are per agent (N,)."""
+
+    reward: np.ndarray
+    objects: np.ndarray
+    objects_in_dc: np.ndarray
+    collisions: np.ndarray
+    late: np.ndarray
+    """States the agent answered after its action_timeout (it held still)."""
+    rejected: np.ndarray
+    """Goals refused (stale, future, malformed, not adjacent...)."""
+    holds: np.ndarray
+    """Steps the agent held still (late or an explicit hold)."""
+    dc_changes: np.ndarray
+    started: float
+    """Wall time of state 0 (the protocol's clock)."""
+    collections: list = field(default_factory=list)
+    """[agent, x, y, inside its DC] per collection."""
+    trajectory: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    latency_ms: list = field(default_factory=list)
+    """Per agent, each decision's state-sent -> goal-received time."""
+    dc_change_steps: list = field(default_factory=list)
+
+    @classmethod
+    def start(cls, n: int, positions: np.ndarray, now: float) -> 'EpisodeStats':
+        def zeros(dtype=np.int64):
+            return np.zeros(n, dtype)
+        return cls(reward=zeros(np.float64), objects=zeros(), objects_in_dc=zeros(),
+                   collisions=zeros(), late=zeros(), rejected=zeros(), holds=zeros(),
+                   dc_changes=zeros(), started=now, trajectory=[positions.tolist()],
+                   latency_ms=[[] for _ in range(n)])
+
+    def record_step(self, result, actions: np.ndarray, hold: np.ndarray,
+                    record_trajectory: bool) -> None:
+        """Count one game step (core StepResult of B = 1) and the actions (N,) it took."""
+        self.holds += hold
+        self.reward += result.rewards[0]
+        self.objects += result.collected[0]
+        self.objects_in_dc += result.collected_in_dc[0]
+        self.collisions += result.collided[0]
+        for i in np.flatnonzero(result.collected[0]):
+            x, y = result.positions[0, i]
+            self.collections.append([int(i), int(x), int(y),
+                                     bool(result.collected_in_dc[0, i])])
+        if record_trajectory:
+            self.trajectory.append(result.positions[0].tolist())
+            self.actions.append(actions.tolist())
+
+    def summary(self, now: float, record_trajectory: bool, record_latency: bool) -> dict:
+        """The episode's part of the /sim/episode summary."""
+        out = {'objects': self.objects, 'objects_total': int(self.objects.sum()),
+               'objects_in_dc': self.objects_in_dc, 'reward': self.reward,
+               'reward_total': float(self.reward.sum()), 'collisions': self.collisions,
+               'late': self.late, 'rejected': self.rejected, 'holds': self.holds,
+               'dc_changes': self.dc_changes, 'dc_change_steps': self.dc_change_steps,
+               'collections': self.collections, 'wall_s': round(now - self.started, 4),
+               'decision_latency_ms': latency_summary(
+                   [v for agent in self.latency_ms for v in agent])}
+        if record_trajectory:
+            out['trajectory'] = self.trajectory
+            out['actions'] = self.actions
+        if record_latency:
+            out['latency_ms'] = self.latency_ms
+        return out
+
+
 class SimProtocol:
     """The sim's protocol around a core Game (B = 1); see the module docstring.
 
@@ -174,60 +242,22 @@ class SimProtocol:
         self.game.reset(self.dcs[None])
         self.running = True
         n = self.n
-        self.stats = {
-            'reward': np.zeros(n, np.float64),
-            'objects': np.zeros(n, np.int64),
-            'objects_in_dc': np.zeros(n, np.int64),
-            'collisions': np.zeros(n, np.int64),
-            'late': np.zeros(n, np.int64),
-            'rejected': np.zeros(n, np.int64),
-            'holds': np.zeros(n, np.int64),
-            'collections': [],
-            'trajectory': [self.game.positions[0].tolist()],
-            'actions': [],
-            'latency_ms': [[] for _ in range(n)],
-            'dc_changes': np.zeros(n, np.int64),
-            'dc_change_steps': [],
-            'started': now,
-        }
+        self.stats = EpisodeStats.start(n, self.game.positions[0], now)
         self.episode_stepping = False
         if self.episodes_done > 0 and self.s.episode_dcs and self.s.mode == 'lockstep':
             self.awaiting_dcs = set(range(n))
 
     def end_episode(self, now: float) -> list:
         s = self.stats
-        summary = {
-            'episode': self.episodes_done,
-            'steps': int(self.game.t),
-            'seed': self.s.seed,
-            'map': self.map_name,
-            'objects': s['objects'],
-            'objects_total': int(s['objects'].sum()),
-            'objects_in_dc': s['objects_in_dc'],
-            'reward': s['reward'],
-            'reward_total': float(s['reward'].sum()),
-            'collisions': s['collisions'],
-            'late': s['late'],
-            'rejected': s['rejected'],
-            'holds': s['holds'],
-            'dc_changes': s['dc_changes'],
-            'dc_change_steps': s['dc_change_steps'],
-            'collections': s['collections'],
-            'counters': dict(self.counters),
-            'wall_s': round(now - s['started'], 4),
-            'next_episode_stamp_ns': self.state_stamp_ns(),   # state 0 of the next episode
-            'decision_latency_ms': latency_summary(
-                [v for agent in s['latency_ms'] for v in agent]),
-        }
-        if self.s.record_trajectory:
-            summary['trajectory'] = s['trajectory']
-            summary['actions'] = s['actions']
-        if self.s.record_latency:
-            summary['latency_ms'] = s['latency_ms']
+        summary = {'episode': self.episodes_done, 'steps': int(self.game.t),
+                   'seed': self.s.seed, 'map': self.map_name,
+                   **s.summary(now, self.s.record_trajectory, self.s.record_latency),
+                   'counters': dict(self.counters),
+                   'next_episode_stamp_ns': self.state_stamp_ns()}  # state 0 of the next one
         out = [EpisodeDone(summary), Log('info', (
             f"episode {self.episodes_done}: objects {summary['objects_total']} "
-            f"{s['objects'].tolist()}, reward {summary['reward_total']:.0f}, "
-            f"late {int(s['late'].sum())}, rejected {int(s['rejected'].sum())}"))]
+            f"{s.objects.tolist()}, reward {summary['reward_total']:.0f}, "
+            f'late {int(s.late.sum())}, rejected {int(s.rejected.sum())}'))]
         self.episodes_done += 1
         self.running = False
         if self.s.episodes and self.episodes_done >= self.s.episodes:
@@ -253,7 +283,7 @@ class SimProtocol:
 
     def reject(self, i: int, kind: str, detail: str) -> list:
         if self.running:
-            self.stats['rejected'][i] += 1
+            self.stats.rejected[i] += 1
         return limited(self.counters, f'goal_{kind}', f'rejected goal of {agent_ns(i)}: '
                        f'{detail}; the agent holds still', level='warning')
 
@@ -295,7 +325,7 @@ class SimProtocol:
             return self.reject(i, 'stale', f'stamp {stamp_ns * 1e-9:.3f} s is before the '
                                f'current state {current * 1e-9:.3f} s')
         # Decision latency: state k first sent -> its goal received.
-        self.stats['latency_ms'][i].append(round((now - self.state_sent_at) * 1e3, 3))
+        self.stats.latency_ms[i].append(round((now - self.state_sent_at) * 1e3, 3))
         action, out = self.goal_to_action(i, cell, error)
         self.goals[i] = HOLD if action is None else action
         self.answered[i] = stamp_ns
@@ -330,7 +360,7 @@ class SimProtocol:
         out = []
         for i, goal in enumerate(self.goals):
             if goal is None:
-                self.stats['late'][i] += 1
+                self.stats.late[i] += 1
                 out += limited(self.counters, 'late', (
                     f'{agent_ns(i)} sent no goal for state {self.state_stamp_ns() * 1e-9:.3f} s '
                     f'within {self.s.action_timeout} s: it holds still'), level='warning')
@@ -346,7 +376,7 @@ class SimProtocol:
             goal, self.latest_goal[i] = self.latest_goal[i], None
             if goal is None:
                 self.counters['late'] += 1
-                self.stats['late'][i] += 1
+                self.stats.late[i] += 1
                 self.goals[i] = HOLD
             else:
                 action, lines = self.goal_to_action(i, *goal)
@@ -361,20 +391,9 @@ class SimProtocol:
         hold = np.array([g == HOLD for g in self.goals])
         actions = np.array([core_game.HOLD if g == HOLD else g for g in self.goals],
                            dtype=np.int64)
-        self.stats['holds'] += hold
         self.goals = [None] * self.n
         result = self.game.step(actions[None])
-        s = self.stats
-        s['reward'] += result.rewards[0]
-        s['objects'] += result.collected[0]
-        s['objects_in_dc'] += result.collected_in_dc[0]
-        s['collisions'] += result.collided[0]
-        for i in np.flatnonzero(result.collected[0]):
-            x, y = result.positions[0, i]
-            s['collections'].append([int(i), int(x), int(y), bool(result.collected_in_dc[0, i])])
-        if self.s.record_trajectory:
-            s['trajectory'].append(result.positions[0].tolist())
-            s['actions'].append(actions.tolist())
+        self.stats.record_step(result, actions, hold, self.s.record_trajectory)
         self.global_step += 1
         out = []
         if result.done:
@@ -406,7 +425,7 @@ class SimProtocol:
         if not self.has_dc_publisher():
             self.awaiting_dcs = set()          # nobody assigns DCs: nothing to wait for
             return False, []
-        if now - self.stats['started'] > self.s.episode_dc_timeout:
+        if now - self.stats.started > self.s.episode_dc_timeout:
             self.counters['episode_dc_timeout'] += 1
             missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
             self.awaiting_dcs = set()
@@ -460,8 +479,8 @@ class SimProtocol:
             self.adc_expected = aggregate_adc(self.dcs)
             self.dc_changed_at = now
             if self.episode_stepping:
-                self.stats['dc_changes'][i] += 1
-                self.stats['dc_change_steps'].append([i, int(self.game.t)])
+                self.stats.dc_changes[i] += 1
+                self.stats.dc_change_steps.append([i, int(self.game.t)])
         if self.awaiting_dcs:
             self.awaiting_dcs.discard(i)
             return self.release_held_state(now)

@@ -96,7 +96,7 @@ def test_lockstep_steps_once_every_goal_of_the_state_is_in():
     out = sim.on_goal(1, 0, targets[1], None, 0.03)
     assert out == [PublishState(PERIOD_NS)]
     assert sim.game.positions[0].tolist() == [list(t) for t in targets] != before.tolist()
-    assert sim.stats['latency_ms'] == [[10.0], [30.0]]              # fake-clock milliseconds
+    assert sim.stats.latency_ms == [[10.0], [30.0]]              # fake-clock milliseconds
 
 
 def test_an_unanswered_state_is_re_sent_then_late_agents_hold_after_the_deadline():
@@ -109,7 +109,7 @@ def test_an_unanswered_state_is_re_sent_then_late_agents_hold_after_the_deadline
     out = sim.on_timeout(0.6)
     assert states(out) == [PublishState(PERIOD_NS)]
     assert 'agent_1 sent no goal' in logs(out, 'warning')[0]
-    assert sim.stats['late'].tolist() == [0, 1] and sim.stats['holds'].tolist() == [0, 1]
+    assert sim.stats.late.tolist() == [0, 1] and sim.stats.holds.tolist() == [0, 1]
     assert sim.game.positions[0, 1].tolist() == start.tolist()
 
 
@@ -122,7 +122,7 @@ def test_stale_future_repeated_and_negative_stamps_are_each_named():
     assert 'before the current state' in logs(sim.on_goal(1, -1, cell, None, 0.1))[0]
     assert sim.counters['goal_future'] == 1 and sim.counters['goal_duplicate'] == 1
     assert sim.counters['goal_stale'] == 1
-    assert sim.stats['rejected'].tolist() == [1, 1]
+    assert sim.stats.rejected.tolist() == [1, 1]
     assert sim.goals == [None, None]                     # nothing counted for state 1
 
 
@@ -140,10 +140,10 @@ def test_bad_goals_make_the_agent_hold_and_an_own_cell_goal_is_an_explicit_hold(
     assert 'not adjacent' in logs(out, 'warning')[0]
     out = sim.on_goal(1, 0, None, 'goal pose has a non-finite field', 0.0)
     assert 'non-finite' in logs(out, 'warning')[0] and states(out) == [PublishState(PERIOD_NS)]
-    assert sim.stats['holds'].tolist() == [1, 1]
+    assert sim.stats.holds.tolist() == [1, 1]
     assert sim.game.positions[0, 0].tolist() == list(here)
     sim.on_goal(0, PERIOD_NS, here, None, 0.1)
-    assert sim.counters['goal_hold'] == 1 and sim.stats['rejected'].tolist() == [1, 1]
+    assert sim.counters['goal_hold'] == 1 and sim.stats.rejected.tolist() == [1, 1]
 
 
 def test_a_flood_of_bad_goals_is_counted_each_time_and_logged_rate_limited():
@@ -238,7 +238,7 @@ def test_a_dc_change_holds_the_next_state_until_the_manager_adcs_match():
     lower = np.zeros(sim.game.world.shape, bool)
     lower[:, :3] = True
     sim.on_dc(0, lower, 0.0)
-    assert sim.stats['dc_changes'].tolist() == [1, 0]
+    assert sim.stats.dc_changes.tolist() == [1, 0]
     assert states(answer_all(sim, 0.05)) == [] and sim.held
     expected = aggregate_adc(sim.dcs)
     assert sim.on_adc(0, expected[0], 0.1) == []              # agent 1's ADC is still old
@@ -263,7 +263,7 @@ def test_adcs_that_never_follow_release_the_state_after_adc_settle():
 def test_the_same_dc_again_changes_nothing():
     sim = started(make())
     sim.on_dc(0, np.ones(sim.game.world.shape, bool), 0.0)
-    assert sim.adc_expected is None and sim.stats['dc_changes'].tolist() == [0, 0]
+    assert sim.adc_expected is None and sim.stats.dc_changes.tolist() == [0, 0]
     assert states(answer_all(sim, 0.0)) == [PublishState(PERIOD_NS)]
 
 
@@ -277,7 +277,7 @@ def test_realtime_steps_on_every_tick_with_the_newest_goal():
     out = sim.on_tick(0.1)
     assert states(out) == [PublishState(PERIOD_NS)]
     assert tuple(sim.game.positions[0, 0]) == cell
-    assert sim.stats['late'].tolist() == [0, 1]           # agent 1 sent nothing
+    assert sim.stats.late.tolist() == [0, 1]           # agent 1 sent nothing
     sim.on_tick(0.2)
     sim.on_tick(0.3)                                      # state 3 current
     sim.on_goal(1, 0, (0, 0), None, 0.3)
