@@ -85,8 +85,8 @@ class ModelBrain:
     def enable_loop_guard(self, memory: int) -> None:
         self._execute(dataclasses.replace(self.execution, loop_guard=True, loop_memory=memory))
 
-    def enable_dc_guard(self, walls: np.ndarray, keep_dc: bool = True,
-                        fill_gaps: bool = False) -> None:
+    def enable_area_guards(self, walls: np.ndarray, keep_dc: bool = True,
+                           fill_gaps: bool = False) -> None:
         """Guard this agent's area (core.dc_guard) on the map with these walls (X, Y):
         keep_dc holds an instructed agent to its DC, fill_gaps an uninstructed one to the area
         no other DC covers."""
@@ -202,18 +202,19 @@ class TeamBatch:
         if not self.ready():
             return False
         if self.stamp is not None and stamp != self.stamp:
-            self.run()                          # a new state: finish the previous batch
+            self.decide()                       # a new state: finish the previous batch
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
         avoid = node.brain.avoid(node.agent, positions, dc, adc, objects)
         self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
         if len(self.pending) == len(self.nodes):
-            self.run()
+            self.decide()
         elif self.cancel_timer is None:
-            self.cancel_timer = self.start_timer(self.flush_after, self.run)
+            self.cancel_timer = self.start_timer(self.flush_after, self.decide)
         return True
 
-    def run(self) -> None:
+    def decide(self) -> None:
+        """One ensemble forward pass for the pending members; each publishes its action."""
         if self.cancel_timer is not None:
             self.cancel_timer()
             self.cancel_timer = None

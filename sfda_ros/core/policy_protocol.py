@@ -81,11 +81,11 @@ class PolicyProtocol:
 
     def on_dc(self, dc: np.ndarray, now: float) -> list:
         self.dc = dc
-        return self.flush(now)
+        return self.decide_if_ready(now)
 
     def on_adc(self, adc: np.ndarray, now: float) -> list:
         self.adc = adc
-        return self.flush(now)
+        return self.decide_if_ready(now)
 
     # -- state -----------------------------------------------------------------------------
 
@@ -130,7 +130,7 @@ class PolicyProtocol:
                 f'agent {self.agent} is not in the team of {n} (agents 0..{n - 1}): no goal '
                 'sent'))
         self.pending = (stamp, objects, positions)
-        return out + self.flush(now)
+        return out + self.decide_if_ready(now)
 
     # -- waiting for the DC ----------------------------------------------------------------
 
@@ -141,14 +141,14 @@ class PolicyProtocol:
 
     def on_tick(self, now: float) -> list:
         """The node's wait timer: decide a held state once dc_wait has passed."""
-        return self.flush(now)
+        return self.decide_if_ready(now)
 
     def done_waiting(self, now: float) -> bool:
         """True once nothing can be held any more (the wait timer may stop)."""
         return self.map_at is not None and now - self.map_at > self.dc_wait and \
             self.pending is None
 
-    def flush(self, now: float) -> list:
+    def decide_if_ready(self, now: float) -> list:
         if self.pending is None or self.waiting(now):
             return []
         stamp, objects, positions = self.pending

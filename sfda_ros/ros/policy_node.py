@@ -179,7 +179,7 @@ class PolicyNode(Node):
         if self.brain is None:
             self.set_brain(self.make_model_brain())
         if (self.p['dc_guard'] or self.p['gap_guard']) and isinstance(self.brain, ModelBrain):
-            self.brain.enable_dc_guard(walls, self.p['dc_guard'], self.p['gap_guard'])
+            self.brain.enable_area_guards(walls, self.p['dc_guard'], self.p['gap_guard'])
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "

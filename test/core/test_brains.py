@@ -183,7 +183,7 @@ def test_model_brain_with_the_dc_guard_keeps_its_agent_in_the_dc():
     dc = named_dc('quad0', SHAPE)
     brains = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
     brains[0].enable_loop_guard(8)
-    brains[0].enable_dc_guard(WORLD.walls)
+    brains[0].enable_area_guards(WORLD.walls)
     game = Game(WORLD, GameConfig(), 1, 0)
     inside = []
     for _ in range(80):
@@ -205,7 +205,7 @@ def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadran
     adcs = aggregate_adc(dcs)
     brains = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
     brains[0].enable_loop_guard(8)
-    brains[0].enable_dc_guard(WORLD.walls, keep_dc=False, fill_gaps=True)
+    brains[0].enable_area_guards(WORLD.walls, keep_dc=False, fill_gaps=True)
     game = Game(WORLD, GameConfig(), 1, 0)
     open_quadrant = named_dc('quad0', SHAPE)
     inside = []

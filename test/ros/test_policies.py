@@ -242,7 +242,7 @@ def test_a_bare_policy_node_drives_with_the_shipped_policy(ros):
 
 
 def test_one_shot_timer_fires_once_and_cancels_quietly(ros):
-    """TeamBatch's flush timer: its callback cancels it again (TeamBatch.run does), and a
+    """TeamBatch's flush timer: its callback cancels it again (TeamBatch.decide does), and a
     cancelled one never fires."""
     from sfda_ros.ros.process import one_shot_timer
     fired = []
