@@ -227,17 +227,22 @@ def ema(values, smoothing: float = 0.99) -> np.ndarray:
     return out
 
 
-CURVE_METRICS = ('objects', 'reward', 'objects_in_dc', 'collisions')
-"""progress.csv columns plot-curves can draw (per episode, the team's)."""
+CURVE_METRICS = ('objects', 'reward', 'objects_in_dc', 'collisions', 'loss', 'agreement')
+"""progress.csv columns plot-curves can draw (the team's per episode or round; `agreement`:
+imitate runs only)."""
 
 
 def read_curve(run_dir: str, metric: str = 'objects'):
-    """(env steps (E,), metric (E,), label) from a run directory's progress.csv."""
+    """(env steps (E,), metric (E,), label) from a run directory's progress.csv: one row per
+    episode (`train`) or per round of episodes (`imitate`, its `episodes` column)."""
     path = os.path.join(run_dir, 'progress.csv')
     if not os.path.exists(path):
         raise FileNotFoundError(f'{path} does not exist (not a run directory?)')
     with open(path, newline='', encoding='utf-8') as stream:
-        rows = sorted(csv.DictReader(stream), key=lambda r: int(r['episode']))
+        reader = csv.DictReader(stream)
+        key = 'episode' if 'episode' in (reader.fieldnames or ()) else 'episodes'
+        rows = sorted(reader, key=lambda r: int(r[key]))
+    imitation = key == 'episodes'
     label = os.path.basename(os.path.normpath(run_dir))
     steps = 200
     config_path = os.path.join(run_dir, 'config.yaml')
@@ -245,11 +250,11 @@ def read_curve(run_dir: str, metric: str = 'objects'):
         import yaml
         with open(config_path, encoding='utf-8') as stream:
             cfg = yaml.safe_load(stream)
-        label = f"{cfg['model']['kind']}-IQN ({label})"
+        label = f"{cfg['model']['kind']}-{'imitate' if imitation else 'IQN'} ({label})"
         steps = cfg['game']['episode_steps']
     if rows and metric not in rows[0]:
         raise FileNotFoundError(f'{path} has no column {metric!r}')
-    episodes = np.array([int(r['episode']) for r in rows])
+    episodes = np.array([int(r[key]) for r in rows])
     values = np.array([float(r[metric]) for r in rows])
     return episodes * steps, values, label
 
