@@ -19,6 +19,8 @@ wait
 cat "$out/compare_a.md" "$out/compare_b.md" > "$out/compare.md"
 rm "$out/compare_a.md" "$out/compare_b.md"
 # shellcheck disable=SC1091
+set +u   # colcon's setup.bash reads unset variables
 source .venv/bin/activate && source install/setup.bash
+set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-77}
 "$PY" scripts/product_through_nodes.py --episodes 2 --out runs/product | tee "$out/through_nodes.txt"

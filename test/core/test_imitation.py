@@ -165,3 +165,16 @@ def test_the_learning_rate_falls_linearly_to_lr_end(tmp_path):
         trainer._round()
     assert rates == pytest.approx([0.001, 0.00055, 0.0001])
     assert trainer.optimizer.param_groups[0]['lr'] == pytest.approx(0.0001)
+
+
+def test_plot_curves_reads_an_imitate_run(tmp_path):
+    from sfda_ros.training.evaluate import plot_main, read_curve
+    run = tmp_path / 'run'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(run)] +
+                sum((['--set', o] for o in QUICK), [])) == 0
+    steps, values, label = read_curve(str(run), 'agreement')
+    assert steps.tolist() == [2 * 40, 4 * 40] and len(values) == 2 and 'imitate' in label
+    out = tmp_path / 'curves.png'
+    assert plot_main([str(run), '--metric', 'agreement', '--metric', 'loss', '--smoothing',
+                      '0.5', '--out', str(out)]) == 0
+    assert out.stat().st_size > 1000
