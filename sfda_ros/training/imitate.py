@@ -4,23 +4,24 @@
             [--device cpu|cuda] [--resume CKPT] [--run-dir DIR] [--no-progress]
 
 Beyond the paper (the faithful pair is trained by `train`). The student is the sfDA7 network
-with the paper's observation and architecture: one network shared by all agents on the
-N-independent local view, so one checkpoint drives any team size. Each round plays
+with the paper's observation, one network shared by all agents on the N-independent local
+view, so one checkpoint drives any team size; the shipped config adds a seen memory and local
+planes (model.memory, model.local_planes; docs/TRAINING.md). Each round plays
 train.n_envs episodes on rich DCs (core/dc_sampler.py) for every team size of
 imitation.team_sizes. In every state the teacher (imitation.teacher, which sees every object)
 names its best moves; each agent's move is the teacher's with probability beta and the
 student's otherwise (with the loop guard, as the policy node plays), beta decaying from
 imitation.beta_start to beta_end. Every labelled agent-state joins the aggregated dataset
 (DAgger), and imitation.updates_per_round gradient steps of imitation.loss follow. The result
-is an ordinary checkpoint (model sfda7, IQN head): `train --set train.init_from=...`
-fine-tunes it on the game's reward.
+is an ordinary checkpoint (model sfda7, IQN head) that every node and `evaluate` load; a
+student without memory or local planes can be fine-tuned on the reward by
+`train --set train.init_from=...` (the IQN trainer refuses the others).
 
 Run directory: config.yaml, progress.csv (one row per round: beta, the team figures of the
 round's episodes, the student's agreement with the teacher on its own states, loss, samples
 per second), checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), last.pt,
 best.pt (the highest mean team reward, between two checkpoints, of rounds the student played
-almost alone: beta <= 0.05) and
-dataset.pt (the aggregate at last.pt, for an exact resume).
+almost alone: beta <= 0.05) and dataset.pt (the aggregate at last.pt, for an exact resume).
 
 Ctrl-C / SIGTERM: the round finishes, a checkpoint is written, exit 0; `--resume
 RUN_DIR/last.pt` goes on.
