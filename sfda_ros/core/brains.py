@@ -106,7 +106,7 @@ class ModelBrain:
         if self.guards is None or not self.guards.active:
             return None
         here = positions[agent][None, None]                                  # (1, 1, 2)
-        mask = self.guards.avoid(here, dc[None, None], adc[None, None],
+        mask = self.guards.avoid(here, dc[None, None], None if adc is None else adc[None, None],
                                  None if objects is None else objects[None])
         return None if mask is None else self.torch.as_tensor(mask)
 

@@ -237,3 +237,15 @@ def test_a_brain_with_a_memory_keeps_it_and_batches_as_separate_nodes():
     assert solo[0].seen.ages[0, 0, x, y] == 0
     assert (solo[0].seen.ages[0, 0] < 255).sum() >= 49
     np.testing.assert_array_equal(solo[2].seen.ages, batched[2].brain.seen.ages)
+
+
+def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
+    """gap_guard off: a policy node with an sfDA6 network waits for no ADC and passes None."""
+    brain = checkpoint_brain(str(write_checkpoint(tmp_path / 'sfda6.pt', 'sfda6')), 0, SHAPE,
+                             0, 'cpu')
+    brain.enable_loop_guard(8)
+    brain.enable_area_guards(WORLD.walls, keep_dc=True, fill_gaps=False)
+    positions = WORLD.start_cells[:4].copy()
+    action = brain.act(0, WORLD.walls, np.zeros(SHAPE, bool), positions,
+                       named_dc('lower', SHAPE), None)
+    assert action in range(4)
