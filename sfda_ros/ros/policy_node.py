@@ -30,7 +30,6 @@ import time
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -48,7 +47,7 @@ from sfda_ros.ros import qos
 from sfda_ros.ros.intake import accept_dc, agent_id_from_namespace, take_up_backlog
 from sfda_ros.ros.logs import log_limited, log_line
 from sfda_ros.ros.parameters import check, declare, ParameterError
-from sfda_ros.ros.process import make_executor, one_shot_timer, shut_down_by_signal, tear_down
+from sfda_ros.ros.process import one_shot_timer, spin_nodes
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
 
@@ -285,13 +284,6 @@ def share_state(nodes) -> None:
     host.create_subscription(PoseArray, '/agents/poses', on_poses, qos.STATE)
 
 
-def _spin(nodes, executor=None) -> None:
-    executor = executor or make_executor()
-    for node in nodes:
-        executor.add_node(node)
-    executor.spin()
-
-
 def main(args=None):
     """One policy node, or several (`--agents 0,1,2`) composed on one executor."""
     argv = sys.argv if args is None else args
@@ -306,40 +298,20 @@ def main(args=None):
     except RuntimeError as exc:      # RCLInvalidROSArgsError: a malformed --ros-args rule
         print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=argv)
-    nodes = []
-    code = 0
-    try:
-        if ours.agents:
-            ids = [int(a) for a in ours.agents.split(',') if a.strip()]
-            for agent in ids:
-                nodes.append(PolicyNode(subscribe_state=False, namespace=agent_ns(agent),
-                                        parameter_overrides=[Parameter('agent_id',
-                                                                       value=agent)]))
-            share_state(nodes)
-            if len(nodes) > 1 and not ours.no_batch and \
-                    nodes[0].p['policy'] in MODEL_POLICIES:
-                batch = TeamBatch(nodes, functools.partial(one_shot_timer, nodes[0]))
-                for node in nodes:
-                    node.batch = batch
-        else:
+
+    def build(nodes: list) -> None:
+        if not ours.agents:
             nodes.append(PolicyNode())
-        _spin(nodes)
-    except ParameterError as exc:
-        print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except CheckpointError as exc:
-        print(f'[policy] error: {exc}', file=sys.stderr, flush=True)
-        code = 3
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
-        if not shut_down_by_signal():
-            raise
-    finally:
-        tear_down(nodes)
-    if code:
-        sys.exit(code)
+            return
+        for agent in [int(a) for a in ours.agents.split(',') if a.strip()]:
+            nodes.append(PolicyNode(subscribe_state=False, namespace=agent_ns(agent),
+                                    parameter_overrides=[Parameter('agent_id', value=agent)]))
+        share_state(nodes)
+        if len(nodes) > 1 and not ours.no_batch and nodes[0].p['policy'] in MODEL_POLICIES:
+            batch = TeamBatch(nodes, functools.partial(one_shot_timer, nodes[0]))
+            for node in nodes:
+                node.batch = batch
+    spin_nodes(build, 'policy', argv, {CheckpointError: 3})
 
 
 if __name__ == '__main__':

@@ -16,37 +16,47 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) -> None:
-    """The main() of a one-node executable, in the ros2/demos form.
+def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
+               exit_codes: dict | None = None) -> None:
+    """The main() of a node executable, in the ros2/demos form, for one node or several
+    composed on one executor.
 
-    rclpy.init, build the node, spin; Ctrl-C or an external shutdown end it cleanly (exit 0),
-    a ParameterError prints its message and exits with status 2.
+    rclpy.init, `build(nodes)` appends the nodes it makes (those made before a failure are torn
+    down too), spin; Ctrl-C or an external shutdown end it cleanly (exit 0). An error of a type
+    in `exit_codes` (ParameterError: 2, always) prints its message and exits with its code.
     """
     import sys
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    codes = {ParameterError: 2, **(exit_codes or {})}
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
     code = 0
     try:
-        node = factory()
+        build(nodes)
         executor = make_executor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         executor.spin()
-    except ParameterError as exc:
+    except tuple(codes) as exc:
         print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
-        code = 2
+        code = next(c for kind, c in codes.items() if isinstance(exc, kind))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - re-raised unless Ctrl-C caused it
         if not shut_down_by_signal():
             raise
     finally:
-        tear_down([] if node is None else [node])
+        tear_down(nodes)
     if code:
         sys.exit(code)
+
+
+def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) -> None:
+    """spin_nodes for the one node `factory()` builds."""
+    spin_nodes(lambda nodes: nodes.append(factory()), logger_name, args)
 
 
 def tear_down(nodes: list) -> None:
