@@ -220,6 +220,26 @@ class LocalScriptedPolicy:
     def act(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
             dcs: np.ndarray, adcs: np.ndarray | None = None) -> np.ndarray:
         """(B, N) actions; arguments as ScriptedPolicy.act (only the view of them is read)."""
+        cost, _ = self.plan(walls, objects, positions, dcs, adcs)
+        cost = cost.reshape(-1, len(ACTION_DELTAS))
+        cost += self.rng.random(cost.shape) * 0.5                            # random ties
+        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
+        stuck = cost.min(axis=1) >= _UNREACHED
+        return np.where(stuck, fallback, cost.argmin(axis=1)).reshape(positions.shape[:2])
+
+    def plan(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
+             dcs: np.ndarray, adcs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """One decision's step costs; it advances the memory, so call it once per step (as
+        `act`, which calls it).
+
+        Args: as ScriptedPolicy.act.
+        Returns:
+            cost: (B, N, A) float64 path length to the agent's target (the nearest object of
+                its area in view, else its waypoint) after each first step, _UNREACHED where
+                the move leaves the map, hits a wall or reaches no target.
+            sees_object: (B, N) bool, an object of the agent's area is in its view (its target
+                is that object, not a waypoint).
+        """
         walls = np.asarray(walls, dtype=bool)
         positions = np.asarray(positions, dtype=np.int64)
         dcs = np.asarray(dcs, dtype=bool)
@@ -250,10 +270,7 @@ class LocalScriptedPolicy:
         rows = np.arange(len(flat_positions))[:, None]
         cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
         cost[~inside] = _UNREACHED
-        cost += self.rng.random(cost.shape) * 0.5
-        fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
-        stuck = cost.min(axis=1) >= _UNREACHED
-        return np.where(stuck, fallback, cost.argmin(axis=1)).reshape(n_envs, n_agents)
+        return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS)), has_object
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or

@@ -173,13 +173,18 @@ class TrainConfig:
     """Write the replay buffer next to each checkpoint (replay.pt) so a resume is exact."""
 
 
+TEACHERS = ('greedy', 'adc_greedy', 'hybrid_greedy', 'hybrid_adc_greedy')
+"""imitation.teacher's choices (core/imitation.py says what each labels)."""
+
+
 @dataclass(frozen=True)
 class ImitationConfig:
     """Privileged-teacher training (`imitate`; beyond the paper, docs/TRAINING.md): DAgger
     from a full-state scripted teacher. Ignored by `train` and by the faithful configs."""
 
     teacher: str = 'adc_greedy'
-    """The scripted policy that labels every state the student visits (full state)."""
+    """What labels every state the student visits (TEACHERS): a full-state script, or a
+    hybrid_* one that explores as the local script where no object of the area is in view."""
     rounds: int = 200
     """DAgger rounds; each plays train.n_envs episodes, then trains on the aggregate."""
     beta_start: float = 1.0
@@ -270,8 +275,8 @@ class Config:
             (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
             (t.matmul_precision in ('float32', 'bfloat16'), 'train.matmul_precision',
              t.matmul_precision, "'float32' or 'bfloat16'"),
-            (im.teacher in ('greedy', 'adc_greedy'), 'imitation.teacher', im.teacher,
-             "'greedy' or 'adc_greedy'"),
+            (im.teacher in TEACHERS, 'imitation.teacher', im.teacher,
+             f'one of {list(TEACHERS)}'),
             (im.rounds >= 1, 'imitation.rounds', im.rounds, '>= 1'),
             (0 <= im.beta_end <= im.beta_start <= 1, 'imitation.beta_start/beta_end',
              (im.beta_start, im.beta_end), '0 <= beta_end <= beta_start <= 1'),

@@ -8,6 +8,14 @@ is `sfda_ros/training/imitate.py`.
 
 Labels are sets, not single moves: on a grid several first moves are often equally short, and
 forcing one of them at random would teach the student noise.
+
+Teachers (imitation.teacher): `greedy` and `adc_greedy` label every state with their full-state
+moves. Where no object of its area is in the student's view, those moves head for an object the
+student cannot see: it can only learn their average over what it might be, and it dithers.
+`hybrid_greedy` / `hybrid_adc_greedy` keep the full-state moves where an object of the area is
+in view and otherwise label the exploration of local_greedy / local_adc_greedy (toward the
+cell of the area seen least recently, a waypoint kept until reached): a walk the student can
+follow from its own seen memory.
 """
 
 from __future__ import annotations
@@ -16,14 +24,50 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sfda_ros.core.baselines import ScriptedPolicy
+from sfda_ros.core.baselines import LocalScriptedPolicy, ScriptedPolicy
+from sfda_ros.core.config import TEACHERS
 from sfda_ros.core.observation import seen_planes
 
 UNLABELLED = 0
 """A label mask with no bit set: the teacher has no target (nothing reachable)."""
 
 
-def teacher_labels(teacher: ScriptedPolicy, walls: np.ndarray, objects: np.ndarray,
+class HybridTeacher:
+    """The full-state script where an object of the agent's area is in its view, the local
+    script's exploration elsewhere (module docstring). It keeps the local script's memory of
+    the visited states: `reset()` at every episode start, one `first_step_costs` per step.
+    """
+
+    def __init__(self, name: str, seed: int = 0, view_size: int = 7):
+        base = name[len('hybrid_'):]
+        if not name.startswith('hybrid_') or base not in ('greedy', 'adc_greedy'):
+            raise ValueError(f'unknown hybrid teacher {name!r}; expected hybrid_greedy or '
+                             'hybrid_adc_greedy')
+        self.name = name
+        self.full = ScriptedPolicy(base, seed)
+        self.local = LocalScriptedPolicy('local_' + base, seed + 1, view_size)
+        self.rng = self.full.rng
+
+    def reset(self) -> None:
+        self.local.reset()
+
+    def first_step_costs(self, walls, objects, positions, dcs, adcs=None) -> np.ndarray:
+        """(B, N, A) step costs; arguments as ScriptedPolicy.act."""
+        full = self.full.first_step_costs(walls, objects, positions, dcs, adcs)
+        local, sees_object = self.local.plan(walls, objects, positions, dcs, adcs)
+        return np.where(sees_object[..., None], full, local)
+
+
+def make_teacher(name: str, seed: int = 0, view_size: int = 7):
+    """A teacher by name (TEACHERS); `reset()` it at every episode start."""
+    if name.startswith('hybrid_'):
+        return HybridTeacher(name, seed, view_size)
+    if name not in TEACHERS:
+        raise ValueError(f'unknown teacher {name!r}; expected one of {list(TEACHERS)}')
+    return ScriptedPolicy(name, seed)
+
+
+def teacher_labels(teacher: ScriptedPolicy | HybridTeacher, walls: np.ndarray, objects: np.ndarray,
                    positions: np.ndarray, dcs: np.ndarray, adcs: np.ndarray) -> np.ndarray:
     """The teacher's best first moves.
 

@@ -178,7 +178,7 @@ def run(args) -> int:
         def on_dc(echo):
             if bytes(echo.data) == ours[0] and cv.stamp_to_ns(echo.header.stamp) != ours[1]:
                 adopted.append(True)
-        node.create_subscription(OccupancyGrid, topic, on_dc, qos.LATCHED)
+        node.create_subscription(OccupancyGrid, topic, on_dc, qos.LATCHED_READER)
         pub.publish(msg)
         # Latched: subscribers that match late still get it while this process lives.
         if not pub.wait_for_all_acked(Duration(seconds=args.timeout)):

@@ -10,6 +10,18 @@ LATCHED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+# The reader side of a latched topic that several nodes write (/agent_i/dc: the manager, `dc`,
+# a fleet tool): KEEP_LAST applies to the reader's one history for all writers, so with depth 1
+# the manager's own re-latched DC replaced an outsider's that had arrived but was not yet taken
+# (its /map callback ran first) and the outsider's DC was lost. Writers keep depth 1 (a late
+# joiner gets the newest of each); readers keep one sample per plausible writer and more.
+LATCHED_READER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=16,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 # /objects, /agents/poses, /agent_i/odom, /agent_i/goal_pose: every state / goal delivered in
 # order; a small depth so a slow reader sees the newest state instead of a backlog.
 STATE = QoSProfile(
@@ -76,7 +88,8 @@ def subscribe_any_durability(node, msg_type, topic: str, callback):
     # A volatile writer is "incompatible" with the latched reader by design (the live reader
     # takes it): no warning for that.
     quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
-    return (node.create_subscription(msg_type, topic, latched, LATCHED, event_callbacks=quiet),
+    return (node.create_subscription(msg_type, topic, latched, LATCHED_READER,
+                                     event_callbacks=quiet),
             node.create_subscription(msg_type, topic, live, LIVE))
 
 

@@ -40,15 +40,14 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
-from sfda_ros.core.baselines import ScriptedPolicy
 from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_checkpoint,
                                       save_checkpoint)
 from sfda_ros.core.config import Config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game
 from sfda_ros.core.guards import Guards, NODE_EXECUTION, PAPER_EXECUTION
-from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
-                                     teacher_labels, unpack_labels)
+from sfda_ros.core.imitation import (imitation_loss, LabelledStates, make_teacher,
+                                     pack_labels, teacher_labels, unpack_labels)
 from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
@@ -91,7 +90,7 @@ class ImitationTrainer:
                                           eps=config.learner.adam_eps)
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(t.seed + 1)
-        self.teacher = ScriptedPolicy(im.teacher, seed=t.seed + 2)
+        self.teacher = make_teacher(im.teacher, t.seed + 2, g.view_size)
         per_size = max(1, t.n_envs // len(self.team_sizes))
         self.games = []
         for k, n in enumerate(self.team_sizes):
@@ -134,6 +133,7 @@ class ImitationTrainer:
         """One episode in each of the game's environments; the aggregate grows."""
         b, n = game.n_envs, game.n_agents
         game.reset(sampler.draw(self.rng, b))
+        self.teacher.reset()
         dc_ids = self.dc_table.ids(game.dcs)
         adc_ids = self.adc_table.ids(self._adc_planes(game))
         dc = Planes(self.dc_table.tensor(self.device), dc_ids)

@@ -6,8 +6,12 @@ import torch
 from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.core.checkpoint import load_checkpoint
 from sfda_ros.core.config import ConfigError, load_config
-from sfda_ros.core.imitation import (imitation_loss, LabelledStates, pack_labels,
-                                     teacher_labels, unpack_labels)
+from sfda_ros.core.dc import named_dc
+from sfda_ros.core.game import Game
+from sfda_ros.core.config import GameConfig
+from sfda_ros.core.imitation import (HybridTeacher, imitation_loss, LabelledStates,
+                                     make_teacher, pack_labels, teacher_labels, unpack_labels)
+from sfda_ros.core.world import load_world
 from sfda_ros.training.imitate import ImitationTrainer, main
 
 from core_helpers import box_game, place  # noqa: I100
@@ -31,6 +35,37 @@ def test_labels_are_every_shortest_first_move_toward_the_teachers_target():
     best = teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
                           game.adcs)
     assert not best.any()
+
+
+def test_hybrid_teacher_uses_full_state_moves_in_view_and_explores_elsewhere():
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
+    game.set_dcs(named_dc('upper', world.shape)[None])
+    full = make_teacher('greedy')
+    hybrid = make_teacher('hybrid_greedy')
+    assert isinstance(hybrid, HybridTeacher)
+
+    def labels(teacher):
+        return teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
+                              game.adcs)[0, 0].tolist()
+    place(game, [(10, 14)], objects=[(12, 14), (10, 22)])   # one in view, two cells right
+    assert labels(hybrid) == labels(full) == [False, False, False, True]
+    # Only an object out of view: the full-state teacher heads for it (up), the hybrid one
+    # explores its DC as local_greedy would; from (10, 14) its oldest nearest cell is not
+    # straight up, so the labels differ.
+    hybrid.reset()
+    place(game, [(10, 14)], objects=[(10, 22)])
+    assert labels(full) == [True, False, False, False]
+    explore = labels(hybrid)
+    assert any(explore) and explore != labels(full)
+    local = make_scripted_policy('local_greedy', seed=1)
+    local.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    waypoint = local.waypoint[0, 0]
+    assert (hybrid.local.waypoint[0, 0] == waypoint).all()
+    with pytest.raises(ValueError, match='teacher'):
+        make_teacher('hybrid_random')
+    with pytest.raises(ValueError, match='teacher'):
+        make_teacher('oracle')
 
 
 def test_label_masks_round_trip():

@@ -3,6 +3,7 @@ within restore_within), and a DC an outsider still latches (taken up even when i
 before /map): one DC per agent on the graph, and every ADC consistent with it."""
 
 import signal
+import time
 
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
@@ -28,7 +29,7 @@ def latched_view(ros):
         def keep(msg, info, bucket=bucket):
             bucket[bytes(info['publisher_gid']['data'])] = msg
         subs.append(ros.node.create_subscription(
-            OccupancyGrid, f'/agent_{i}/{kind}', keep, qos.LATCHED))
+            OccupancyGrid, f'/agent_{i}/{kind}', keep, qos.LATCHED_READER))
     return seen, subs
 
 
@@ -91,6 +92,36 @@ def test_a_dc_latched_before_the_map_arrives_is_taken_up(ros, tmp_path):
     assert assignment_is(ros, ('entire', 'lower', 'half1', 'half2')), manager.output()
     # the manager logs after it published (and saved): the line may trail the message
     assert manager.wait_for_output('re-directed by an external DC', 10), manager.output()
+
+
+def test_an_outsiders_dc_waiting_in_the_reader_outlives_the_managers_own(ros, tmp_path):
+    """The cause of a lost latched DC under load: the outsider's sample had arrived but was not
+    yet taken when the manager's /map callback ran and published its own DC for that agent; a
+    depth-1 reader history kept only the newer one. Replayed in-process: the outsider's sample
+    is delivered first, then /map is handled before the DC callback runs."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sfda_ros.ros.manager_node import ManagerNode
+    outsider = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
+    outsider.publish(cv.dc_to_msg(named_dc('lower', SHAPE), INFO))
+    node = ManagerNode(context=ros._context, parameter_overrides=[
+        Parameter('state_file', value=str(tmp_path / 'state.npz'))])
+    executor = SingleThreadedExecutor(context=ros._context)
+    executor.add_node(node)
+    try:
+        dc_readers = [s for s in node.subscriptions if s.topic_name == '/agent_1/dc']
+        assert ros.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in dc_readers))
+        time.sleep(1.0)                       # the latched sample reaches the reader's history
+        node.on_map(cv.walls_to_msg(WORLD.walls, INFO))        # publishes agent_1's half0
+        deadline = time.monotonic() + 10.0
+        while node.counters['external_dc'] == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert node.counters['external_dc'] == 1
+        assert node.dc_names[1] == 'external'
+        assert np.array_equal(node.dcs[1], named_dc('lower', SHAPE))
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
 
 
 def test_an_assignment_is_saved_before_anyone_sees_it(ros, tmp_path):
