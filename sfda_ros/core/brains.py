@@ -85,14 +85,14 @@ class ModelBrain:
     def enable_loop_guard(self, memory: int) -> None:
         self._execute(dataclasses.replace(self.execution, loop_guard=True, loop_memory=memory))
 
-    def enable_area_guards(self, walls: np.ndarray, keep_dc: bool = True,
-                           fill_gaps: bool = False) -> None:
+    def enable_area_guards(self, walls: np.ndarray, dc_guard: bool = True,
+                           gap_guard: bool = False) -> None:
         """Guard this agent's area (core.dc_guard) on the map with these walls (X, Y):
-        keep_dc holds an instructed agent to its DC, fill_gaps an uninstructed one to the area
+        dc_guard holds an instructed agent to its DC, gap_guard an uninstructed one to the area
         no other DC covers."""
         self.walls = np.asarray(walls, dtype=bool)
-        self._execute(dataclasses.replace(self.execution, dc_guard=keep_dc,
-                                          gap_guard=fill_gaps))
+        self._execute(dataclasses.replace(self.execution, dc_guard=dc_guard,
+                                          gap_guard=gap_guard))
 
     def _execute(self, execution) -> None:
         from sfda_ros.core.guards import Guards

@@ -9,7 +9,7 @@ area a manager draws may be a hard constraint, so the guard makes it one:
   distance over free cells), so it goes there by a shortest path, its network choosing which;
 - an agent whose DC is `entire`, or that cannot reach its DC, is not constrained.
 
-The gap guard (`guard_areas(fill_gaps=True)`) holds an uninstructed agent (DC `entire`) the
+The gap guard (`guard_areas(gap_guard=True)`) holds an uninstructed agent (DC `entire`) the
 same way to the open area: the free cells no other agent's DC covers (its ADC is 0 there), when
 that area is at least `min_gap_share` of the free cells. It makes "fill what the others leave
 open", which the sfDA7 network learns only in part, a rule.
@@ -34,20 +34,20 @@ CACHE_SIZE = 256
 MIN_GAP_SHARE = 0.05        # a smaller open area does not pull a free agent in
 
 
-def guard_areas(dcs: np.ndarray, adcs: np.ndarray, walls: np.ndarray, keep_dc: bool = True,
-                fill_gaps: bool = False, min_gap_share: float = MIN_GAP_SHARE) -> np.ndarray:
+def guard_areas(dcs: np.ndarray, adcs: np.ndarray, walls: np.ndarray, dc_guard: bool = True,
+                gap_guard: bool = False, min_gap_share: float = MIN_GAP_SHARE) -> np.ndarray:
     """(..., X, Y) bool: the area DCGuard.avoid holds each agent to (all True: no constraint).
 
     dcs, adcs: (..., X, Y) the agents' DCs and ADCs; walls: (X, Y) bool.
-    keep_dc: an instructed agent (a DC other than `entire`) is held to its DC.
-    fill_gaps: an uninstructed agent is held to the free cells where its ADC is 0, when they
+    dc_guard: an instructed agent (a DC other than `entire`) is held to its DC.
+    gap_guard: an uninstructed agent is held to the free cells where its ADC is 0, when they
     are at least min_gap_share of the map's free cells (and not all of them).
     """
     dcs = np.asarray(dcs, dtype=bool)
     walls = np.asarray(walls, dtype=bool)
     entire = (dcs | walls).all(axis=(-2, -1))                              # (...,)
-    areas = np.where(entire[..., None, None] | (not keep_dc), True, dcs)
-    if fill_gaps:
+    areas = np.where(entire[..., None, None] | (not dc_guard), True, dcs)
+    if gap_guard:
         open_area = (np.asarray(adcs) <= 0) & ~walls                       # (..., X, Y)
         share = open_area.sum(axis=(-2, -1)) / max(int((~walls).sum()), 1)
         gap = entire & (share >= min_gap_share) & (share < 1.0)

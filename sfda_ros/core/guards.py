@@ -103,8 +103,8 @@ class Guards:
         if self.loops is not None:
             hard, recent = self.loops.avoid_parts(positions)
         if self.areas is not None:
-            area = guard_areas(dcs, adcs, self.walls, keep_dc=self.execution.dc_guard,
-                               fill_gaps=self.execution.gap_guard)
+            area = guard_areas(dcs, adcs, self.walls, dc_guard=self.execution.dc_guard,
+                               gap_guard=self.execution.gap_guard)
             in_area = self.areas.avoid(positions, area)
         if self.execution.dc_guard and objects is not None:
             foreign = foreign_object_moves(positions, np.asarray(dcs, dtype=bool),

@@ -205,7 +205,7 @@ def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadran
     adcs = aggregate_adc(dcs)
     brains = [untrained_brain('sfda7', n, SHAPE, i, 0, 'cpu') for i in range(n)]
     brains[0].enable_loop_guard(8)
-    brains[0].enable_area_guards(WORLD.walls, keep_dc=False, fill_gaps=True)
+    brains[0].enable_area_guards(WORLD.walls, dc_guard=False, gap_guard=True)
     game = Game(WORLD, GameConfig(), 1, 0)
     open_quadrant = named_dc('quad0', SHAPE)
     inside = []
@@ -244,7 +244,7 @@ def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     brain = checkpoint_brain(str(write_checkpoint(tmp_path / 'sfda6.pt', 'sfda6')), 0, SHAPE,
                              0, 'cpu')
     brain.enable_loop_guard(8)
-    brain.enable_area_guards(WORLD.walls, keep_dc=True, fill_gaps=False)
+    brain.enable_area_guards(WORLD.walls, dc_guard=True, gap_guard=False)
     positions = WORLD.start_cells[:4].copy()
     action = brain.act(0, WORLD.walls, np.zeros(SHAPE, bool), positions,
                        named_dc('lower', SHAPE), None)

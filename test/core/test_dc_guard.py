@@ -117,14 +117,14 @@ def test_guard_areas_hold_instructed_agents_to_their_dc_and_free_ones_to_the_gap
     free = ~TINY.walls
     areas = guard_areas(dcs, adcs, TINY.walls)
     assert (areas[0] == left).all() and areas[1].all()  # the free agent is not held
-    areas = guard_areas(dcs, adcs, TINY.walls, fill_gaps=True)
+    areas = guard_areas(dcs, adcs, TINY.walls, gap_guard=True)
     assert (areas[0] == left).all()
     assert (areas[1] == (free & ~left)).all()           # the open area: x = 4..7
-    areas = guard_areas(dcs, adcs, TINY.walls, keep_dc=False, fill_gaps=True)
+    areas = guard_areas(dcs, adcs, TINY.walls, dc_guard=False, gap_guard=True)
     assert areas[0].all() and (areas[1] == (free & ~left)).all()
     # batched (E, N, X, Y), as the evaluator passes them
     batched = guard_areas(np.stack([dcs, dcs]), np.stack([adcs, adcs]), TINY.walls,
-                          fill_gaps=True)
+                          gap_guard=True)
     assert batched.shape == (2,) + dcs.shape and (batched[1, 1] == areas[1]).all()
 
 
@@ -132,13 +132,13 @@ def test_gap_guard_ignores_a_gap_too_small_or_the_whole_map():
     entire = named_dc('entire', TINY.shape)
     almost = entire & ~rect_dc(TINY.shape, 7, 5, 7, 5)  # leaves one free cell open
     dcs = np.stack([almost, entire])
-    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, fill_gaps=True)
+    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, gap_guard=True)
     assert areas[1].all()                                # 1 of 34 cells < 5 %: not held
-    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, fill_gaps=True,
+    areas = guard_areas(dcs, aggregate_adc(dcs), TINY.walls, gap_guard=True,
                         min_gap_share=0.01)
     assert areas[1].sum() == 1
     both_free = np.stack([entire, entire])               # nobody instructed: no gap
-    assert guard_areas(both_free, aggregate_adc(both_free), TINY.walls, fill_gaps=True).all()
+    assert guard_areas(both_free, aggregate_adc(both_free), TINY.walls, gap_guard=True).all()
 
 
 def test_gap_guarded_free_agent_goes_to_the_open_area_and_stays():

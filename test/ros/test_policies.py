@@ -278,7 +278,7 @@ def test_area_guards_keep_every_agent_in_its_area(ros, scenario, policy):
     assert ros.spin_until(lambda: episodes, 90), ros.logs()
     trajectory = np.array(episodes[0]['trajectory'])                  # (H + 1, N, 2)
     dcs = load_scenario(scenario, SHAPE, 4).cases[0].dcs
-    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, fill_gaps=True)
+    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, gap_guard=True)
     assert not areas.all(axis=(1, 2)).any()                 # every agent is held somewhere
     for i in range(4):
         inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
