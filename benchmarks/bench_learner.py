@@ -104,11 +104,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer(loop_config, run_dir, progress=False)
         trainer._round()
-        steps0, updates0 = trainer.env_steps, trainer.learner.updates
+        steps0, updates0 = trainer.state.env_steps, trainer.learner.updates
         start, cpu = time.perf_counter(), time.process_time()
         trainer._round()
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
-    env_steps = trainer.env_steps - steps0
+    env_steps = trainer.state.env_steps - steps0
     updates = trainer.learner.updates - updates0
     print(f'training loop: {env_steps} env steps, {updates} updates in {seconds:.1f} s '
           f'(B = {b}, H shortened to {horizon}, batch {lc.batch_size}, '

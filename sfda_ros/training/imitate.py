@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 import os
 import sys
 import time
@@ -52,8 +51,8 @@ from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.world import load_world
-from sfda_ros.training.train import (parse_args, save_periodic, trainer_main, trim_progress,
-                                     warm_start)
+from sfda_ros.training.train import (parse_args, RunState, save_periodic, trainer_main,
+                                     trim_progress, warm_start)
 
 PLANE_TABLE_COMPACT_AT = 6000
 STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
@@ -62,6 +61,14 @@ GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regula
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
               'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr')
+
+
+@dataclasses.dataclass
+class ImitationState(RunState):
+    """`imitate`'s counters (train.RunState)."""
+
+    samples: int = 0                  # agent-states played (labelled or not)
+    beta: float = 1.0                 # the teacher's share of the moves in the next round
 
 
 class ImitationTrainer:
@@ -104,12 +111,7 @@ class ImitationTrainer:
             g.episode_steps
         self.dc_table = PlaneTable(self.world.shape)
         self.adc_table = PlaneTable(self.world.shape)
-        self.round = 0
-        self.episodes = 0
-        self.samples_seen = 0
-        self.beta = im.beta_start
-        self.best_reward = -math.inf
-        self.wall_before = 0.0
+        self.state = ImitationState(beta=im.beta_start)
         self.window_rewards: list[float] = []
         os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
         if resume:
@@ -118,7 +120,7 @@ class ImitationTrainer:
             warm_start(self.net, config, t.init_from, self.device)
         save_config(config, os.path.join(run_dir, 'config.yaml'))
         self.csv_path = os.path.join(run_dir, 'progress.csv')
-        if not os.path.exists(self.csv_path) or self.round == 0:
+        if not os.path.exists(self.csv_path) or self.state.round == 0:
             with open(self.csv_path, 'w', newline='', encoding='utf-8') as stream:
                 csv.writer(stream).writerow(CSV_FIELDS)
 
@@ -161,7 +163,7 @@ class ImitationTrainer:
             labelled += int(has_label.sum())
             ties = best + self.rng.random(best.shape) * 0.5
             teacher = ties.argmax(-1)
-            use_teacher = has_label & (self.rng.random((b, n)) < self.beta)
+            use_teacher = has_label & (self.rng.random((b, n)) < self.state.beta)
             actions = np.where(use_teacher, teacher, student)
             self.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
                              ages)
@@ -171,7 +173,7 @@ class ImitationTrainer:
             figures['reward'] += result.rewards.sum(1)
             figures['in_dc'] += result.collected_in_dc.sum(1)
             figures['collisions'] += result.collided.sum(1)
-            self.samples_seen += b * n
+            self.state.samples += b * n
         figures['agree'], figures['labelled'] = agree, labelled
         return figures
 
@@ -210,7 +212,7 @@ class ImitationTrainer:
         lr, end = self.config.learner.lr, self.config.imitation.lr_end
         if not end:
             return lr
-        done = min(1.0, self.round / max(1, self.config.imitation.rounds - 1))
+        done = min(1.0, self.state.round / max(1, self.config.imitation.rounds - 1))
         return lr + (end - lr) * done
 
     def _round(self) -> dict:
@@ -221,34 +223,34 @@ class ImitationTrainer:
                    for k in ('objects', 'reward', 'in_dc', 'collisions')}
         labelled = sum(p['labelled'] for p in parts)
         figures['agreement'] = sum(p['agree'] for p in parts) / max(1, labelled)
-        figures['beta'] = self.beta
+        figures['beta'] = self.state.beta
         figures['lr'] = self.learning_rate()
         figures['loss'] = self._learn()
-        self.round += 1
-        self.episodes += len(figures['objects'])
+        self.state.round += 1
+        self.state.episodes += len(figures['objects'])
         im = self.config.imitation
-        self.beta = max(im.beta_end, self.beta * im.beta_decay)
+        self.state.beta = max(im.beta_end, self.state.beta * im.beta_decay)
         return figures
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> dict:
         rounds = self.config.imitation.rounds
         start = time.time()
-        samples_start = self.samples_seen
+        samples_start = self.state.samples
         bar = None
         if self.progress:
             from tqdm import tqdm
-            bar = tqdm(total=rounds, initial=self.round, unit='round', dynamic_ncols=True,
+            bar = tqdm(total=rounds, initial=self.state.round, unit='round', dynamic_ncols=True,
                        file=sys.stderr)
         every = self.config.train.checkpoint_every
         figures = {}
         try:
-            while self.round < rounds:
-                episodes_before = self.episodes
+            while self.state.round < rounds:
+                episodes_before = self.state.episodes
                 figures = self._round()
                 elapsed = time.time() - start
-                wall = self.wall_before + elapsed
-                rate = (self.samples_seen - samples_start) / max(1e-9, elapsed)
+                wall = self.state.wall_s + elapsed
+                rate = (self.state.samples - samples_start) / max(1e-9, elapsed)
                 self._log(figures, rate, wall)
                 if figures['beta'] <= STUDENT_BETA:
                     self.window_rewards.extend(figures['reward'].tolist())
@@ -257,21 +259,22 @@ class ImitationTrainer:
                     bar.set_postfix(reward=f"{figures['reward'].mean():.1f}",
                                     agree=f"{figures['agreement']:.2f}",
                                     beta=f"{figures['beta']:.2f}")
-                crossed = self.episodes // every > episodes_before // every
-                if crossed or self.round == rounds or self.stop_requested:
+                crossed = self.state.episodes // every > episodes_before // every
+                if crossed or self.state.round == rounds or self.stop_requested:
                     self.save(wall)
                 if self.stop_requested:
                     break
         finally:
             if bar is not None:
                 bar.close()
-        return {'rounds': self.round, 'episodes': self.episodes, 'samples': self.samples_seen,
-                'wall_s': self.wall_before + time.time() - start,
+        return {'rounds': self.state.round, 'episodes': self.state.episodes,
+                'samples': self.state.samples,
+                'wall_s': self.state.wall_s + time.time() - start,
                 'last_reward_mean': float(figures['reward'].mean()) if figures else None,
                 'run_dir': self.run_dir}
 
     def _log(self, figures: dict, rate: float, wall: float) -> None:
-        row = [self.round, self.episodes, round(figures['beta'], 5),
+        row = [self.state.round, self.state.episodes, round(figures['beta'], 5),
                float(figures['objects'].mean()), float(figures['reward'].mean()),
                float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
                round(figures['agreement'], 4), figures['loss'], len(self.dataset),
@@ -285,15 +288,14 @@ class ImitationTrainer:
         if self.window_rewards:
             score = float(np.mean(self.window_rewards))
             self.window_rewards = []
-            if score > self.best_reward:
-                self.best_reward = score
+            if score > self.state.best_reward:
+                self.state.best_reward = score
                 save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config, self.net,
-                                {'counters': {'episodes': self.episodes, 'round': self.round,
+                                {'counters': {'episodes': self.state.episodes,
+                                              'round': self.state.round,
                                               'reward_mean': score}})
         state = {'optimizer': self.optimizer.state_dict(),
-                 'counters': {'round': self.round, 'episodes': self.episodes,
-                              'samples': self.samples_seen, 'beta': self.beta,
-                              'best_reward': self.best_reward, 'wall_s': wall},
+                 'counters': self.state.saved(wall),
                  'rng': self.rng.bit_generator.state,
                  'teacher_rng': self.teacher.rng.bit_generator.state,
                  'generator': self.generator.get_state(),
@@ -304,9 +306,9 @@ class ImitationTrainer:
                  'adc_table': self.adc_table.state_dict(),
                  'torch_rng': torch.get_rng_state()}
         # the aggregate first: a checkpoint never points at a round the dataset has not reached
-        atomic_torch_save({'round': self.round, 'dataset': self.dataset.state_dict()},
+        atomic_torch_save({'round': self.state.round, 'dataset': self.dataset.state_dict()},
                           os.path.join(self.run_dir, 'dataset.pt'))
-        return save_periodic(self.run_dir, self.episodes, self.config, self.net, state)
+        return save_periodic(self.run_dir, self.state.episodes, self.config, self.net, state)
 
     def _compact_plane_tables(self) -> None:
         dc_used, adc_used = self.dataset.used_plane_ids()
@@ -321,10 +323,7 @@ class ImitationTrainer:
                                   'from')
         self.net.load_state_dict(data['weights'])
         self.optimizer.load_state_dict(state['optimizer'])
-        c = state['counters']
-        self.round, self.episodes = c['round'], c['episodes']
-        self.samples_seen, self.beta = c['samples'], c['beta']
-        self.best_reward, self.wall_before = c['best_reward'], c['wall_s']
+        self.state = ImitationState.restored(state['counters'])
         self.rng.bit_generator.state = state['rng']
         self.teacher.rng.bit_generator.state = state['teacher_rng']
         self.generator.set_state(state['generator'])
@@ -344,12 +343,12 @@ class ImitationTrainer:
         dataset_path = os.path.join(self.run_dir, 'dataset.pt')
         saved = torch.load(dataset_path, weights_only=True) \
             if os.path.exists(dataset_path) else None
-        if saved is not None and saved['round'] == self.round:
+        if saved is not None and saved['round'] == self.state.round:
             self.dataset.load_state_dict(saved['dataset'])
         else:
-            print(f'warning: no dataset saved at round {self.round} next to {path}; resuming '
-                  'with an empty aggregate (not an exact resume)', file=sys.stderr)
-        trim_progress(self.run_dir, self.round, CSV_FIELDS)
+            print(f'warning: no dataset saved at round {self.state.round} next to {path}; '
+                  'resuming with an empty aggregate (not an exact resume)', file=sys.stderr)
+        trim_progress(self.run_dir, self.state.round, CSV_FIELDS)
 
 
 def main(argv=None) -> int:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import glob
 import math
 import os
@@ -52,6 +53,41 @@ from sfda_ros.core.world import load_world, WorldError
 PLANE_TABLE_COMPACT_AT = 6000
 CSV_FIELDS = ('episode', 'env', 'env_steps', 'objects', 'reward', 'objects_in_dc',
               'collisions', 'loss', 'epsilon', 'env_steps_per_s', 'wall_s')
+
+
+@dataclasses.dataclass
+class RunState:
+    """The counters of a training run that a checkpoint saves (its training['counters']) and a
+    resume restores; the rest of an exact resume (weights, optimiser, random generators,
+    buffers) is saved beside them. wall_s: training wall seconds before this process."""
+
+    round: int = 0
+    episodes: int = 0
+    best_reward: float = -math.inf
+    wall_s: float = 0.0
+
+    def saved(self, wall_s: float) -> dict:
+        """The counters as saved, with the training wall seconds up to now."""
+        return dataclasses.asdict(dataclasses.replace(self, wall_s=float(wall_s)))
+
+    @classmethod
+    def restored(cls, counters: dict):
+        """From a checkpoint's counters; one without a field this class has is refused."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        missing = [n for n in names if n not in counters and n != 'best_reward']
+        if missing:
+            raise CheckpointError(f"the checkpoint's training counters lack {missing}")
+        return cls(**{n: counters[n] for n in names if n in counters})
+
+
+@dataclasses.dataclass
+class TrainState(RunState):
+    """`train`'s counters (RunState)."""
+
+    env_steps: int = 0
+    epsilon: float = 1.0
+    update_credit: float = 0.0        # fractional updates owed (learner.updates_per_step)
+    last_sync: int = 0                # env_steps at the last target-network sync
 
 
 class Trainer:
@@ -87,15 +123,8 @@ class Trainer:
                                     g.n_agents)
         self.dc_table.ids(self.dc_sampler.library)   # ids 0.. are dc_set, in its order
         self.rounds_total = math.ceil(t.episodes / t.n_envs)
-        self.round = 0
-        self.episodes = 0
-        self.env_steps = 0
-        self.epsilon = config.learner.eps_start
-        self.update_credit = 0.0
-        self.last_sync = 0
-        self.best_reward = -math.inf
+        self.state = TrainState(epsilon=config.learner.eps_start)
         self.window_rewards: list[float] = []
-        self.wall_before = 0.0
         self.losses: list[float] = []
         os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
         if resume:
@@ -104,7 +133,7 @@ class Trainer:
             self._warm_start(t.init_from)
         save_config(config, os.path.join(run_dir, 'config.yaml'))
         self.csv_path = os.path.join(run_dir, 'progress.csv')
-        if not os.path.exists(self.csv_path) or self.episodes == 0:
+        if not os.path.exists(self.csv_path) or self.state.episodes == 0:
             with open(self.csv_path, 'w', newline='', encoding='utf-8') as stream:
                 csv.writer(stream).writerow(CSV_FIELDS)
         self.writer = None
@@ -133,7 +162,7 @@ class Trainer:
         losses = []
         while not self.game.done:
             actions = act(self.learner.online, view, positions, Planes(dc_table, dc_ids),
-                          Planes(adc_table, adc_ids) if is_sfda7 else None, self.epsilon,
+                          Planes(adc_table, adc_ids) if is_sfda7 else None, self.state.epsilon,
                           lc.n_action_quantiles, self.rng, self.learner.generator,
                           self.device)
             result = self.game.step(actions)
@@ -147,22 +176,22 @@ class Trainer:
             collisions += result.collided.sum(axis=1)
             reward += result.rewards.sum(axis=1)
             view, positions = nxt.local_view, nxt.positions
-            self.env_steps += b
-            if self.env_steps >= lc.warmup_steps:
-                self.update_credit += lc.updates_per_step
-                while self.update_credit >= 1.0:
+            self.state.env_steps += b
+            if self.state.env_steps >= lc.warmup_steps:
+                self.state.update_credit += lc.updates_per_step
+                while self.state.update_credit >= 1.0:
                     batch = self.replay.sample(lc.batch_size, self.learner.n_members, self.rng,
                                                self.device)
                     losses.append(self.learner.update(batch, dc_table, adc_table))
-                    self.update_credit -= 1.0
-            if self.env_steps - self.last_sync >= lc.target_sync_episodes * \
+                    self.state.update_credit -= 1.0
+            if self.state.env_steps - self.state.last_sync >= lc.target_sync_episodes * \
                     cfg.game.episode_steps:
                 self.learner.sync_target()
-                self.last_sync = self.env_steps
-        self.round += 1
-        self.episodes += b
-        epsilon_used = self.epsilon
-        self.epsilon = max(lc.eps_end, self.epsilon * lc.eps_decay ** b)
+                self.state.last_sync = self.state.env_steps
+        self.state.round += 1
+        self.state.episodes += b
+        epsilon_used = self.state.epsilon
+        self.state.epsilon = max(lc.eps_end, self.state.epsilon * lc.eps_decay ** b)
         return {'objects': objects, 'reward': reward, 'in_dc': in_dc,
                 'collisions': collisions, 'epsilon': epsilon_used,
                 'loss': float(np.mean(losses)) if losses else float('nan')}
@@ -171,31 +200,31 @@ class Trainer:
     def run(self) -> dict:
         from torch.utils.tensorboard import SummaryWriter
         self.writer = SummaryWriter(os.path.join(self.run_dir, 'tb'))
-        if self.episodes == 0:
+        if self.state.episodes == 0:
             self.writer.add_text('config', '```\n' + repr(self.config.to_dict()) + '\n```')
         start = time.time()
-        start_steps = self.env_steps
+        start_steps = self.state.env_steps
         bar = None
         if self.progress:
             from tqdm import tqdm
-            bar = tqdm(total=self.rounds_total * self.n_envs, initial=self.episodes,
+            bar = tqdm(total=self.rounds_total * self.n_envs, initial=self.state.episodes,
                        unit='ep', dynamic_ncols=True, file=sys.stderr)
         ckpt_every = self.config.train.checkpoint_every
         last_round = {}
         try:
-            while self.round < self.rounds_total:
-                episodes_before = self.episodes
+            while self.state.round < self.rounds_total:
+                episodes_before = self.state.episodes
                 last_round = self._round()
-                wall = self.wall_before + time.time() - start
-                sps = (self.env_steps - start_steps) / max(1e-9, time.time() - start)
+                wall = self.state.wall_s + time.time() - start
+                sps = (self.state.env_steps - start_steps) / max(1e-9, time.time() - start)
                 self._log(last_round, episodes_before, sps, wall)
                 self.window_rewards.extend(last_round['reward'].tolist())
                 if bar is not None:
                     bar.update(self.n_envs)
                     bar.set_postfix(objects=f"{last_round['objects'].mean():.1f}",
                                     eps=f"{last_round['epsilon']:.3f}", sps=f'{sps:.0f}')
-                crossed = self.episodes // ckpt_every > episodes_before // ckpt_every
-                if crossed or self.round == self.rounds_total or self.stop_requested:
+                crossed = self.state.episodes // ckpt_every > episodes_before // ckpt_every
+                if crossed or self.state.round == self.rounds_total or self.stop_requested:
                     self.save(wall)
                 if self.stop_requested:
                     break
@@ -203,8 +232,8 @@ class Trainer:
             if bar is not None:
                 bar.close()
             self.writer.close()
-        wall = self.wall_before + time.time() - start
-        return {'episodes': self.episodes, 'env_steps': self.env_steps,
+        wall = self.state.wall_s + time.time() - start
+        return {'episodes': self.state.episodes, 'env_steps': self.state.env_steps,
                 'updates': self.learner.updates, 'wall_s': wall,
                 'last_objects_mean': float(last_round['objects'].mean()) if last_round else None,
                 'run_dir': self.run_dir}
@@ -212,14 +241,14 @@ class Trainer:
     def _log(self, figures: dict, episodes_before: int, sps: float, wall: float) -> None:
         rows = []
         for env in range(self.n_envs):
-            rows.append([episodes_before + env + 1, env, self.env_steps,
+            rows.append([episodes_before + env + 1, env, self.state.env_steps,
                          int(figures['objects'][env]), float(figures['reward'][env]),
                          int(figures['in_dc'][env]), int(figures['collisions'][env]),
                          figures['loss'], figures['epsilon'], round(sps, 2), round(wall, 2)])
         with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
             csv.writer(stream).writerows(rows)
-        if self.round % max(1, self.config.train.log_every) == 0:
-            step = self.env_steps
+        if self.state.round % max(1, self.config.train.log_every) == 0:
+            step = self.state.env_steps
             w = self.writer
             w.add_scalar('episode/objects', float(figures['objects'].mean()), step)
             w.add_scalar('episode/reward', float(figures['reward'].mean()), step)
@@ -234,10 +263,7 @@ class Trainer:
     def training_state(self, wall: float) -> dict:
         return {
             'learner': self.learner.state_dict(),
-            'counters': {'round': self.round, 'episodes': self.episodes,
-                         'env_steps': self.env_steps, 'epsilon': self.epsilon,
-                         'update_credit': self.update_credit, 'last_sync': self.last_sync,
-                         'best_reward': self.best_reward, 'wall_s': wall},
+            'counters': self.state.saved(wall),
             'rng': self.rng.bit_generator.state,
             'game_rngs': [r.bit_generator.state for r in self.game.rngs],
             'game_episode': self.game.episode,
@@ -252,18 +278,20 @@ class Trainer:
         window = self.window_rewards
         score = float(np.mean(window)) if window else -math.inf
         self.window_rewards = []
-        if score > self.best_reward:
-            self.best_reward = score
+        if score > self.state.best_reward:
+            self.state.best_reward = score
             save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config,
                             self.learner.online,
-                            {'counters': {'episodes': self.episodes,
-                                          'env_steps': self.env_steps,
+                            {'counters': {'episodes': self.state.episodes,
+                                          'env_steps': self.state.env_steps,
                                           'reward_mean': score}})
         state = self.training_state(wall)
-        path = save_periodic(self.run_dir, self.episodes, self.config, self.learner.online,
+        path = save_periodic(self.run_dir, self.state.episodes, self.config,
+                             self.learner.online,
                              state)
         if t.save_replay:
-            atomic_torch_save({'episodes': self.episodes, 'replay': self.replay.state_dict()},
+            atomic_torch_save({'episodes': self.state.episodes,
+                               'replay': self.replay.state_dict()},
                               os.path.join(self.run_dir, 'replay.pt'))
         return path
 
@@ -287,12 +315,7 @@ class Trainer:
         if not state or 'learner' not in state:
             raise CheckpointError(f'checkpoint {path!r} holds no training state to resume from')
         self.learner.load_state_dict(state['learner'])
-        c = state['counters']
-        self.round, self.episodes, self.env_steps = c['round'], c['episodes'], c['env_steps']
-        self.epsilon, self.update_credit = c['epsilon'], c['update_credit']
-        self.last_sync = c['last_sync']
-        self.best_reward = c.get('best_reward', -math.inf)
-        self.wall_before = c['wall_s']
+        self.state = TrainState.restored(state['counters'])
         self.rng.bit_generator.state = state['rng']
         if len(state['game_rngs']) != len(self.game.rngs):
             raise CheckpointError(f'checkpoint {path!r} was trained with '
@@ -307,12 +330,13 @@ class Trainer:
         replay = None
         if os.path.exists(replay_path):
             replay = torch.load(replay_path, weights_only=True)
-        if replay is not None and replay['episodes'] == self.episodes:
+        if replay is not None and replay['episodes'] == self.state.episodes:
             self.replay.load_state_dict(replay['replay'])
         else:
-            print(f'warning: no replay buffer saved at episode {self.episodes} next to {path}; '
+            print(f'warning: no replay buffer saved at episode {self.state.episodes} next to '
+                  f'{path}; '
                   'resuming with an empty replay (not an exact resume)', file=sys.stderr)
-        trim_progress(self.run_dir, self.episodes, CSV_FIELDS)
+        trim_progress(self.run_dir, self.state.episodes, CSV_FIELDS)
 
 
 def save_periodic(run_dir: str, episodes: int, config: Config, net, state: dict) -> str:

@@ -5,10 +5,9 @@ import torch
 
 from sfda_ros.core.baselines import make_scripted_policy
 from sfda_ros.core.checkpoint import load_checkpoint
-from sfda_ros.core.config import ConfigError, load_config
+from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import named_dc
 from sfda_ros.core.game import Game
-from sfda_ros.core.config import GameConfig
 from sfda_ros.core.imitation import (HybridTeacher, imitation_loss, LabelledStates,
                                      make_teacher, pack_labels, teacher_labels, unpack_labels)
 from sfda_ros.core.world import load_world

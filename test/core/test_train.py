@@ -74,11 +74,11 @@ def test_resume_equals_uninterrupted(tmp_path):
     config = load_config(TINY, QUICK)
     resumed = Trainer(config, str(resumed_dir), resume=str(resumed_dir / 'last.pt'),
                       progress=False)
-    assert resumed.episodes == 4 and len(resumed.replay) == len(half.replay)
+    assert resumed.state.episodes == 4 and len(resumed.replay) == len(half.replay)
     resumed.run()
-    assert resumed.episodes == 8 and resumed.env_steps == full.env_steps
+    assert resumed.state.episodes == 8 and resumed.state.env_steps == full.state.env_steps
     assert resumed.learner.updates == full.learner.updates
-    assert resumed.epsilon == full.epsilon
+    assert resumed.state.epsilon == full.state.epsilon
     assert_same(weights(full), weights(resumed))
     with open(resumed_dir / 'progress.csv', newline='') as stream:
         assert [int(r['episode']) for r in csv.DictReader(stream)] == list(range(1, 9))
