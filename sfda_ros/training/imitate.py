@@ -51,8 +51,8 @@ from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.world import load_world
-from sfda_ros.training.train import (parse_args, RunState, save_periodic, trainer_main,
-                                     trim_progress, warm_start)
+from sfda_ros.training.train import (parse_args, RunState, save_periodic, take_up_run,
+                                     trainer_main, trim_progress, warm_start)
 
 PLANE_TABLE_COMPACT_AT = 6000
 STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
@@ -340,7 +340,7 @@ class ImitationTrainer:
         self.dc_table.load_state_dict(state['dc_table'])
         self.adc_table.load_state_dict(state['adc_table'])
         torch.set_rng_state(state['torch_rng'])
-        dataset_path = os.path.join(self.run_dir, 'dataset.pt')
+        dataset_path = os.path.join(take_up_run(path, self.run_dir), 'dataset.pt')
         saved = torch.load(dataset_path, weights_only=True) \
             if os.path.exists(dataset_path) else None
         if saved is not None and saved['round'] == self.state.round:

@@ -30,6 +30,7 @@ import dataclasses
 import glob
 import math
 import os
+import shutil
 import signal
 import sys
 import time
@@ -326,7 +327,7 @@ class Trainer:
         self.dc_table.load_state_dict(state['dc_table'])
         self.adc_table.load_state_dict(state['adc_table'])
         torch.set_rng_state(state['torch_rng'])
-        replay_path = os.path.join(self.run_dir, 'replay.pt')
+        replay_path = os.path.join(take_up_run(path, self.run_dir), 'replay.pt')
         replay = None
         if os.path.exists(replay_path):
             replay = torch.load(replay_path, weights_only=True)
@@ -349,6 +350,25 @@ def save_periodic(run_dir: str, episodes: int, config: Config, net, state: dict)
     for old in periodic[:-max(1, config.train.keep_checkpoints)]:
         os.unlink(old)
     return path
+
+
+def checkpoint_run_dir(path: str) -> str:
+    """The run directory a checkpoint belongs to (RUN/last.pt, RUN/checkpoints/ckpt_*.pt)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    return os.path.dirname(folder) if os.path.basename(folder) == 'checkpoints' else folder
+
+
+def take_up_run(path: str, run_dir: str) -> str:
+    """Resuming checkpoint `path` into `run_dir`: where its buffers are (its own run
+    directory), and a run_dir other than that one starts with a copy of its progress.csv."""
+    source = checkpoint_run_dir(path)
+    progress = os.path.join(source, 'progress.csv')
+    target = os.path.join(run_dir, 'progress.csv')
+    if os.path.abspath(source) != os.path.abspath(run_dir) and os.path.exists(progress) and \
+            not os.path.exists(target):
+        os.makedirs(run_dir, exist_ok=True)
+        shutil.copyfile(progress, target)
+    return source
 
 
 def trim_progress(run_dir: str, last: int, fields) -> None:
@@ -458,10 +478,7 @@ def resolve_run(args: argparse.Namespace, prog: str) -> tuple[Config, str] | Non
             config = load_checkpoint(args.resume)['config_object']
             if args.overrides:
                 config = config.with_overrides(args.overrides)
-            folder = os.path.dirname(os.path.abspath(args.resume))
-            if os.path.basename(folder) == 'checkpoints':
-                folder = os.path.dirname(folder)
-            run_dir = args.run_dir or folder
+            run_dir = args.run_dir or checkpoint_run_dir(args.resume)
         else:
             config = load_config(args.config, args.overrides)
             run_dir = args.run_dir or default_run_dir(config)

@@ -153,12 +153,17 @@ def test_resume_equals_uninterrupted(tmp_path, memory, local_planes):
                 ['--set', 'imitation.rounds=4']) == 0
     part = tmp_path / 'part'
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(part)] + sets) == 0
+    # resumed into another run directory: the aggregate and the progress come along
+    moved = tmp_path / 'moved'
+    assert main(['--resume', str(part / 'last.pt'), '--no-progress', '--set',
+                 'imitation.rounds=4', '--run-dir', str(moved)]) == 0
     assert main(['--resume', str(part / 'last.pt'), '--no-progress', '--set',
                  'imitation.rounds=4']) == 0
-    a, b = _weights(whole / 'last.pt'), _weights(part / 'last.pt')
-    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    rows = (part / 'progress.csv').read_text().strip().splitlines()
-    assert [r.split(',')[0] for r in rows[1:]] == ['1', '2', '3', '4']
+    for resumed in (part, moved):
+        a, b = _weights(whole / 'last.pt'), _weights(resumed / 'last.pt')
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+        rows = (resumed / 'progress.csv').read_text().strip().splitlines()
+        assert [r.split(',')[0] for r in rows[1:]] == ['1', '2', '3', '4']
 
 
 def test_bad_command_lines_exit_2(tmp_path, capsys):
