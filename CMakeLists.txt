@@ -34,11 +34,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 # The Python code, merged into the generated package.
 install(DIRECTORY sfda_ros/ DESTINATION "${PYTHON_INSTALL_DIR}/${PROJECT_NAME}"
         PATTERN "__pycache__" EXCLUDE PATTERN "*.pyc" EXCLUDE)
-install(DIRECTORY config launch models DESTINATION share/${PROJECT_NAME})
+install(DIRECTORY config launch models rviz DESTINATION share/${PROJECT_NAME})
 
 # Executables where `ros2 run` looks (lib/<package>): thin wrappers of sfda_ros.launcher, the
 # same names as its EXECUTABLES (test/test_launcher.py checks the two lists agree).
-set(SFDA_EXECUTABLES sim manager policy dc fleet_bridge standin_robot bringup train imitate
+set(SFDA_EXECUTABLES sim manager policy dc fleet_bridge standin_robot viz bringup train imitate
     evaluate compare baselines reproduce)
 foreach(exe ${SFDA_EXECUTABLES})
   file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/bin/${exe}"

@@ -50,6 +50,7 @@ setup(
             'dc = sfda_ros.launcher:dc',
             'fleet_bridge = sfda_ros.launcher:fleet_bridge',
             'standin_robot = sfda_ros.launcher:standin_robot',
+            'viz = sfda_ros.launcher:viz',
             'bringup = sfda_ros.launcher:bringup',
             'train = sfda_ros.launcher:train',
             'imitate = sfda_ros.launcher:imitate',

@@ -2,15 +2,16 @@
 
     ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 episodes:=3
     ros2 launch sfda_ros sfda.launch.py policy:=checkpoint checkpoint:=/path/sfda7.pt
+    ros2 launch sfda_ros sfda.launch.py rviz:=true      # + the viz node and RViz 2
 
 Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
 """
 
 import os
 
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction
 from launch.actions import RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
@@ -38,6 +39,8 @@ ARGUMENTS = {
                           'covers'),
     'compose': ('false', 'true: the N policy nodes in one process (one batched forward pass)'),
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
+    'viz': ('false', 'true: the viz node publishes the team as markers on /sim/markers'),
+    'rviz': ('false', 'true: the viz node and rviz2 with share/sfda_ros/rviz/sfda.rviz'),
 }
 
 
@@ -80,12 +83,31 @@ def _nodes(context):
         nodes.append(Node(package='sfda_ros', executable='policy', output='screen',
                           arguments=['--agents', ','.join(map(str, range(n_agents)))],
                           parameters=[params_file, policy]))
-        return nodes
-    for i in range(n_agents):
-        nodes.append(Node(
-            package='sfda_ros', executable='policy', name='policy', namespace=agent_ns(i),
-            output='screen', parameters=[params_file, {**policy, 'agent_id': i}]))
-    return nodes
+    else:
+        for i in range(n_agents):
+            nodes.append(Node(
+                package='sfda_ros', executable='policy', name='policy', namespace=agent_ns(i),
+                output='screen', parameters=[params_file, {**policy, 'agent_id': i}]))
+    return nodes + _viewers(value, n_agents)
+
+
+def _viewers(value: dict, n_agents: int) -> list:
+    """The viz node (viz:=true or rviz:=true) and rviz2 (rviz:=true), when it is installed."""
+    if not (_true(value['viz']) or _true(value['rviz'])):
+        return []
+    actions = [Node(package='sfda_ros', executable='viz', name='viz', output='screen',
+                    parameters=[{'n_agents': n_agents}])]
+    if _true(value['rviz']):
+        try:
+            get_package_share_directory('rviz2')
+        except PackageNotFoundError:
+            return actions + [LogInfo(msg='rviz:=true but rviz2 is not installed (apt install '
+                                          'ros-$ROS_DISTRO-rviz2); the markers are on '
+                                          '/sim/markers for any viewer (Foxglove)')]
+        config = os.path.join(get_package_share_directory('sfda_ros'), 'rviz', 'sfda.rviz')
+        actions.append(Node(package='rviz2', executable='rviz2', name='rviz2',
+                            arguments=['-d', config], output='screen'))
+    return actions
 
 
 def generate_launch_description():

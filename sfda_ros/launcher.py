@@ -32,6 +32,7 @@ EXECUTABLES = {
     'dc': 'sfda_ros.ros.dc_cli',
     'fleet_bridge': 'sfda_ros.ros.fleet_bridge_node',
     'standin_robot': 'sfda_ros.ros.standin_robot_node',
+    'viz': 'sfda_ros.ros.viz_node',
     'bringup': 'sfda_ros.ros.bringup',
     'train': 'sfda_ros.training.train',
     'imitate': 'sfda_ros.training.imitate',

@@ -150,9 +150,9 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
              and getattr(node.func, 'id', '') == 'Node']
     executables = {kw.value.value for call in calls for kw in call.keywords
                    if kw.arg == 'executable'}
-    assert executables == {'sim', 'manager', 'policy'}
+    assert executables == {'sim', 'manager', 'policy', 'viz', 'rviz2'}
     names = {kw.value.value for call in calls for kw in call.keywords if kw.arg == 'name'}
-    assert names == {'sim', 'manager', 'policy'}
+    assert names == {'sim', 'manager', 'policy', 'viz', 'rviz2'}
     assert 'namespace=agent_ns(i)' in source
     assert 'generate_launch_description' in source
     from sfda_ros.launcher import module_of
@@ -204,8 +204,8 @@ def load_launch_file_with_stub_launch(monkeypatch):
         def perform(self, context):
             return context[self.name]
     names = {'launch': ['LaunchDescription'],
-             'launch.actions': ['DeclareLaunchArgument', 'EmitEvent', 'OpaqueFunction',
-                                'RegisterEventHandler'],
+             'launch.actions': ['DeclareLaunchArgument', 'EmitEvent', 'LogInfo',
+                                'OpaqueFunction', 'RegisterEventHandler'],
              'launch.event_handlers': ['OnProcessExit'], 'launch.events': ['Shutdown'],
              'launch_ros.actions': ['Node']}
     for module, classes in names.items():
@@ -235,6 +235,36 @@ def test_launch_ends_when_the_sim_has_played_its_episodes(monkeypatch, episodes,
     on_exit = handler.args[0]
     assert on_exit.kwargs['target_action'] is sim
     assert type(on_exit.kwargs['on_exit'][0].kwargs['event']).__name__ == 'Shutdown'
+
+
+def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
+    module = load_launch_file_with_stub_launch(monkeypatch)
+    context = {name: default for name, (default, _text) in module.ARGUMENTS.items()}
+    context.update(params_file=PARAMS_FILE, n_agents='3')
+
+    def executables(**changes):
+        actions = module._nodes({**context, **changes})
+        return [a.kwargs.get('executable') or type(a).__name__ for a in actions
+                if type(a).__name__ in ('Node', 'LogInfo')]
+    assert 'viz' not in executables()
+    assert executables(viz='true').count('viz') == 1
+    from ament_index_python.packages import PackageNotFoundError
+    real_share = module.get_package_share_directory
+
+    def share(package):
+        if package == 'rviz2':
+            raise PackageNotFoundError(package)
+        return real_share(package)
+    monkeypatch.setattr(module, 'get_package_share_directory', share)
+    without = executables(rviz='true')            # no rviz2 here: the viz node and a line
+    assert without.count('viz') == 1 and 'LogInfo' in without and 'rviz2' not in without
+    monkeypatch.setattr(module, 'get_package_share_directory',
+                        lambda package: '/opt/ros/x/share/' + package)
+    actions = module._nodes({**context, 'rviz': 'true'})
+    rviz = next(a for a in actions if a.kwargs.get('executable') == 'rviz2')
+    assert rviz.kwargs['arguments'] == ['-d', '/opt/ros/x/share/sfda_ros/rviz/sfda.rviz']
+    viz = next(a for a in actions if a.kwargs.get('executable') == 'viz')
+    assert viz.kwargs['parameters'] == [{'n_agents': 3}]
 
 
 def test_sim_with_exit_when_done_ends_cleanly_after_its_episodes(ros):
