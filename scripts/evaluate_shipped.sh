@@ -16,7 +16,7 @@ for m in "${models[@]}"; do
   "$PY" -m sfda_ros.training.reproduce --evaluate-only --export "models/$m.pt" \
     --out "models/eval/$m" --seeds 2 3 4 5 --loop-guard --heatmaps
   "$PY" -m sfda_ros.training.reproduce --evaluate-only --export "models/$m.pt" \
-    --out "models/eval/${m}_users" --scenario quadrants --scenario three_quadrants \
+    --out "models/eval/${m}_shapes" --scenario quadrants --scenario three_quadrants \
     --scenario rects --episodes 5 --seeds 2 3 4 5 --loop-guard --dc-guard --heatmaps
   "$PY" -m sfda_ros.training.reproduce --evaluate-only --export "models/$m.pt" \
     --out "models/eval/${m}_gap" --scenario paper_biased --scenario pattern1 \

@@ -4,7 +4,7 @@ The run is seeded, but a seeded run is fixed only on one CPU: another CPU's floa
 paths make training take another course. At 160 episodes that course decided the test (an
 AMD EPYC here learned 17.4-18.8 objects on seeds 0-2 against random's 14.7, where the 1.5x bar
 is 22), so the run is 320 episodes long, where the bar is well below what it learns (seeds
-0-3 on that machine: 42.9, 28.9, 44.2, 27.6 objects; docs/TRAINING.md). Evaluation plays with
+0-3 on that machine: 42.9, 28.9, 44.2, 27.6 objects; docs/NOTES.md). Evaluation plays with
 epsilon 0.05 (Tianshou's eps_test for DQN-family agents) on `entire` DCs, against the scripted
 random policy on the same episodes.
 """
