@@ -17,6 +17,9 @@ mkdir -p "$out"
   --json "$out/compare_b.json" --out "$out/compare_b.md"
 wait
 cat "$out/compare_a.md" "$out/compare_b.md" > "$out/compare.md"
+# The README's animation: the node's defaults on three quadrant DCs and one free agent.
+"$PY" -m sfda_ros.training.evaluate --checkpoint "$model" --node-defaults \
+  --scenario three_quadrants --episodes 1 --seed 101 --gif docs/media --gif-cases 1
 rm "$out/compare_a.md" "$out/compare_b.md"
 # shellcheck disable=SC1091
 set +u   # colcon's setup.bash reads unset variables

@@ -59,12 +59,13 @@ class RolloutStats:
 
 def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: ActFn,
                  episodes: int, seed: int = 0, n_envs: int | None = None,
-                 schedule=()) -> RolloutStats:
+                 schedule=(), recorder=None) -> RolloutStats:
     """Play `episodes` episodes with the DCs (N, X, Y), `n_envs` at a time.
 
     `schedule`: dc.ScheduledDCs re-assignments; each takes effect at its state (before the
     agents act on it). Environments are seeded with (seed, episode index), so a figure does not
-    depend on n_envs.
+    depend on n_envs. `recorder`: a core.animation.EpisodeRecorder (start, before_step, step,
+    end per batch), which draws environment 0's episode.
     """
     n_envs = min(episodes, n_envs or episodes)
     n_agents = game_config.n_agents
@@ -80,10 +81,17 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
         collisions = np.zeros_like(objects)
         changes = {change.step: change.dcs for change in schedule}
         loops = LoopCounter(game.positions)
+        if recorder is not None:
+            recorder.start(game)
         while not game.done:
             if game.t in changes:
                 game.set_dcs(changes[game.t])
-            result = game.step(act(game))
+            actions = act(game)
+            if recorder is not None:
+                recorder.before_step(game)
+            result = game.step(actions)
+            if recorder is not None:
+                recorder.step(game, actions, result)
             objects += result.collected
             in_dc += result.collected_in_dc
             collisions += result.collided
@@ -92,6 +100,8 @@ def run_episodes(world: World, game_config: GameConfig, dcs: np.ndarray, act: Ac
             env, agent = np.nonzero(result.collected)
             np.add.at(heatmaps, (agent, result.positions[env, agent, 0],
                                  result.positions[env, agent, 1]), 1)
+        if recorder is not None:
+            recorder.end(game)
         for key, value in (('objects', objects), ('reward', reward), ('in_dc', in_dc),
                            ('collisions', collisions), ('pushes', loops.wall_push_steps),
                            ('cycles', loops.cycle_steps)):

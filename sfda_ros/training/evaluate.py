@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from sfda_ros.core.agent import act
+from sfda_ros.core.animation import check_writable_folder, EpisodeRecorder, OutputError, save_gif
 from sfda_ros.core.baselines import SCRIPTED_POLICIES
 from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_checkpoint
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
@@ -103,20 +104,26 @@ def scripted_policy(name: str, seed: int):
 
 
 def evaluate_scenario(world, game_config: GameConfig, scenario_name: str, act_fn,
-                      episodes: int, seed: int, n_envs: int | None = None):
-    """Pooled RolloutStats over the scenario's cases (each case gets `episodes` episodes)."""
+                      episodes: int, seed: int, n_envs: int | None = None,
+                      recorder_for=None):
+    """Pooled RolloutStats over the scenario's cases (each case gets `episodes` episodes).
+
+    recorder_for(case_name): an EpisodeRecorder for that case (animations), or None."""
     scenario = load_scenario(scenario_name, world.shape, game_config.n_agents)
     cases = list(scenario.cases)
     if not cases:   # random scenario: one drawn case per episode
         rng = np.random.default_rng([seed, 7])
         parts = [run_episodes(world, game_config, scenario.draw(rng, world.shape,
                                                                 game_config.n_agents).dcs,
-                              act_fn, 1, seed=seed * 100003 + e) for e in range(episodes)]
+                              act_fn, 1, seed=seed * 100003 + e,
+                              recorder=recorder_for(f'draw{e}') if recorder_for else None)
+                 for e in range(episodes)]
         return scenario, RolloutStats.concatenate(parts), []
     parts = []
     for case in cases:
         parts.append(run_episodes(world, game_config, case.dcs, act_fn, episodes, seed=seed,
-                                  n_envs=n_envs, schedule=case.schedule))
+                                  n_envs=n_envs, schedule=case.schedule,
+                                  recorder=recorder_for(case.name) if recorder_for else None))
     return scenario, RolloutStats.concatenate(parts), list(zip(cases, parts))
 
 
@@ -328,6 +335,13 @@ def main(argv=None) -> int:
                              'than the trained one needs an N-independent checkpoint')
     parser.add_argument('--json', help='write the results as JSON here')
     parser.add_argument('--heatmaps', metavar='DIR', help='write per-agent heatmap PNGs here')
+    parser.add_argument('--gif', metavar='DIR',
+                        help='write an animation of the first episode of every case here '
+                             '(DIR/<scenario>_<case>.gif)')
+    parser.add_argument('--gif-steps', type=int, default=0, metavar='T',
+                        help='animate the first T steps only (0: the whole episode)')
+    parser.add_argument('--gif-cases', type=int, default=0, metavar='K',
+                        help="animate each scenario's first K cases only (0: every case)")
     parser.add_argument('--zero-adc', action='store_true',
                         help='sfDA7 ablation: feed all-zero ADCs (the game still scores DCs)')
     parser.add_argument('--epsilon', type=float, default=0.0,
@@ -396,12 +410,28 @@ def main(argv=None) -> int:
             world = load_world(game_config.map, game_config.cell_size)
             act_fn = scripted_policy(args.policy, args.seed)
             policy = args.policy
+        if args.gif:
+            check_writable_folder(args.gif, '--gif')
         records = []
         for name in scenarios:
-            scenario, stats, case_parts = evaluate_scenario(world, game_config, name, act_fn,
-                                                            args.episodes, args.seed,
-                                                            args.n_envs)
+            recorders = {}
+
+            def recorder_for(case_name, recorders=recorders):
+                if 0 < args.gif_cases <= len(recorders):
+                    return None
+                recorders[case_name] = EpisodeRecorder(1)
+                return recorders[case_name]
+            scenario, stats, case_parts = evaluate_scenario(
+                world, game_config, name, act_fn, args.episodes, args.seed, args.n_envs,
+                recorder_for if args.gif else None)
             records.append(summarize(scenario.name, stats, case_parts))
+            for case_name, recorder in recorders.items():
+                frames = recorder.recorded[0]
+                if args.gif_steps > 0:
+                    frames = frames[:args.gif_steps]
+                path = os.path.join(args.gif, f'{scenario.name}_{case_name}.gif')
+                print(f'evaluate: {save_gif(frames, path)} ({len(frames)} frames)',
+                      file=sys.stderr)
             if args.heatmaps:
                 dc_names = list(case_parts[0][0].dc_names) if len(case_parts) == 1 else None
                 save_heatmaps(
@@ -409,7 +439,7 @@ def main(argv=None) -> int:
                     f'{policy}: {scenario.name}, {len(stats.team_objects)} episodes',
                     world.walls, dc_names)
     except (CheckpointError, ConfigError, DCError, GameError, WorldError,
-            FileNotFoundError) as exc:
+            FileNotFoundError, OutputError) as exc:
         print(f'evaluate: {exc}', file=sys.stderr)
         return 2
     print(markdown_table(policy, records))

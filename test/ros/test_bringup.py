@@ -13,7 +13,7 @@ import time
 import pytest
 import yaml
 
-from sfda_ros.ros import bringup, manager_node, policy_node, sim_node
+from sfda_ros.ros import bringup, manager_node, policy_node, sim_node, viz_node
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -133,7 +133,7 @@ def test_children_are_stopped_one_after_the_other_the_last_started_first(tmp_pat
 def test_params_file_matches_the_declared_parameters():
     data = yaml.safe_load(open(PARAMS_FILE))
     for key, module in (('sim', sim_node), ('manager', manager_node),
-                        ('/**/policy', policy_node)):
+                        ('/**/policy', policy_node), ('viz', viz_node)):
         values = data[key]['ros__parameters']
         assert set(values) == set(module.PARAMETERS), key
         for name, value in values.items():
