@@ -1,7 +1,8 @@
 """The simulator's protocol without ROS: when states go out, which goals count, when it steps.
 
-`SimProtocol` owns the core Game (B = 1), the agents' DCs, the goals of the state on the graph,
-the deadlines and the episode statistics. The `sim` node (sfda_ros.ros.sim_node) only converts
+`SimProtocol` owns the core Game (B = 1), the agents' DCs, the goals of the state on the graph
+and the deadlines; it composes a `StateHold` (when the next state must wait for DCs or ADCs) and
+an `EpisodeStats` (the episode's figures). The `sim` node (sfda_ros.ros.sim_node) only converts
 messages: it calls the event methods with the wall time (`now`, monotonic seconds) and turns the
 returned outputs into messages and log lines. Every protocol case (late, stale, future and
 repeated goals, DC / ADC holds, episode DCs, the episode limit) is a unit test with a fake clock.
@@ -168,6 +169,85 @@ class EpisodeStats:
         return out
 
 
+class StateHold:
+    """When the next state must wait (a part of SimProtocol): in lockstep, for the manager's
+    ADCs after a DC change (at most `adc_settle` s), and with `episode_dcs` at an episode's
+    state 0 for every agent's new DC (at most `episode_dc_timeout` s). Never without anyone
+    publishing DCs / ADCs (the node asks the graph)."""
+
+    def __init__(self, n_agents: int, settings: SimSettings, counters: collections.Counter,
+                 has_dc_publisher: Callable[[], bool], has_adc_publisher: Callable[[], bool]):
+        self.n = n_agents
+        self.s = settings
+        self.counters = counters
+        self.has_dc_publisher = has_dc_publisher
+        self.has_adc_publisher = has_adc_publisher
+        self.held = False                   # a computed state waiting for the ADCs / DCs
+        self.adc_seen = [None] * n_agents   # the manager's ADCs, (X, Y) float32
+        self.adc_expected = None            # ADCs of the sim's DCs while they are awaited
+        self.dc_changed_at = 0.0
+        self.awaiting_dcs = set()           # episode_dcs: agents whose new DC has not come
+
+    def await_episode_dcs(self) -> None:
+        """A new episode (not the first) starts: its state 0 waits for every agent's DC."""
+        if self.s.episode_dcs and self.s.mode == 'lockstep':
+            self.awaiting_dcs = set(range(self.n))
+
+    def dc_changed(self, dcs: np.ndarray, now: float) -> None:
+        """The DCs (N, X, Y) changed while playing: the next state waits for their ADCs."""
+        self.adc_expected = aggregate_adc(dcs)
+        self.dc_changed_at = now
+
+    def dc_arrived(self, agent: int) -> bool:
+        """Agent's DC came; True when the episode's state 0 was waiting for it."""
+        if agent not in self.awaiting_dcs:
+            return False
+        self.awaiting_dcs.discard(agent)
+        return True
+
+    def behind(self, now: float, episode_started: float) -> tuple[bool, list]:
+        """(True while the next state must wait for DCs or ADCs, log lines)."""
+        dcs_behind, out = self._dcs_behind(now, episode_started)
+        if dcs_behind:
+            return True, out
+        adcs_behind, lines = self._adcs_behind(now)
+        return adcs_behind, out + lines
+
+    def _dcs_behind(self, now: float, episode_started: float) -> tuple[bool, list]:
+        if not self.awaiting_dcs:
+            return False, []
+        if not self.has_dc_publisher():
+            self.awaiting_dcs = set()          # nobody assigns DCs: nothing to wait for
+            return False, []
+        if now - episode_started > self.s.episode_dc_timeout:
+            self.counters['episode_dc_timeout'] += 1
+            missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
+            self.awaiting_dcs = set()
+            return False, [Log('warning', (
+                f'no new DC for {missing} within {self.s.episode_dc_timeout} s of the '
+                f"episode's start; going on with the last ones (episode_dc_timeout "
+                f"#{self.counters['episode_dc_timeout']})"))]
+        return True, []
+
+    def _adcs_behind(self, now: float) -> tuple[bool, list]:
+        if self.adc_expected is None or self.s.mode != 'lockstep':
+            return False, []
+        if not self.has_adc_publisher():
+            self.adc_expected = None           # no manager: nothing to wait for
+            return False, []
+        if all(seen is not None and np.array_equal(seen, want)
+               for seen, want in zip(self.adc_seen, self.adc_expected)):
+            self.adc_expected = None
+            return False, []
+        if now - self.dc_changed_at > self.s.adc_settle:
+            self.counters['adc_settle_timeout'] += 1
+            self.adc_expected = None
+            return False, [Log('warning', (
+                f'the ADCs did not follow a DC change within {self.s.adc_settle} s; going on '
+                f"(adc_settle_timeout #{self.counters['adc_settle_timeout']})"))]
+        return True, []
+
+
 class SimProtocol:
     """The sim's protocol around a core Game (B = 1); see the module docstring.
 
@@ -184,13 +264,13 @@ class SimProtocol:
         self.game = game
         self.s = settings
         self.map_name = map_name
-        self.has_dc_publisher = has_dc_publisher
-        self.has_adc_publisher = has_adc_publisher
         self.n = game.n_agents
         self.period_ns = int(round(settings.step_period * 1e9))
         self.dcs = np.ones((self.n,) + tuple(game.world.shape), dtype=bool)
         self.dc_received = [False] * self.n
         self.counters = collections.Counter()
+        self.hold = StateHold(self.n, settings, self.counters, has_dc_publisher,
+                              has_adc_publisher)
 
         self.global_step = 0          # k of the state on the graph
         self.episodes_done = 0
@@ -200,11 +280,6 @@ class SimProtocol:
         self.goals = [None] * self.n  # action (int) or HOLD per agent for state k
         self.answered = [None] * self.n   # stamp (ns) of each agent's last accepted goal
         self.latest_goal = [None] * self.n  # realtime: (cell, error) of the newest goal
-        self.adc_seen = [None] * self.n     # the manager's ADCs, (X, Y) float32
-        self.adc_expected = None            # ADCs of the sim's DCs while they are awaited
-        self.dc_changed_at = 0.0
-        self.held = False                   # a computed state waiting for the ADCs / DCs
-        self.awaiting_dcs = set()           # episode_dcs: agents whose new DC has not come
         self.episode_stepping = False       # state 0 of the episode is on the graph
         self.deadline = 0.0                 # lockstep: when late agents hold
         self.state_sent_at = 0.0
@@ -244,8 +319,8 @@ class SimProtocol:
         n = self.n
         self.stats = EpisodeStats.start(n, self.game.positions[0], now)
         self.episode_stepping = False
-        if self.episodes_done > 0 and self.s.episode_dcs and self.s.mode == 'lockstep':
-            self.awaiting_dcs = set(range(n))
+        if self.episodes_done > 0:
+            self.hold.await_episode_dcs()
 
     def end_episode(self, now: float) -> list:
         s = self.stats
@@ -339,7 +414,7 @@ class SimProtocol:
     def on_pace(self, now: float) -> list:
         """max_rate_hz (the node's timer at that rate): step at most once per call, once every
         goal is in."""
-        if self.held:
+        if self.hold.held:
             return self.release_held_state(now)
         if self.running and self.all_goals_in():
             return self.advance(now)
@@ -350,7 +425,7 @@ class SimProtocol:
         re-send it, or after the deadline step with the late agents holding still."""
         if not self.running or self.s.mode != 'lockstep':
             return []
-        if self.held:
+        if self.hold.held:
             return self.release_held_state(now)  # adc_settle may have passed
         if self.all_goals_in():
             return []                            # every goal is in; max_rate_hz pacing steps
@@ -400,73 +475,27 @@ class SimProtocol:
             out += self.end_episode(now)
             if self.finished:
                 return out + [PublishClock(self.state_stamp_ns())]
-        behind, lines = self.behind(now)
+        behind, lines = self.hold.behind(now, self.stats.started)
         out += lines
         if behind:
-            self.held = True        # on_dc / on_adc / on_timeout send it
+            self.hold.held = True   # on_dc / on_adc / on_timeout send it
             return out
         return out + self.publish_state(now)
 
     # -- DCs and ADCs in -------------------------------------------------------------------
 
-    def behind(self, now: float) -> tuple[bool, list]:
-        """(True while the next state must wait for DCs or ADCs, log lines)."""
-        dcs_behind, out = self.dcs_behind(now)
-        if dcs_behind:
-            return True, out
-        adcs_behind, lines = self.adcs_behind(now)
-        return adcs_behind, out + lines
-
-    def dcs_behind(self, now: float) -> tuple[bool, list]:
-        """episode_dcs: True until every agent's DC for the new episode has arrived, for at most
-        `episode_dc_timeout` s (and never without a DC publisher)."""
-        if not self.awaiting_dcs:
-            return False, []
-        if not self.has_dc_publisher():
-            self.awaiting_dcs = set()          # nobody assigns DCs: nothing to wait for
-            return False, []
-        if now - self.stats.started > self.s.episode_dc_timeout:
-            self.counters['episode_dc_timeout'] += 1
-            missing = ', '.join(agent_ns(i) for i in sorted(self.awaiting_dcs))
-            self.awaiting_dcs = set()
-            return False, [Log('warning', (
-                f'no new DC for {missing} within {self.s.episode_dc_timeout} s of the '
-                f"episode's start; going on with the last ones (episode_dc_timeout "
-                f"#{self.counters['episode_dc_timeout']})"))]
-        return True, []
-
-    def adcs_behind(self, now: float) -> tuple[bool, list]:
-        """Lockstep: after a DC change, True until the manager's ADCs match it (every agent
-        then sees the new ADC with the next state), for at most `adc_settle` s."""
-        if self.adc_expected is None or self.s.mode != 'lockstep':
-            return False, []
-        if not self.has_adc_publisher():
-            self.adc_expected = None           # no manager: nothing to wait for
-            return False, []
-        if all(seen is not None and np.array_equal(seen, want)
-               for seen, want in zip(self.adc_seen, self.adc_expected)):
-            self.adc_expected = None
-            return False, []
-        if now - self.dc_changed_at > self.s.adc_settle:
-            self.counters['adc_settle_timeout'] += 1
-            self.adc_expected = None
-            return False, [Log('warning', (
-                f'the ADCs did not follow a DC change within {self.s.adc_settle} s; going on '
-                f"(adc_settle_timeout #{self.counters['adc_settle_timeout']})"))]
-        return True, []
-
     def release_held_state(self, now: float) -> list:
-        if not self.held:
+        if not self.hold.held:
             return []
-        behind, out = self.behind(now)
+        behind, out = self.hold.behind(now, self.stats.started)
         if behind:
             return out
-        self.held = False
+        self.hold.held = False
         return out + self.publish_state(now)
 
     def on_adc(self, i: int, adc: np.ndarray, now: float) -> list:
         """The manager's ADC of agent i, (X, Y) float32."""
-        self.adc_seen[i] = adc
+        self.hold.adc_seen[i] = adc
         return self.release_held_state(now)
 
     def on_dc(self, i: int, dc: np.ndarray, now: float) -> list:
@@ -476,12 +505,10 @@ class SimProtocol:
         self.dc_received[i] = True
         self.game.set_dcs(self.dcs[None])
         if changed and self.running:
-            self.adc_expected = aggregate_adc(self.dcs)
-            self.dc_changed_at = now
+            self.hold.dc_changed(self.dcs, now)
             if self.episode_stepping:
                 self.stats.dc_changes[i] += 1
                 self.stats.dc_change_steps.append([i, int(self.game.t)])
-        if self.awaiting_dcs:
-            self.awaiting_dcs.discard(i)
+        if self.hold.dc_arrived(i):
             return self.release_held_state(now)
         return []

@@ -208,7 +208,7 @@ def test_episodes_go_on_with_stamps_counted_over_episodes():
 def test_episode_dcs_hold_state_0_until_every_new_dc_arrived():
     sim = started(make(episode_steps=1, episode_dcs=True, episode_dc_timeout=1.0))
     out = answer_all(sim, 0.0)
-    assert states(out) == [] and sim.held                 # episode 1's state 0 waits
+    assert states(out) == [] and sim.hold.held                 # episode 1's state 0 waits
     half = np.zeros(sim.game.world.shape, bool)
     half[:4] = True
     assert sim.on_dc(0, half, 0.1) == []
@@ -239,7 +239,7 @@ def test_a_dc_change_holds_the_next_state_until_the_manager_adcs_match():
     lower[:, :3] = True
     sim.on_dc(0, lower, 0.0)
     assert sim.stats.dc_changes.tolist() == [1, 0]
-    assert states(answer_all(sim, 0.05)) == [] and sim.held
+    assert states(answer_all(sim, 0.05)) == [] and sim.hold.held
     expected = aggregate_adc(sim.dcs)
     assert sim.on_adc(0, expected[0], 0.1) == []              # agent 1's ADC is still old
     assert sim.on_adc(1, expected[1], 0.2) == [PublishState(PERIOD_NS)]
@@ -263,7 +263,7 @@ def test_adcs_that_never_follow_release_the_state_after_adc_settle():
 def test_the_same_dc_again_changes_nothing():
     sim = started(make())
     sim.on_dc(0, np.ones(sim.game.world.shape, bool), 0.0)
-    assert sim.adc_expected is None and sim.stats.dc_changes.tolist() == [0, 0]
+    assert sim.hold.adc_expected is None and sim.stats.dc_changes.tolist() == [0, 0]
     assert states(answer_all(sim, 0.0)) == [PublishState(PERIOD_NS)]
 
 
