@@ -118,24 +118,27 @@ class AssignmentStore:
 # -------------------------------------------------------------------------------- echoes
 
 class EchoFilter:
-    """Tells a manager's own publications coming back on /agent_i/dc from anyone else's: by
-    publisher GID where the middleware gives one, by content otherwise (the data of the last
-    16 DCs sent per agent)."""
+    """Tells a manager's own publications coming back on /agent_i/dc from anyone else's, by
+    what every middleware delivers: the message's stamp and data. The node stamps each DC it
+    publishes with its own clock, so another publisher's message (the `dc` command stamps with
+    its wall time, `ros2 topic pub` with zero) never matches one of the last `keep` it sent per
+    agent, even with the same cells."""
 
     def __init__(self, n_agents: int, keep: int = 16):
         self.pending = [collections.deque(maxlen=keep) for _ in range(n_agents)]
 
-    def sent(self, agent: int, data: bytes) -> None:
-        self.pending[agent].append(bytes(data))
+    def sent(self, agent: int, stamp_ns: int, data: bytes) -> None:
+        self.pending[agent].append((int(stamp_ns), bytes(data)))
 
-    def is_own(self, agent: int, data: bytes, own_by_gid: bool | None) -> bool:
-        """own_by_gid: whether the publisher GID is one of the node's (None: no GID)."""
+    def is_own(self, agent: int, stamp_ns: int, data: bytes) -> bool:
+        """True for one of this node's publications (it and any older echo are forgotten)."""
         echoes = self.pending[agent]
-        own = data in echoes if own_by_gid is None else own_by_gid
-        if own and data in echoes:
-            while echoes.popleft() != data:    # drop it and any older echo
-                pass
-        return own
+        key = (int(stamp_ns), bytes(data))
+        if key not in echoes:
+            return False
+        while echoes.popleft() != key:
+            pass
+        return True
 
 
 # -------------------------------------------------------------------------------- the rules

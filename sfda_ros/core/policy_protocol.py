@@ -1,9 +1,10 @@
 """A policy node's protocol without ROS: which states it answers, with which DC, and when.
 
 `PolicyProtocol` pairs the two halves of a state (objects and poses, by stamp), follows each sim
-run (one publisher of /agents/poses) on its own, answers a re-sent state with the same goal,
-and holds a state until the agent's DC (and its ADC, when the network reads one) has arrived or
-`dc_wait` s have passed since /map, then decides with `entire` (ADC zeros) and says so once.
+run (named by the map_load_time the sim puts in /objects) on its own, answers a re-sent state
+with the same goal, and holds a state until the agent's DC (and its ADC, when the network reads
+one) has arrived or `dc_wait` s have passed since /map, then decides with `entire` (ADC zeros)
+and says so once.
 A pair is used once: the two halves of a re-sent state give one `Resend`, not two.
 The policy node (sfda_ros.ros.policy_node) converts messages, calls the event methods with the
 wall time (`now`, monotonic seconds) and carries out the outputs: `Decide` (run the brain,
@@ -64,9 +65,9 @@ class PolicyProtocol:
         self.map_at = None          # when /map arrived: dc_wait counts from here
         self.dc = None              # (X, Y) bool
         self.adc = None             # (X, Y) float32
-        self.objects = None         # (stamp_ns, (X, Y) bool)
-        self.poses = None           # (stamp_ns, (N, 2) int, run)
-        # Last state answered, per sim run (publisher of /agents/poses): a restarted sim is a
+        self.objects = None         # (stamp_ns, (X, Y) bool, run)
+        self.poses = None           # (stamp_ns, (N, 2) int)
+        # Last state answered, per sim run (the sim's start time): a restarted sim is a
         # new run and starts at stamp 0 again, and a foreign message with a far-future stamp
         # only advances its own entry.
         self.last_answered = collections.OrderedDict()
@@ -89,22 +90,23 @@ class PolicyProtocol:
 
     # -- state -----------------------------------------------------------------------------
 
-    def on_objects(self, stamp_ns: int, objects: np.ndarray, now: float) -> list:
-        self.objects = (stamp_ns, objects)
+    def on_objects(self, stamp_ns: int, objects: np.ndarray, run, now: float) -> list:
+        """A state's objects (X, Y); `run` names the sim run (conversions.run_of)."""
+        self.objects = (stamp_ns, objects, run)
         return self.try_act(now)
 
-    def on_poses(self, stamp_ns: int, positions: np.ndarray, run, now: float) -> list:
-        """A state's positions (N, 2); `run` identifies the sim run (its publisher)."""
-        self.poses = (stamp_ns, positions, run)
+    def on_poses(self, stamp_ns: int, positions: np.ndarray, now: float) -> list:
+        """A state's positions (N, 2)."""
+        self.poses = (stamp_ns, positions)
         return self.try_act(now)
 
     def try_act(self, now: float) -> list:
         if self.objects is None or self.poses is None or self.shape is None:
             return []
-        stamp, positions, run = self.poses
+        stamp, positions = self.poses
         if stamp != self.objects[0]:
             return []                               # the other half of the state is coming
-        objects = self.objects[1]
+        objects, run = self.objects[1], self.objects[2]
         self.objects = self.poses = None            # each pair is used once
         last = self.last_answered.get(run, -1)
         if stamp < last:
@@ -118,8 +120,8 @@ class PolicyProtocol:
         if not self.last_answered:
             out.append(Log('info', f'first state ({stamp * 1e-9:.3f} s) received'))
         elif run not in self.last_answered:
-            out.append(Log('info', f'states from a new publisher of /agents/poses (a restarted '
-                                   f'sim?) from {stamp * 1e-9:.3f} s on: following them'))
+            out.append(Log('info', f'states from a new sim run (a restarted sim?) from '
+                                   f'{stamp * 1e-9:.3f} s on: following them'))
         self.last_answered[run] = stamp
         self.last_answered.move_to_end(run)
         while len(self.last_answered) > MAX_RUNS:     # forget long-gone runs

@@ -61,6 +61,25 @@ class Backlog:
         return dropped
 
 
+class RecentKeys:
+    """The last `maxlen` keys seen: `first(key)` is True the first time a key comes (and keeps
+    it), False when it is one of the recent ones (a message delivered twice)."""
+
+    def __init__(self, maxlen: int = 256):
+        self.order = collections.deque()
+        self.keys = set()
+        self.maxlen = maxlen
+
+    def first(self, key) -> bool:
+        if key in self.keys:
+            return False
+        self.keys.add(key)
+        self.order.append(key)
+        if len(self.order) > self.maxlen:
+            self.keys.discard(self.order.popleft())
+        return True
+
+
 def agent_ns(agent: int) -> str:
     """'agent_3' for agent 3: the namespace of agent 3's topics (/agent_3/dc, ...) and node."""
     return f'agent_{int(agent)}'

@@ -63,8 +63,12 @@ def step_to_ns(step: int, step_period: float) -> int:
 # ---------------------------------------------------------------- map info
 
 def make_info(shape: tuple[int, int], resolution: float = 1.0,
-              origin: tuple[float, float] = (0.0, 0.0)) -> MapMetaData:
-    """MapMetaData of a (X, Y) grid with square cells of `resolution` metres, origin (x, y)."""
+              origin: tuple[float, float] = (0.0, 0.0),
+              load_time_ns: int = 0) -> MapMetaData:
+    """MapMetaData of a (X, Y) grid with square cells of `resolution` metres, origin (x, y).
+
+    load_time_ns: `map_load_time` (ns since the epoch): the sim and fleet_bridge put the wall
+    time they started at, which then names their run in every /map and /objects (run_of)."""
     width, height = int(shape[0]), int(shape[1])
     if width <= 0 or height <= 0:
         raise ConversionError(f'grid shape {shape!r}: expected positive (width, height)')
@@ -77,7 +81,16 @@ def make_info(shape: tuple[int, int], resolution: float = 1.0,
     info.origin.position.x = float(origin[0])
     info.origin.position.y = float(origin[1])
     info.origin.orientation.w = 1.0
+    info.map_load_time.sec, info.map_load_time.nanosec = divmod(int(load_time_ns), _NS)
     return info
+
+
+def run_of(info: MapMetaData) -> int | None:
+    """The run a grid message comes from: its map_load_time in ns (set by the sim or the
+    fleet bridge when it started; a restarted one has another), None when unset (0). Unlike a
+    publisher GID in the message info, every supported rclpy delivers it."""
+    ns = stamp_to_ns(info.map_load_time)
+    return ns or None
 
 
 def copy_info(info: MapMetaData) -> MapMetaData:

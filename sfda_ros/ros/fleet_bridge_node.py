@@ -110,9 +110,9 @@ class FleetBridge(Node):
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, _gid, i=i: self.on_dc(i, msg))
+                                         lambda msg, i=i: self.on_dc(i, msg))
         qos.subscribe_any_durability(self, PoseArray, self.fleet.tasks_topic,
-                                     lambda msg, _gid: self.on_tasks(msg))
+                                     self.on_tasks)
         if p['map']:
             try:
                 world = load_world(p['map'], p['cell_size'])
@@ -136,7 +136,7 @@ class FleetBridge(Node):
     # -- the map ---------------------------------------------------------------------------
     def set_map(self, walls, resolution: float, origin) -> None:
         self.tracker = FleetTracker(self.fleet, walls)
-        self.info = cv.make_info(walls.shape, resolution, origin)
+        self.info = cv.make_info(walls.shape, resolution, origin, time.time_ns())  # the run
         self.pub_map.publish(cv.walls_to_msg(walls, self.info, frame_id=self.frame))
         self.get_logger().info(
             f'game grid {walls.shape[0]} x {walls.shape[1]} cells of {resolution:g} m from '

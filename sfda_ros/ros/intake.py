@@ -16,6 +16,17 @@ def agent_id_from_namespace(namespace: str) -> int | None:
     return int(match.group(1)) if match else None
 
 
+def convert_or_log(node, key: str, what: str, convert, *args):
+    """convert(*args), or None after a rate-limited `rejected <what>: <reason>` line counted as
+    node.counters[key] when the message does not convert (conversions.ConversionError)."""
+    from sfda_ros.ros import conversions as cv
+    try:
+        return convert(*args)
+    except cv.ConversionError as exc:
+        log_limited(node, key, f'rejected {what}: {exc}')
+        return None
+
+
 def accept_dc(node, agent: int, msg, info, frame_id: str | None = None):
     """The DC grid (X, Y) bool of a message on /agent_<agent>/dc, or None when it is bad.
 

@@ -79,7 +79,6 @@ class ManagerNode(Node):
         self.frame = cv.MAP_FRAME
         self.clock_sub = None         # /clock, only while the case has a schedule
         self.echoes = EchoFilter(self.n)
-        self.own_gids = [set() for _ in range(self.n)]
         self.reported_unknown = set()
         self.backlog = Backlog()      # on_dc calls of DCs that arrived before /map
 
@@ -90,7 +89,7 @@ class ManagerNode(Node):
         self.create_subscription(OccupancyGrid, 'map', self.on_map, qos.LATCHED)
         for i in range(self.n):
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, gid, i=i: self.on_dc(i, msg, gid))
+                                         lambda msg, i=i: self.on_dc(i, msg))
         self.create_subscription(String, 'sim/episode', self.on_episode, qos.EPISODE)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0, self.scan_unknown_agents)
@@ -120,8 +119,8 @@ class ManagerNode(Node):
                 log_line(self, item)
 
     def publish_dc(self, item: PublishDC) -> None:
-        msg = cv.dc_to_msg(item.dc, self.info)
-        self.echoes.sent(item.agent, bytes(msg.data))
+        msg = cv.dc_to_msg(item.dc, self.info, self.get_clock().now().to_msg())
+        self.echoes.sent(item.agent, cv.stamp_to_ns(msg.header.stamp), bytes(msg.data))
         self.pub_dc[item.agent].publish(msg)
 
     def watch_clock(self, enabled: bool) -> None:
@@ -145,24 +144,15 @@ class ManagerNode(Node):
             # good one wins.
             take_up_backlog(self, self.backlog, 'DC')
 
-    def on_dc(self, i: int, msg: OccupancyGrid, gid: bytes | None = None) -> None:
+    def on_dc(self, i: int, msg: OccupancyGrid) -> None:
         if self.info is None:
-            self.backlog.add(self.on_dc, i, msg, gid)     # taken up once /map has arrived
+            self.backlog.add(self.on_dc, i, msg)     # taken up once /map has arrived
             return
-        if self.is_own(i, gid, bytes(msg.data)):
-            return
+        if self.echoes.is_own(i, cv.stamp_to_ns(msg.header.stamp), bytes(msg.data)):
+            return                                   # this node's own DC coming back
         dc = accept_dc(self, i, msg, self.info, self.frame)
         if dc is not None:
             self.emit(self.protocol.on_external_dc(i, dc))
-
-    def is_own(self, i: int, gid: bytes | None, data: bytes) -> bool:
-        """True for this node's own publication coming back (by publisher GID; by content
-        when the middleware gives no GID)."""
-        if gid is None:
-            return self.echoes.is_own(i, data, None)
-        if not self.own_gids[i]:
-            self.own_gids[i] = qos.own_publisher_gids(self, f'{agent_ns(i)}/dc')
-        return self.echoes.is_own(i, data, gid in self.own_gids[i])
 
     def on_clock(self, msg: Clock) -> None:
         self.emit(self.protocol.on_clock(cv.stamp_to_ns(msg.clock)))

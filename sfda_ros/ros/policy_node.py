@@ -44,7 +44,8 @@ from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, agent_id_from_namespace, take_up_backlog
+from sfda_ros.ros.intake import (accept_dc, agent_id_from_namespace, convert_or_log,
+                                 take_up_backlog)
 from sfda_ros.ros.logs import log_limited, log_line
 from sfda_ros.ros.parameters import check, declare, ParameterError
 from sfda_ros.ros.process import one_shot_timer, spin_nodes
@@ -129,7 +130,7 @@ class PolicyNode(Node):
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
         qos.subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
-                                     lambda msg, _gid: self.on_dc(msg))
+                                     self.on_dc)
         self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
         if subscribe_state:
             self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
@@ -220,25 +221,22 @@ class PolicyNode(Node):
     def on_objects(self, msg: OccupancyGrid) -> None:
         if self.info is None:
             return
-        try:
-            objects = cv.msg_to_objects(msg, self.info)
-        except cv.ConversionError as exc:
-            log_limited(self, 'bad_state', f'rejected /objects: {exc}')
+        objects = convert_or_log(self, 'bad_state', '/objects', cv.msg_to_objects, msg,
+                                 self.info)
+        if objects is None:
             return
         self.emit(self.protocol.on_objects(cv.stamp_to_ns(msg.header.stamp), objects,
-                                           time.monotonic()))
+                                           cv.run_of(msg.info), time.monotonic()))
 
-    def on_poses(self, msg: PoseArray, info) -> None:
-        """A state's poses; `info` (rclpy MessageInfo) names the publisher: the sim run."""
+    def on_poses(self, msg: PoseArray) -> None:
+        """A state's poses."""
         if self.info is None:
             return
-        try:
-            positions = cv.pose_array_to_positions(msg, self.info)
-        except cv.ConversionError as exc:
-            log_limited(self, 'bad_state', f'rejected /agents/poses: {exc}')
+        positions = convert_or_log(self, 'bad_state', '/agents/poses',
+                                   cv.pose_array_to_positions, msg, self.info)
+        if positions is None:
             return
-        run = qos.publisher_gid(info)
-        self.emit(self.protocol.on_poses(cv.stamp_to_ns(msg.header.stamp), positions, run,
+        self.emit(self.protocol.on_poses(cv.stamp_to_ns(msg.header.stamp), positions,
                                          time.monotonic()))
 
     def on_wait_timer(self) -> None:
@@ -277,9 +275,9 @@ def share_state(nodes) -> None:
         for node in nodes:
             node.on_objects(msg)
 
-    def on_poses(msg, info):
+    def on_poses(msg):
         for node in nodes:
-            node.on_poses(msg, info)
+            node.on_poses(msg)
     host.create_subscription(OccupancyGrid, '/objects', on_objects, qos.STATE)
     host.create_subscription(PoseArray, '/agents/poses', on_poses, qos.STATE)
 

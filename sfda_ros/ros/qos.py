@@ -54,47 +54,40 @@ CLOCK = QoSProfile(
 LIVE = STATE
 
 
-def publisher_gid(info) -> bytes | None:
-    """The publisher GID of a message info (a subscription callback's second argument), or
-    None where the middleware gives none."""
-    gid = (info or {}).get('publisher_gid') or {}
-    return bytes(gid.get('data', b'')) or None
+def sample_key(info) -> tuple | None:
+    """What tells one sample apart on every supported rclpy: (source timestamp, publication
+    sequence number) of a message info (a subscription callback's second argument); one sample
+    delivered to two readers has the same key. None where the middleware gives no timestamp.
+    (Jazzy's rclpy 7 has no publisher GID in the message info; Kilted's rclpy 9 has: the
+    behaviour must not depend on it.)"""
+    stamp = (info or {}).get('source_timestamp')
+    if not stamp:
+        return None
+    return int(stamp), (info or {}).get('publication_sequence_number')
 
 
-def subscribe_any_durability(node, msg_type, topic: str, callback):
-    """Subscribe `callback(msg, publisher_gid: bytes | None)` to `topic` for latched *and*
-    volatile publishers, each message once.
+def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 256):
+    """Subscribe `callback(msg)` to `topic` for latched *and* volatile publishers, each message
+    once.
 
     A transient-local reader gets the latched sample of a late-joined publisher but cannot match
-    a volatile writer; a volatile reader matches both. Two readers, then: the volatile one drops
-    what a transient-local writer sent (the latched reader has it).
+    a volatile writer; a volatile reader matches both. Two readers, then, and a latched writer's
+    new samples reach both: the second delivery of a sample (the same `sample_key`, among the
+    last `keep`) is dropped, whichever reader had it first.
     """
+    from sfda_ros.core.protocol import RecentKeys
     topic = node.resolve_topic_name(topic)
+    seen = RecentKeys(keep)
 
-    def latched(msg, info):
-        callback(msg, publisher_gid(info))
-
-    def live(msg, info):
-        gid = publisher_gid(info)
-        if gid is not None:
-            for endpoint in node.get_publishers_info_by_topic(topic):
-                if bytes(endpoint.endpoint_gid) == gid:
-                    if endpoint.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
-                        return
-                    break
-        callback(msg, gid)
+    def once(msg, info):
+        key = sample_key(info)
+        if key is None or seen.first(key):
+            callback(msg)
 
     from rclpy.event_handler import SubscriptionEventCallbacks
     # A volatile writer is "incompatible" with the latched reader by design (the live reader
     # takes it): no warning for that.
     quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
-    return (node.create_subscription(msg_type, topic, latched, LATCHED_READER,
+    return (node.create_subscription(msg_type, topic, once, LATCHED_READER,
                                      event_callbacks=quiet),
-            node.create_subscription(msg_type, topic, live, LIVE))
-
-
-def own_publisher_gids(node, topic: str) -> set:
-    """GIDs (bytes) of this node's publishers on `topic` (to ignore its own messages)."""
-    topic = node.resolve_topic_name(topic)
-    return {bytes(e.endpoint_gid) for e in node.get_publishers_info_by_topic(topic)
-            if e.node_name == node.get_name() and e.node_namespace == node.get_namespace()}
+            node.create_subscription(msg_type, topic, once, LIVE))

@@ -128,7 +128,9 @@ class SimNode(Node):
             has_dc_publisher=lambda: self.count_publishers(f'/{agent_ns(0)}/dc') > 0,
             has_adc_publisher=lambda: self.count_publishers(f'/{agent_ns(0)}/adc') > 0)
         self.counters = self.protocol.counters   # the nodes' own counts land in the summary
-        self.info = cv.make_info(self.world.shape, resolution, origin)
+        # map_load_time: when this sim started, naming its run in /map and /objects (a
+        # restarted sim's states start at stamp 0 again; policies follow the new run)
+        self.info = cv.make_info(self.world.shape, resolution, origin, time.time_ns())
         self.frame = p['frame_id']
 
         self.pub_map = self.create_publisher(OccupancyGrid, 'map', qos.LATCHED)
@@ -148,7 +150,7 @@ class SimNode(Node):
                                                              self.reported_unknown))
         for i in range(self.n):
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, _gid, i=i: self.on_dc(i, msg))
+                                         lambda msg, i=i: self.on_dc(i, msg))
             self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/adc',
                                      lambda msg, i=i: self.on_adc(i, msg), qos.LATCHED)
         self.pub_map.publish(cv.walls_to_msg(self.world.walls, self.info, frame_id=self.frame))

@@ -22,7 +22,7 @@ from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.scene import collected_cells, CollectionTrail
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc
+from sfda_ros.ros.intake import accept_dc, convert_or_log
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.markers import team_markers
 from sfda_ros.ros.parameters import check, declare
@@ -48,6 +48,7 @@ class VizNode(Node):
         self.info = None
         self.frame = cv.MAP_FRAME
         self.dcs = [None] * self.n
+        self.early_dcs = {}             # agent -> the last DC message that came before /map
         self.goals = np.full((self.n, 2), -1, dtype=np.int64)
         self.objects = {}               # stamp ns -> (X, Y) bool, the last few states
         self.last_objects = None        # the objects of the last state drawn
@@ -58,7 +59,7 @@ class VizNode(Node):
         self.create_subscription(PoseArray, 'agents/poses', self.on_poses, qos.STATE)
         for i in range(self.n):
             qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, _gid, i=i: self.on_dc(i, msg))
+                                         lambda msg, i=i: self.on_dc(i, msg))
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
         self.get_logger().info(f'markers of {self.n} agents on {self.pub.topic_name}; '
@@ -72,10 +73,15 @@ class VizNode(Node):
             self.trail.clear()
         self.info = msg.info
         self.frame = msg.header.frame_id or cv.MAP_FRAME
+        # A latched DC reaches this reader once, and DDS does not order it after /map.
+        early, self.early_dcs = self.early_dcs, {}
+        for i, dc_msg in early.items():
+            self.on_dc(i, dc_msg)
 
     def on_dc(self, i: int, msg: OccupancyGrid) -> None:
         if self.info is None:
-            return                           # latched: it comes again with the next reader
+            self.early_dcs[i] = msg              # checked once /map has come
+            return
         dc = accept_dc(self, i, msg, self.info, self.frame)
         if dc is not None:
             self.dcs[i] = dc
@@ -92,10 +98,9 @@ class VizNode(Node):
     def on_objects(self, msg: OccupancyGrid) -> None:
         if self.info is None:
             return
-        try:
-            objects = cv.msg_to_objects(msg, self.info)
-        except cv.ConversionError as exc:
-            log_limited(self, 'bad_objects', f'ignored an /objects message: {exc}')
+        objects = convert_or_log(self, 'bad_state', '/objects', cv.msg_to_objects, msg,
+                                 self.info)
+        if objects is None:
             return
         self.objects[cv.stamp_to_ns(msg.header.stamp)] = objects
         while len(self.objects) > 8:          # a few states: poses may come a little later
@@ -104,10 +109,9 @@ class VizNode(Node):
     def on_poses(self, msg: PoseArray) -> None:
         if self.info is None:
             return
-        try:
-            positions = cv.pose_array_to_positions(msg, self.info)
-        except cv.ConversionError as exc:
-            log_limited(self, 'bad_poses', f'ignored an /agents/poses message: {exc}')
+        positions = convert_or_log(self, 'bad_state', '/agents/poses',
+                                   cv.pose_array_to_positions, msg, self.info)
+        if positions is None:
             return
         objects = self.objects.pop(cv.stamp_to_ns(msg.header.stamp), None)
         if objects is None and self.objects:

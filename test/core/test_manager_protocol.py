@@ -173,13 +173,12 @@ def test_a_broken_or_unwritable_state_file_is_a_warning_not_a_stop(tmp_path):
     assert_assignment(out, EXP2)                            # published all the same
 
 
-def test_echoes_are_told_apart_by_gid_or_by_content():
+def test_echoes_are_the_nodes_own_stamp_and_data():
     echoes = EchoFilter(2)
-    echoes.sent(0, b'a')
-    echoes.sent(0, b'b')
-    assert not echoes.is_own(0, b'c', None)                 # no GID: by content
-    assert echoes.is_own(0, b'b', None)                     # drops b and the older a
-    assert not echoes.is_own(0, b'a', None)
-    assert echoes.is_own(1, b'x', True)                     # a GID decides
-    echoes.sent(1, b'y')
-    assert not echoes.is_own(1, b'y', False)
+    echoes.sent(0, 10, b'a')
+    echoes.sent(0, 20, b'b')
+    assert not echoes.is_own(0, 0, b'b')                     # the same cells, another stamp
+    assert not echoes.is_own(1, 20, b'b')                    # another agent's topic
+    assert echoes.is_own(0, 20, b'b')                        # drops it and the older (10, a)
+    assert not echoes.is_own(0, 10, b'a')
+    assert not echoes.is_own(0, 20, b'b')                    # each echo once

@@ -8,7 +8,7 @@ from sfda_ros.core.protocol import Log
 SHAPE = (9, 7)
 POSITIONS = np.array([[2, 3], [6, 3]])
 OBJECTS = np.zeros(SHAPE, bool)
-SIM_A, SIM_B = b'sim-a', b'sim-b'        # two sim runs (publishers of /agents/poses)
+SIM_A, SIM_B = 1_000, 2_000              # two sim runs (their start times, run_of)
 
 
 def ready(agent=0, dc_wait=5.0, needs_adc=False):
@@ -23,8 +23,8 @@ def ready(agent=0, dc_wait=5.0, needs_adc=False):
 
 def state(policy, stamp, run=SIM_A, now=0.0, positions=POSITIONS):
     """Both halves of a state; returns the outputs of the second."""
-    assert policy.on_objects(stamp, OBJECTS, now) == []         # poses complete a state
-    return policy.on_poses(stamp, positions, run, now)
+    assert policy.on_objects(stamp, OBJECTS, run, now) == []    # poses complete a state
+    return policy.on_poses(stamp, positions, now)
 
 
 def decisions(out):
@@ -37,9 +37,9 @@ def logs(out):
 
 def test_a_state_is_decided_once_both_halves_with_the_same_stamp_are_in():
     policy = ready()
-    assert policy.on_poses(100, POSITIONS, SIM_A, 0.0) == []     # objects still missing
-    assert policy.on_objects(99, OBJECTS, 0.0) == []             # another state's half
-    out = policy.on_objects(100, OBJECTS, 0.0)
+    assert policy.on_poses(100, POSITIONS, 0.0) == []            # objects still missing
+    assert policy.on_objects(99, OBJECTS, SIM_A, 0.0) == []      # another state's half
+    out = policy.on_objects(100, OBJECTS, SIM_A, 0.0)
     assert decisions(out) == [100]
     assert 'first state' in logs(out)[0]
     decide = [o for o in out if isinstance(o, Decide)][0]
@@ -48,8 +48,8 @@ def test_a_state_is_decided_once_both_halves_with_the_same_stamp_are_in():
 
 def test_nothing_is_decided_before_the_map():
     policy = PolicyProtocol(0, 5.0)
-    policy.on_objects(0, OBJECTS, 0.0)
-    assert policy.on_poses(0, POSITIONS, SIM_A, 0.0) == []
+    policy.on_objects(0, OBJECTS, SIM_A, 0.0)
+    assert policy.on_poses(0, POSITIONS, 0.0) == []
 
 
 def test_a_re_sent_state_is_answered_with_the_same_goal_and_an_old_one_dropped():
@@ -67,7 +67,7 @@ def test_a_restarted_sim_is_followed_from_stamp_0():
     for stamp in range(0, 5000, 100):
         state(policy, stamp, SIM_A)
     out = state(policy, 0, SIM_B)                  # the new run starts its clock again
-    assert decisions(out) == [0] and 'new publisher' in logs(out)[0]
+    assert decisions(out) == [0] and 'new sim run' in logs(out)[0]
     assert decisions(state(policy, 100, SIM_B)) == [100]
     assert policy.counters['stale_state'] == 0
 
@@ -75,7 +75,7 @@ def test_a_restarted_sim_is_followed_from_stamp_0():
 def test_one_foreign_far_future_state_does_not_wedge_the_team():
     policy = ready()
     state(policy, 0, SIM_A)
-    assert decisions(state(policy, 10 ** 18, b'intruder')) == [10 ** 18]   # answered once
+    assert decisions(state(policy, 10 ** 18, 3_000)) == [10 ** 18]   # answered once
     assert decisions(state(policy, 100, SIM_A)) == [100]                   # and play goes on
     assert decisions(state(policy, 200, SIM_A)) == [200]
 

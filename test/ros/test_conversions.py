@@ -8,6 +8,7 @@ import pytest
 from std_msgs.msg import String
 
 from sfda_ros.ros import conversions as cv
+from sfda_ros.ros import qos
 
 SHAPE = (49, 25)
 
@@ -305,3 +306,36 @@ def test_log_limited_mixes_severities_on_a_real_rclpy_logger():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_run_is_the_start_time_carried_in_every_grid():
+    info = cv.make_info((5, 4), load_time_ns=1_797_606_804_081_659_708)
+    msg = cv.objects_to_msg(np.zeros((5, 4), bool), info)
+    assert cv.run_of(msg.info) == 1_797_606_804_081_659_708
+    assert cv.run_of(cv.walls_to_msg(np.zeros((5, 4), bool), info).info) == cv.run_of(info)
+    assert cv.run_of(cv.make_info((5, 4))) is None            # unset: no run named
+
+
+# Message infos as rclpy hands them to a callback: Kilted (rclpy 9) names the publisher,
+# Jazzy (rclpy 7) does not; the sample key is the same on both.
+KILTED_INFO = {'source_timestamp': 1797606804081659708, 'received_timestamp': 1797606804081669536,
+               'publication_sequence_number': 7, 'reception_sequence_number': None,
+               'publisher_gid': {'implementation_identifier': 'rmw_fastrtps_cpp',
+                                 'data': b'\x01\x0fx\xfd\xa9O+B\x00\x00\x00\x00\x00\x00\x14\x03'}}
+JAZZY_INFO = {'source_timestamp': 1797606804081659708, 'received_timestamp': 1797606804081670001,
+              'publication_sequence_number': 7, 'reception_sequence_number': None}
+
+
+def test_one_sample_has_one_key_on_every_rclpy_and_is_handled_once():
+    from sfda_ros.core.protocol import RecentKeys
+    assert qos.sample_key(KILTED_INFO) == qos.sample_key(JAZZY_INFO) == \
+        (1797606804081659708, 7)
+    assert qos.sample_key({}) is None and qos.sample_key(None) is None
+    seen = RecentKeys(maxlen=2)
+    # the same sample through the latched and the live reader: handled once
+    assert seen.first(qos.sample_key(KILTED_INFO)) and not seen.first(qos.sample_key(JAZZY_INFO))
+    later = dict(JAZZY_INFO, source_timestamp=JAZZY_INFO['source_timestamp'] + 1,
+                 publication_sequence_number=8)
+    assert seen.first(qos.sample_key(later))
+    seen.first((1, 1))                                        # the oldest key ages out
+    assert seen.first(qos.sample_key(KILTED_INFO))

@@ -21,13 +21,15 @@ EXP2 = ('entire', 'half0', 'half1', 'half2')
 
 def latched_view(ros):
     """A fresh subscriber's view of every latched /agent_i/dc and /agent_i/adc: the newest
-    sample of each publisher (each latched publisher delivers its own)."""
+    sample of each publisher (each latched publisher delivers its own). The publisher is told
+    by its GID where the message info has one (Kilted), by the sample otherwise."""
     seen = {('dc', i): {} for i in range(4)}
     seen.update({('adc', i): {} for i in range(4)})
     subs = []
     for (kind, i), bucket in seen.items():
         def keep(msg, info, bucket=bucket):
-            bucket[bytes(info['publisher_gid']['data'])] = msg
+            gid = (info.get('publisher_gid') or {}).get('data')
+            bucket[bytes(gid) if gid else qos.sample_key(info)] = msg
         subs.append(ros.node.create_subscription(
             OccupancyGrid, f'/agent_{i}/{kind}', keep, qos.LATCHED_READER))
     return seen, subs
@@ -143,7 +145,7 @@ def test_an_assignment_is_saved_before_anyone_sees_it(ros, tmp_path):
             raise KeyboardInterrupt
         node.publish_dc = interrupted
         try:
-            node.on_dc(2, cv.dc_to_msg(named_dc('upper', SHAPE), INFO), gid=b'outsider')
+            node.on_dc(2, cv.dc_to_msg(named_dc('upper', SHAPE), INFO))
         except KeyboardInterrupt:
             pass
         with np.load(state) as data:

@@ -94,3 +94,33 @@ def test_viz_node_draws_each_state_of_a_running_team(ros):
         assert (cube.x, cube.y) == (pose.position.x, pose.position.y)
     assert keyed[('dc', 0)].action == Marker.DELETE      # exp2: agent 0 is uninstructed
     assert all(keyed[('dc', i)].action == Marker.ADD for i in (1, 2, 3))
+
+
+def test_a_dc_latched_before_the_map_is_outlined(ros):
+    """A latched DC reaches the viz node once, and may come before /map: it is kept and
+    checked once the map is there."""
+    from geometry_msgs.msg import PoseArray
+    from nav_msgs.msg import OccupancyGrid
+    info = cv.make_info(SHAPE)
+    got = []
+    ros.node.create_subscription(MarkerArray, '/sim/markers', got.append, qos.STATE)
+    dc = ros.node.create_publisher(OccupancyGrid, '/agent_1/dc', qos.LATCHED)
+    dc.publish(cv.dc_to_msg(named_dc('lower', SHAPE), info))
+    viz = ros.start('viz_node', params={'n_agents': 2})
+    assert viz.wait_for_output('waiting for /map', 30), viz.output()
+    assert ros.spin_until(lambda: dc.get_subscription_count() > 0, 20)
+    ros.spin_for(1.0)                              # the DC reaches it before /map
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(load_world('central_room').walls, info))
+    objects = ros.node.create_publisher(OccupancyGrid, '/objects', qos.STATE)
+    poses = ros.node.create_publisher(PoseArray, '/agents/poses', qos.STATE)
+    assert ros.spin_until(lambda: poses.get_subscription_count() > 0 and
+                          objects.get_subscription_count() > 0, 20)
+
+    def outlined():
+        stamp = cv.ns_to_stamp(len(got) * 100_000_000)
+        objects.publish(cv.objects_to_msg(np.zeros(SHAPE, bool), info, stamp))
+        poses.publish(cv.positions_to_pose_array(np.array([[1, 1], [5, 5]]), info, stamp))
+        return any(by_key(a).get(('dc', 1)) is not None and
+                   by_key(a)[('dc', 1)].action == Marker.ADD for a in got)
+    assert ros.spin_until(outlined, 30), viz.output()

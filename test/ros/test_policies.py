@@ -191,8 +191,9 @@ def test_manager_step_period_unlike_the_sims_is_reported(ros, tmp_path):
 
 
 def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_state(ros):
-    """Each publisher of /agents/poses is a sim run of its own: a restart (stamps from 0 again)
-    is followed, and one foreign state stamped far in the future does not silence the run."""
+    """Each sim run (the map_load_time in its /objects: when it started) is followed on its
+    own: a restart (stamps from 0 again) is followed, and one foreign state stamped far in the
+    future does not silence the run."""
     from geometry_msgs.msg import PoseArray, PoseStamped
     info = cv.make_info(SHAPE)
     goals = []
@@ -204,8 +205,9 @@ def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_st
     dc = ros.node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
     dc.publish(cv.dc_to_msg(named_dc('entire', SHAPE), info))
     runs = {name: (ros.node.create_publisher(OccupancyGrid, '/objects', qos.STATE),
-                   ros.node.create_publisher(PoseArray, '/agents/poses', qos.STATE))
-            for name in ('first', 'restarted', 'foreign')}
+                   ros.node.create_publisher(PoseArray, '/agents/poses', qos.STATE),
+                   cv.make_info(SHAPE, load_time_ns=started * 10 ** 9))
+            for started, name in enumerate(('first', 'restarted', 'foreign'), 1)}
     policy = ros.start('policy_node', ns='/agent_0', params={'policy': 'greedy'})
     assert policy.wait_for_output('received', 30), policy.output()     # /map
     objects = np.zeros(SHAPE, bool)
@@ -214,10 +216,10 @@ def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_st
     def state(run, seconds):
         stamp = cv.ns_to_stamp(int(seconds * 1e9))
         ns = cv.stamp_to_ns(stamp)
-        pub_objects, pub_poses = runs[run]
+        pub_objects, pub_poses, run_info = runs[run]
         assert ros.spin_until(lambda: pub_poses.get_subscription_count() > 0 and
                               pub_objects.get_subscription_count() > 0, 20), policy.output()
-        pub_objects.publish(cv.objects_to_msg(objects, info, stamp))
+        pub_objects.publish(cv.objects_to_msg(objects, run_info, stamp))
         pub_poses.publish(cv.positions_to_pose_array(WORLD.start_cells[:4], info, stamp))
         return ros.spin_until(lambda: ns in goals, 10)
 
@@ -229,7 +231,7 @@ def test_policy_follows_a_restarted_sim_and_is_not_wedged_by_a_foreign_future_st
     assert state('restarted', 0.3)
     assert not state('restarted', 0.15)                            # stale in its own run
     assert 'stale_state #1' in policy.output()
-    assert 'a new publisher of /agents/poses' in policy.output()
+    assert 'states from a new sim run' in policy.output()
 
 
 def test_a_bare_policy_node_drives_with_the_shipped_policy(ros):
