@@ -22,13 +22,16 @@ import pytest
 from sfda_ros.launcher import DUMP_STACKS
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# The colcon install tree of this distro's build (the Makefile sets it: install/ for Kilted,
+# install-jazzy/ for ROS_DISTRO=jazzy).
+INSTALL_BASE = os.environ.get('SFDA_INSTALL_BASE') or os.path.join(REPO, 'install')
 # The msg/ interfaces (sfda_ros.msg) exist only in the colcon install (`make build`); the
 # sources come first, the install supplies the generated module (sfda_ros/__init__.py).
-INSTALLED_SITE = sorted(glob.glob(os.path.join(REPO, 'install', 'sfda_ros', 'lib', 'python3*',
+INSTALLED_SITE = sorted(glob.glob(os.path.join(INSTALL_BASE, 'sfda_ros', 'lib', 'python3*',
                                                'site-packages')))[:1]
 # Their C typesupport needs install/sfda_ros/lib on the library path (install/setup.bash sets
 # it; for a bare `pytest` the child processes get it here and this process preloads them).
-INSTALLED_LIB = [os.path.join(REPO, 'install', 'sfda_ros', 'lib')] if INSTALLED_SITE else []
+INSTALLED_LIB = [os.path.join(INSTALL_BASE, 'sfda_ros', 'lib')] if INSTALLED_SITE else []
 _libs = sorted(glob.glob(os.path.join(*INSTALLED_LIB, 'libsfda_ros_*.so'))) if INSTALLED_LIB \
     else []
 while _libs:                                # dependency order: retry until nothing loads

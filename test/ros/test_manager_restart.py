@@ -22,14 +22,16 @@ EXP2 = ('entire', 'half0', 'half1', 'half2')
 def latched_view(ros):
     """A fresh subscriber's view of every latched /agent_i/dc and /agent_i/adc: the newest
     sample of each publisher (each latched publisher delivers its own). The publisher is told
-    by its GID where the message info has one (Kilted), by the sample otherwise."""
+    by its GID where the message info has one (Kilted). Jazzy's has none: there the manager's
+    samples (stamped with its clock) are one publisher and the outsiders' here (unstamped)
+    another."""
     seen = {('dc', i): {} for i in range(4)}
     seen.update({('adc', i): {} for i in range(4)})
     subs = []
     for (kind, i), bucket in seen.items():
         def keep(msg, info, bucket=bucket):
             gid = (info.get('publisher_gid') or {}).get('data')
-            bucket[bytes(gid) if gid else qos.sample_key(info)] = msg
+            bucket[bytes(gid) if gid else cv.stamp_to_ns(msg.header.stamp) > 0] = msg
         subs.append(ros.node.create_subscription(
             OccupancyGrid, f'/agent_{i}/{kind}', keep, qos.LATCHED_READER))
     return seen, subs
