@@ -40,4 +40,4 @@ sfda7_teacher.pt:
   min_compliance: 0.95
   min_vs_random: 5.0
   team_sizes: [2, 6]
-  min_vs_local_adc_greedy: 0.85
+  min_vs_local_adc_greedy: 0.95     # it has 1.04 on the check (184.6 vs 177.9)
