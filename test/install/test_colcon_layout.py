@@ -68,3 +68,19 @@ def test_package_xml_is_format_3_ament_cmake_interfaces_with_runtime_depends():
     depends = {e.text for e in root.findall('exec_depend')}
     assert {'rclpy', 'std_msgs', 'nav_msgs', 'geometry_msgs', 'rosgraph_msgs', 'python3-numpy',
             'python3-yaml', 'python3-torch'} <= depends
+
+
+# The system keys of package.xml as rosdep names them (ros/rosdistro rosdep/python.yaml,
+# read 2026-12-18: each resolves to the Debian / Ubuntu package of the same name; python3-torch
+# has none on Ubuntu 18.04 / 20.04). A new system dependency is added here once checked there.
+ROSDEP_SYSTEM_KEYS = {'python3-numpy', 'python3-yaml', 'python3-pil', 'python3-torch',
+                      'python3-tqdm', 'python3-matplotlib', 'python3-pytest'}
+
+
+def test_every_system_dependency_is_a_checked_rosdep_key():
+    root = ElementTree.parse(os.path.join(ROOT, 'package.xml')).getroot()
+    kinds = ('depend', 'build_depend', 'exec_depend', 'test_depend', 'buildtool_depend')
+    keys = {e.text for kind in kinds for e in root.findall(kind)}
+    system = {k for k in keys if k.startswith('python3-')}
+    assert system <= ROSDEP_SYSTEM_KEYS, sorted(system - ROSDEP_SYSTEM_KEYS)
+    assert {'python3-numpy', 'python3-yaml', 'python3-torch'} <= system
