@@ -38,7 +38,7 @@ sys.path.insert(0, REPO)
 def big_map(folder: str) -> str:
     """central_room with 16 start cells (the shipped map has 8): a map YAML in `folder`."""
     import yaml
-    from sfda_ros.core.config import resolve_data_path
+    from sfda_ros.core.data_files import resolve_data_path
     with open(resolve_data_path('central_room', 'maps')) as stream:
         data = yaml.safe_load(stream)
     data['name'] = 'central_room_16'

@@ -36,7 +36,7 @@ def test_core_and_training_never_import_ros(folder):
     any ROS message package) nor the ROS layer, anywhere in a module (functions included)."""
     ros = ('rclpy', 'rcl_interfaces', 'std_msgs', 'nav_msgs', 'geometry_msgs', 'rosgraph_msgs',
            'visualization_msgs', 'sfda_ros.ros', 'sfda_ros.msg', 'launch', 'ament_index_python')
-    allowed = {('sfda_ros/core/config.py', 'ament_index_python.packages')}  # optional lookup
+    allowed = {('sfda_ros/core/data_files.py', 'ament_index_python.packages')}  # optional lookup
     offenders = []
     base = os.path.join(ROOT, 'sfda_ros', folder)
     for name in sorted(os.listdir(base)):

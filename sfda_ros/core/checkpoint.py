@@ -185,7 +185,7 @@ IQN users' policy, then the faithful sfDA7."""
 def shipped_policy() -> str:
     """Path of the first of SHIPPED_POLICIES in models/ (share/sfda_ros/models when
     installed), or '' when none is there."""
-    from sfda_ros.core.config import package_share_dir
+    from sfda_ros.core.data_files import package_share_dir
     try:
         folder = os.path.join(package_share_dir(), 'models')
     except FileNotFoundError:

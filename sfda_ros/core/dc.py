@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from sfda_ros.core.config import load_data_yaml
+from sfda_ros.core.data_files import load_data_yaml
 from sfda_ros.core.maps import load_map_server_yaml, MapError, read_image
 
 TRAINING_DCS = ('entire', 'half0', 'half1', 'half2', 'half3')

@@ -23,7 +23,7 @@ import re
 
 import numpy as np
 
-from sfda_ros.core.config import load_data_yaml
+from sfda_ros.core.data_files import load_data_yaml
 
 POSE_TYPES = ('odometry', 'amcl')
 _NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')

@@ -22,7 +22,7 @@ import os
 import numpy as np
 
 from sfda_ros.core import maps
-from sfda_ros.core.config import load_data_yaml
+from sfda_ros.core.data_files import load_data_yaml
 
 WALL, OBJECT_CELL, FREE_CELL = '#', '.', '_'
 

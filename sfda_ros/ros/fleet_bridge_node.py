@@ -43,7 +43,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, report_unknown_agents
+from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.parameters import check, declare, ParameterError
 from sfda_ros.ros.process import spin_single_node
@@ -109,10 +109,10 @@ class FleetBridge(Node):
                                      lambda msg, i=i: self.on_pose(i, msg), qos.STATE)
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
-            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, i=i: self.on_dc(i, msg))
-        qos.subscribe_any_durability(self, PoseArray, self.fleet.tasks_topic,
-                                     self.on_tasks)
+            subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg))
+        subscribe_any_durability(self, PoseArray, self.fleet.tasks_topic,
+                                 self.on_tasks)
         if p['map']:
             try:
                 world = load_world(p['map'], p['cell_size'])

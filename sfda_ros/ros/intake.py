@@ -1,10 +1,12 @@
-"""What comes in on the agents' topics: agent namespaces, DCs, the backlog before /map."""
+"""What comes in on the agents' topics: agent namespaces, DCs (read from latched and volatile
+publishers, each sample once), the backlog before /map."""
 
 from __future__ import annotations
 
 import re
 
 from sfda_ros.core.protocol import agent_ns
+from sfda_ros.ros import qos
 from sfda_ros.ros.logs import log_limited
 
 AGENT_NAMESPACE = re.compile(r'(?:^|/)agent_(\d+)$')
@@ -62,3 +64,42 @@ def report_unknown_agents(node, suffix: str, n_agents: int, reported: set) -> No
             node.get_logger().error(
                 f'{name}: agent {match.group(1)} is not in the team (agents 0..{n_agents - 1});'
                 f' ignored (unknown_agent #{node.counters["unknown_agent"]})')
+
+
+def sample_key(info) -> tuple | None:
+    """What tells one sample apart on every supported rclpy: (source timestamp, publication
+    sequence number) of a message info (a subscription callback's second argument); one sample
+    delivered to two readers has the same key. None where the middleware gives no timestamp.
+    (Jazzy's rclpy 7 has no publisher GID in the message info; Kilted's rclpy 9 has: the
+    behaviour must not depend on it.)"""
+    stamp = (info or {}).get('source_timestamp')
+    if not stamp:
+        return None
+    return int(stamp), (info or {}).get('publication_sequence_number')
+
+
+def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 256):
+    """Subscribe `callback(msg)` to `topic` for latched *and* volatile publishers, each message
+    once.
+
+    A transient-local reader gets the latched sample of a late-joined publisher but cannot match
+    a volatile writer; a volatile reader matches both. Two readers, then, and a latched writer's
+    new samples reach both: the second delivery of a sample (the same `sample_key`, among the
+    last `keep`) is dropped, whichever reader had it first.
+    """
+    from sfda_ros.core.protocol import RecentKeys
+    topic = node.resolve_topic_name(topic)
+    seen = RecentKeys(keep)
+
+    def once(msg, info):
+        key = sample_key(info)
+        if key is None or seen.first(key):
+            callback(msg)
+
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    # A volatile writer is "incompatible" with the latched reader by design (the live reader
+    # takes it): no warning for that.
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+    return (node.create_subscription(msg_type, topic, once, qos.LATCHED_READER,
+                                     event_callbacks=quiet),
+            node.create_subscription(msg_type, topic, once, qos.LIVE))

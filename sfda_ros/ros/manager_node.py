@@ -35,7 +35,8 @@ from sfda_ros.core.manager_protocol import (AssignmentStore, EchoFilter, Manager
 from sfda_ros.core.protocol import agent_ns, Backlog, Log
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, report_unknown_agents, take_up_backlog
+from sfda_ros.ros.intake import (accept_dc, report_unknown_agents, subscribe_any_durability,
+                                 take_up_backlog)
 from sfda_ros.ros.logs import log_line
 from sfda_ros.ros.parameters import check, coerce, declare, ParameterError
 from sfda_ros.ros.process import spin_single_node
@@ -88,8 +89,8 @@ class ManagerNode(Node):
                         for i in range(self.n)]
         self.create_subscription(OccupancyGrid, 'map', self.on_map, qos.LATCHED)
         for i in range(self.n):
-            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, i=i: self.on_dc(i, msg))
+            subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg))
         self.create_subscription(String, 'sim/episode', self.on_episode, qos.EPISODE)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0, self.scan_unknown_agents)

@@ -45,7 +45,7 @@ from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.intake import (accept_dc, agent_id_from_namespace, convert_or_log,
-                                 take_up_backlog)
+                                 subscribe_any_durability, take_up_backlog)
 from sfda_ros.ros.logs import log_limited, log_line
 from sfda_ros.ros.parameters import check, declare, ParameterError
 from sfda_ros.ros.process import one_shot_timer, spin_nodes
@@ -129,8 +129,8 @@ class PolicyNode(Node):
 
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
-        qos.subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
-                                     self.on_dc)
+        subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
+                                 self.on_dc)
         self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
         if subscribe_state:
             self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)

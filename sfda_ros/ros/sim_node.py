@@ -36,7 +36,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import EpisodeSummary
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, report_unknown_agents
+from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_line
 from sfda_ros.ros.parameters import check, declare, ParameterError
 from sfda_ros.ros.process import spin_single_node
@@ -149,8 +149,8 @@ class SimNode(Node):
         self.create_timer(1.0, lambda: report_unknown_agents(self, '/goal_pose', self.n,
                                                              self.reported_unknown))
         for i in range(self.n):
-            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, i=i: self.on_dc(i, msg))
+            subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg))
             self.create_subscription(OccupancyGrid, f'{agent_ns(i)}/adc',
                                      lambda msg, i=i: self.on_adc(i, msg), qos.LATCHED)
         self.pub_map.publish(cv.walls_to_msg(self.world.walls, self.info, frame_id=self.frame))

@@ -22,7 +22,7 @@ from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.scene import collected_cells, CollectionTrail
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, convert_or_log
+from sfda_ros.ros.intake import accept_dc, convert_or_log, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.markers import team_markers
 from sfda_ros.ros.parameters import check, declare
@@ -58,8 +58,8 @@ class VizNode(Node):
         self.create_subscription(OccupancyGrid, 'objects', self.on_objects, qos.STATE)
         self.create_subscription(PoseArray, 'agents/poses', self.on_poses, qos.STATE)
         for i in range(self.n):
-            qos.subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                         lambda msg, i=i: self.on_dc(i, msg))
+            subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+                                     lambda msg, i=i: self.on_dc(i, msg))
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
         self.get_logger().info(f'markers of {self.n} agents on {self.pub.topic_name}; '

@@ -50,7 +50,7 @@ def test_installed_package_finds_its_config_outside_the_source_tree(install_base
     env = dict(os.environ, PYTHONPATH=str(site),
                AMENT_PREFIX_PATH=os.pathsep.join([str(install_base / 'sfda_ros'),
                                                   os.environ.get('AMENT_PREFIX_PATH', '')]))
-    code = ('import sfda_ros.core.config as c, sfda_ros.core.world as w; '
+    code = ('import sfda_ros.core.data_files as c, sfda_ros.core.world as w; '
             'from sfda_ros.msg import EpisodeSummary, FleetStatus; '
             'print(c.package_share_dir()); print(w.load_world().shape)')
     out = subprocess.run([sys.executable, '-c', code], cwd=str(tmp_path), env=env,

@@ -30,7 +30,7 @@ def test_pip_install_gives_a_core_and_trainer_that_run(tmp_path):
     away = tmp_path / 'elsewhere'
     away.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
-    code = ('import sfda_ros.core.game, sfda_ros.core.world as w, sfda_ros.core.config as c\n'
+    code = ('import sfda_ros.core.game, sfda_ros.core.world as w, sfda_ros.core.data_files as c\n'
             'assert not c.package_share_dir().startswith(%r), c.package_share_dir()\n'
             'assert w.load_world("central_room").shape == (49, 25)\n') % ROOT
     run = subprocess.run([str(python), '-c', code], cwd=str(away), env=env,

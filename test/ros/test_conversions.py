@@ -8,7 +8,7 @@ import pytest
 from std_msgs.msg import String
 
 from sfda_ros.ros import conversions as cv
-from sfda_ros.ros import qos
+from sfda_ros.ros import intake
 
 SHAPE = (49, 25)
 
@@ -328,14 +328,15 @@ JAZZY_INFO = {'source_timestamp': 1797606804081659708, 'received_timestamp': 179
 
 def test_one_sample_has_one_key_on_every_rclpy_and_is_handled_once():
     from sfda_ros.core.protocol import RecentKeys
-    assert qos.sample_key(KILTED_INFO) == qos.sample_key(JAZZY_INFO) == \
+    assert intake.sample_key(KILTED_INFO) == intake.sample_key(JAZZY_INFO) == \
         (1797606804081659708, 7)
-    assert qos.sample_key({}) is None and qos.sample_key(None) is None
+    assert intake.sample_key({}) is None and intake.sample_key(None) is None
     seen = RecentKeys(maxlen=2)
     # the same sample through the latched and the live reader: handled once
-    assert seen.first(qos.sample_key(KILTED_INFO)) and not seen.first(qos.sample_key(JAZZY_INFO))
+    assert seen.first(intake.sample_key(KILTED_INFO))
+    assert not seen.first(intake.sample_key(JAZZY_INFO))
     later = dict(JAZZY_INFO, source_timestamp=JAZZY_INFO['source_timestamp'] + 1,
                  publication_sequence_number=8)
-    assert seen.first(qos.sample_key(later))
+    assert seen.first(intake.sample_key(later))
     seen.first((1, 1))                                        # the oldest key ages out
-    assert seen.first(qos.sample_key(KILTED_INFO))
+    assert seen.first(intake.sample_key(KILTED_INFO))
