@@ -13,12 +13,9 @@ import os
 import numpy as np
 
 from sfda_ros.core.game import ACTION_DELTAS
-from sfda_ros.core.scene import collected_cells, CollectionTrail
+from sfda_ros.core.scene import AGENT_PALETTE, collected_cells, CollectionTrail
 
-# matplotlib's tab10 (as the RViz markers): one colour per agent, repeating after 10.
-PALETTE = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
-                    (148, 103, 189), (140, 86, 75), (227, 119, 194), (127, 127, 127),
-                    (188, 189, 34), (23, 190, 207)], dtype=np.float64)
+PALETTE = np.array(AGENT_PALETTE, dtype=np.float64)     # (10, 3), as the RViz markers
 FLOOR, WALL = np.array([250, 250, 250.0]), np.array([60, 60, 60.0])
 OBJECT, COLLECTED = np.array([230, 180, 0.0]), np.array([0, 0, 0.0])
 DC_TINT = 0.22             # opacity of one agent's DC colour over the floor

@@ -11,6 +11,11 @@ import collections
 
 import numpy as np
 
+AGENT_PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                 (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+"""One colour per agent (matplotlib's tab10, RGB 0-255, repeating after 10): the RViz markers
+and the animations draw agent i alike."""
+
 
 def outline_segments(area: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The boundary of a cell area as unit edges.

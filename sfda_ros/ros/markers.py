@@ -18,18 +18,14 @@ import numpy as np
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from sfda_ros.core.scene import outline_segments
+from sfda_ros.core.scene import AGENT_PALETTE, outline_segments
 
-# matplotlib's tab10: one distinct colour per agent, repeating after 10.
-PALETTE = ((0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
-           (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.50, 0.50, 0.50),
-           (0.74, 0.74, 0.13), (0.09, 0.75, 0.81))
 OBJECT_COLOUR = (0.95, 0.80, 0.10)
 COLLECTED_COLOUR = (1.0, 1.0, 1.0)
 
 
 def agent_colour(i: int, alpha: float = 1.0) -> ColorRGBA:
-    r, g, b = PALETTE[i % len(PALETTE)]
+    r, g, b = (c / 255.0 for c in AGENT_PALETTE[i % len(AGENT_PALETTE)])
     return ColorRGBA(r=r, g=g, b=b, a=float(alpha))
 
 

@@ -18,11 +18,12 @@ import numpy as np
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from sfda_ros.core.protocol import agent_ns
+from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.core.scene import collected_cells, CollectionTrail
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.intake import accept_dc, convert_or_log, subscribe_any_durability
+from sfda_ros.ros.intake import (accept_dc, convert_or_log, subscribe_any_durability,
+                                 take_up_backlog)
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.markers import team_markers
 from sfda_ros.ros.parameters import check, declare
@@ -48,7 +49,7 @@ class VizNode(Node):
         self.info = None
         self.frame = cv.MAP_FRAME
         self.dcs = [None] * self.n
-        self.early_dcs = {}             # agent -> the last DC message that came before /map
+        self.backlog = Backlog()        # DCs that came before /map
         self.goals = np.full((self.n, 2), -1, dtype=np.int64)
         self.objects = {}               # stamp ns -> (X, Y) bool, the last few states
         self.last_objects = None        # the objects of the last state drawn
@@ -71,16 +72,16 @@ class VizNode(Node):
             self.objects.clear()
             self.last_objects = None
             self.trail.clear()
+        first = self.info is None
         self.info = msg.info
         self.frame = msg.header.frame_id or cv.MAP_FRAME
-        # A latched DC reaches this reader once, and DDS does not order it after /map.
-        early, self.early_dcs = self.early_dcs, {}
-        for i, dc_msg in early.items():
-            self.on_dc(i, dc_msg)
+        if first:
+            # A latched DC reaches this reader once, and DDS does not order it after /map.
+            take_up_backlog(self, self.backlog, 'DC')
 
     def on_dc(self, i: int, msg: OccupancyGrid) -> None:
         if self.info is None:
-            self.early_dcs[i] = msg              # checked once /map has come
+            self.backlog.add(self.on_dc, i, msg)     # checked once /map has come
             return
         dc = accept_dc(self, i, msg, self.info, self.frame)
         if dc is not None:
