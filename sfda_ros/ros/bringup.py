@@ -222,10 +222,10 @@ def collect_episodes(args, children: Children, episodes: list, closers: list) ->
     (or a timeout / a dead sim). The listener's teardown goes into `closers`: the caller runs it
     once the children are stopped and the results written, so a hang in it loses nothing."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
     from sfda_ros.ros import conversions as cv
     from sfda_ros.ros import qos
+    from sfda_ros.ros.process import make_executor
 
     def on_episode(msg):
         try:
@@ -242,7 +242,7 @@ def collect_episodes(args, children: Children, episodes: list, closers: list) ->
     rclpy.init(context=context, signal_handler_options=rclpy.SignalHandlerOptions.NO)
     closers.append(functools.partial(rclpy.try_shutdown, context=context))
     node = rclpy.create_node('bringup', context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     executor.add_node(node)
     closers[:0] = [executor.shutdown, node.destroy_node]
     node.create_subscription(String, '/sim/episode', on_episode, qos.EPISODE)

@@ -13,7 +13,17 @@ def make_executor(context=None):
     EventsExecutor delivered no state at all in this setup (Kilted wheels), so it is not used.
     """
     from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
+
+    class Executor(SingleThreadedExecutor):
+        """SingleThreadedExecutor whose __del__ survives an interrupted __init__: a Ctrl-C (or
+        the shutdown it causes) while rclpy builds the executor leaves `_sigint_gc` unset, and
+        rclpy's own __del__ then prints an AttributeError traceback at exit."""
+
+        def __del__(self) -> None:
+            if getattr(self, '_sigint_gc', None) is not None:
+                super().__del__()
+
+    return Executor(context=context)
 
 
 def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
@@ -31,10 +41,13 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
     from rclpy.executors import ExternalShutdownException
 
     codes = {ParameterError: 2, **(exit_codes or {})}
+    interrupted = note_interrupts()
     rclpy.init(args=args)
     nodes: list = []
     code = 0
     try:
+        if interrupted:
+            return
         build(nodes)
         executor = make_executor()
         for node in nodes:
@@ -52,6 +65,24 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
         tear_down(nodes)
     if code:
         sys.exit(code)
+
+
+def note_interrupts() -> list:
+    """Make SIGINT only shut rclpy down, never raise KeyboardInterrupt; returns the list the
+    signals are noted in (empty until one arrives).
+
+    rclpy's own handler (installed by rclpy.init) shuts the context down, wakes the executor and
+    then calls the Python handler it found. Python's default raises KeyboardInterrupt at whatever
+    bytecode runs, which can be inside an rclpy constructor (an Executor, a Task), whose __del__
+    then prints an AttributeError traceback at exit. This handler only notes the signal: a
+    signal before rclpy.init ends main() before any node is built; after it the shut-down
+    context ends spin() (ExternalShutdownException) or fails the node being built.
+    """
+    import signal
+
+    seen: list = []
+    signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    return seen
 
 
 def spin_single_node(factory: Callable[[], Any], logger_name: str, args=None) -> None:
