@@ -74,7 +74,7 @@ class ModelBrain:
         self.n_taus = config.learner.n_action_quantiles
         self.generator = torch.Generator(device=device).manual_seed(seed)
         self.name = net.kind
-        self.execution = PAPER_EXECUTION    # core.guards options, set by enable_*
+        self.execution = PAPER_EXECUTION    # core.guards options (set_execution)
         self.walls = None
         self.guards = None          # core.guards.Guards of this agent, when any is enabled
         self.seen = None            # core.observation.SeenMemory (networks with a memory)
@@ -83,19 +83,24 @@ class ModelBrain:
             self.seen = SeenMemory(1, 1, net.grid_shape, config.game.view_size)
 
     def enable_loop_guard(self, memory: int) -> None:
-        self._execute(dataclasses.replace(self.execution, loop_guard=True, loop_memory=memory))
+        self.set_execution(dataclasses.replace(self.execution, loop_guard=True,
+                                               loop_memory=memory))
 
     def enable_area_guards(self, walls: np.ndarray, dc_guard: bool = True,
                            gap_guard: bool = False) -> None:
         """Guard this agent's area (core.dc_guard) on the map with these walls (X, Y):
         dc_guard holds an instructed agent to its DC, gap_guard an uninstructed one to the area
         no other DC covers."""
-        self.walls = np.asarray(walls, dtype=bool)
-        self._execute(dataclasses.replace(self.execution, dc_guard=dc_guard,
-                                          gap_guard=gap_guard))
+        self.set_execution(dataclasses.replace(self.execution, dc_guard=dc_guard,
+                                               gap_guard=gap_guard), walls)
 
-    def _execute(self, execution) -> None:
+    def set_execution(self, execution, walls: np.ndarray | None = None) -> None:
+        """Play with the guards of `execution` (core.guards.Execution) from the next decision
+        on; `walls` (X, Y) once the map is known (the area guards need it). The loop guard's
+        history starts afresh."""
         from sfda_ros.core.guards import Guards
+        if walls is not None:
+            self.walls = np.asarray(walls, dtype=bool)
         self.execution = execution
         walls = self.walls if self.walls is not None else np.zeros(self.net.grid_shape, bool)
         self.guards = Guards(execution, 1, 1, walls)

@@ -29,6 +29,7 @@ import time
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -39,7 +40,7 @@ from sfda_ros.core.brains import untrained_brain
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
-from sfda_ros.core.guards import NODE_EXECUTION
+from sfda_ros.core.guards import Execution, NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.ros import conversions as cv
@@ -47,7 +48,7 @@ from sfda_ros.ros import qos
 from sfda_ros.ros.intake import (accept_dc, agent_id_from_namespace, convert_or_log,
                                  subscribe_any_durability, take_up_backlog)
 from sfda_ros.ros.logs import log_limited, log_line
-from sfda_ros.ros.parameters import check, declare, ParameterError
+from sfda_ros.ros.parameters import check, coerce, declare, ParameterError
 from sfda_ros.ros.process import one_shot_timer, spin_nodes
 
 MODEL_POLICIES = ('checkpoint', 'untrained_sfda7', 'untrained_sfda6')
@@ -76,6 +77,9 @@ PARAMETERS = {
                   'model policies: hold an uninstructed agent (DC entire) to the area no '
                   "other agent's DC covers, when there is one; beyond the paper"),
 }
+GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard')
+"""Live: `ros2 param set` switches them from the next decision on (the loop guard's history
+starts afresh)."""
 
 
 # ------------------------------------------------------------------------------ node
@@ -88,7 +92,7 @@ class PolicyNode(Node):
         """subscribe_state False: /objects and /agents/poses come from share_state() (nodes
         composed in one process take each state message once, not once per node)."""
         super().__init__('policy', **kwargs)
-        p = declare(self, PARAMETERS)
+        p = declare(self, PARAMETERS, live=GUARD_PARAMETERS)
         agent = p['agent_id']
         if agent < 0:
             agent = agent_id_from_namespace(self.get_namespace())
@@ -107,6 +111,9 @@ class PolicyNode(Node):
         self.p = p
         self.protocol = PolicyProtocol(agent, p['dc_wait'], topic_prefix=f'/{self.ns}')
         self.counters = self.protocol.counters
+        self.info = None
+        self.frame = None          # the map's frame: DCs must share it
+        self.walls = None
         self.brain = None
         if p['policy'] in SCRIPTED_POLICIES:
             self.set_brain(ScriptedBrain(p['policy'], p['seed']))
@@ -120,9 +127,6 @@ class PolicyNode(Node):
                     p['checkpoint'] = shipped_policy()
                 self.set_brain(checkpoint_brain(p['checkpoint'], agent, None, p['seed'],
                                                 p['device']))
-        self.info = None
-        self.frame = None          # the map's frame: DCs must share it
-        self.walls = None
         self.backlog = Backlog()             # DCs / ADCs that came before /map
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.batch = None          # TeamBatch when composed with --batch
@@ -136,18 +140,53 @@ class PolicyNode(Node):
             self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
             self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
         self.wait_timer = self.create_timer(0.1, self.on_wait_timer)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         self.get_logger().info(f"{self.ns}: policy {p['policy']}"
                                + (f" ({p['checkpoint']})" if p['checkpoint'] else ''))
 
     def set_brain(self, brain) -> None:
-        """Use `brain`; model brains get the loop guard of parameters loop_guard /
-        loop_memory."""
-        if isinstance(brain, ModelBrain) and self.p['loop_guard']:
-            brain.enable_loop_guard(self.p['loop_memory'])
+        """Use `brain`, with the guards of the parameters."""
         self.brain = brain
+        self.apply_guards()
+
+    def apply_guards(self) -> None:
+        """Give a model brain the guards of parameters loop_guard, loop_memory, dc_guard and
+        gap_guard (the area guards once /map is known); scripted policies have none."""
+        model = isinstance(self.brain, ModelBrain)
+        if model:
+            p = self.p
+            self.brain.set_execution(Execution(
+                loop_guard=p['loop_guard'], loop_memory=p['loop_memory'],
+                dc_guard=p['dc_guard'] and self.walls is not None,
+                gap_guard=p['gap_guard'] and self.walls is not None), self.walls)
         # the gap guard reads the ADC even where the network does not (sfDA6)
-        self.protocol.needs_adc = brain.needs_adc or (
-            self.p['gap_guard'] and isinstance(brain, ModelBrain))
+        self.protocol.needs_adc = self.brain.needs_adc or (model and self.p['gap_guard'])
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        """The guard parameters, live (every other one is read-only: rclpy refuses it before
+        this)."""
+        values = {}
+        for param in params:
+            if param.name in GUARD_PARAMETERS:
+                try:
+                    values[param.name] = coerce(param.name, param.value,
+                                                PARAMETERS[param.name][0])
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        if values.get('loop_memory', 0) < 0:
+            return SetParametersResult(successful=False,
+                                       reason=f"loop_memory = {values['loop_memory']}: "
+                                              'expected >= 0')
+        if values:
+            self.p.update(values)
+            if self.brain is not None:
+                self.apply_guards()
+            effect = ('from the next decision' if isinstance(self.brain, ModelBrain) or
+                      self.brain is None else f"no effect on policy {self.p['policy']!r}")
+            self.get_logger().info(
+                'guards now ' + ', '.join(f'{n} {self.p[n]}' for n in GUARD_PARAMETERS)
+                + f' ({effect})')
+        return SetParametersResult(successful=True)
 
     def emit(self, outputs) -> None:
         """Carry out what the protocol returned."""
@@ -178,8 +217,8 @@ class PolicyNode(Node):
         self.get_logger().info(f'/map {msg.info.width} x {msg.info.height} received')
         if self.brain is None:
             self.set_brain(self.make_model_brain())
-        if (self.p['dc_guard'] or self.p['gap_guard']) and isinstance(self.brain, ModelBrain):
-            self.brain.enable_area_guards(walls, self.p['dc_guard'], self.p['gap_guard'])
+        else:
+            self.apply_guards()          # the area guards need the walls
         grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "

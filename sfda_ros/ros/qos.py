@@ -40,6 +40,15 @@ EPISODE = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+# /sim/summary: the typed copy of the latest episode only, so a reader that joins late (`ros2
+# topic echo --once /sim/summary`) sees the newest episode first; the history is /sim/episode's.
+SUMMARY = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 # /clock: as rclpy's time source subscribes to it (best effort is accepted by a reliable
 # publisher, not the other way round, so publish reliable).
 CLOCK = QoSProfile(

@@ -138,7 +138,7 @@ class SimNode(Node):
         self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
         self.pub_clock = self.create_publisher(Clock, 'clock', qos.CLOCK)
         self.pub_episode = self.create_publisher(String, 'sim/episode', qos.EPISODE)
-        self.pub_summary = self.create_publisher(EpisodeSummary, 'sim/summary', qos.EPISODE)
+        self.pub_summary = self.create_publisher(EpisodeSummary, 'sim/summary', qos.SUMMARY)
         self.pub_odom = [self.create_publisher(Odometry, f'{agent_ns(i)}/odom', qos.STATE)
                          for i in range(self.n)] if p['publish_odom'] else []
         self.goal_subs = [

@@ -80,7 +80,7 @@ def call(ros, node, service, request):
 @pytest.mark.parametrize('module, node, spec, live', [
     ('sim_node', 'sim', sim_node.PARAMETERS, ()),
     ('manager_node', 'manager', manager_node.PARAMETERS, ('scenario', 'case')),
-    ('policy_node', 'agent_0/policy', policy_node.PARAMETERS, ())])
+    ('policy_node', 'agent_0/policy', policy_node.PARAMETERS, policy_node.GUARD_PARAMETERS)])
 def test_every_start_up_parameter_is_read_only(ros, module, node, spec, live):
     ns = '/agent_0' if module == 'policy_node' else None
     ros.start(module, ns=ns, bare=True)

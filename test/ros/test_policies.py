@@ -287,3 +287,54 @@ def test_area_guards_keep_every_agent_in_its_area(ros, scenario, policy):
         inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
         first = int(np.argmax(inside))
         assert inside.any() and inside[first:].all(), (i, inside.astype(int).tolist())
+
+
+def set_guards(ros, node, **values):
+    """SetParameters on `node`, as `ros2 param set` does; returns the results."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    client = ros.node.create_client(SetParameters, f'/{node}/set_parameters')
+    assert client.wait_for_service(timeout_sec=20)
+    request = SetParameters.Request()
+    request.parameters = [
+        ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
+                                                     bool_value=value)) if isinstance(value, bool)
+        else ParameterMsg(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_INTEGER, integer_value=value))
+        for name, value in values.items()]
+    future = client.call_async(request)
+    assert ros.spin_until(future.done, 20)
+    return future.result().results
+
+
+def test_guards_switched_live_apply_from_the_next_decision(ros):
+    """dc_guard and gap_guard off at start-up, switched on through SetParameters while the team
+    plays: before, the untrained networks leave their quadrants; in the first episode that
+    starts after the switch, every agent goes to its quadrant and never leaves. A negative
+    loop_memory is refused and changes nothing."""
+    episodes = episodes_of(ros)
+    ros.start('sim_node', params={'episodes': 0, 'episode_steps': 60, 'max_rate_hz': 40.0,
+                                  'record_trajectory': True})
+    ros.start('manager_node', params={'scenario': 'quadrants'})
+    policies = ros.start('policy_node', extra=['--agents', '0,1,2,3'],
+                         params={'policy': 'untrained_sfda7', 'dc_guard': False,
+                                 'gap_guard': False})
+    assert ros.spin_until(lambda: episodes, 90), ros.logs()
+    dcs = load_scenario('quadrants', SHAPE, 4).cases[0].dcs
+    areas = guard_areas(dcs, aggregate_adc(dcs), WORLD.walls, gap_guard=True)
+
+    def stays_inside(episode, i):
+        trajectory = np.array(episode['trajectory'])                 # (H + 1, N, 2)
+        inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
+        return bool(inside.any() and inside[int(np.argmax(inside)):].all())
+    assert not all(stays_inside(episodes[0], i) for i in range(4))   # unguarded: they wander
+    refused = set_guards(ros, 'agent_0/policy', loop_memory=-1)
+    assert not refused[0].successful and 'loop_memory' in refused[0].reason
+    for i in range(4):
+        results = set_guards(ros, f'agent_{i}/policy', dc_guard=True, gap_guard=True)
+        assert all(r.successful for r in results), [r.reason for r in results]
+    switched = len(episodes)           # episodes[switched] may have begun before the switch
+    assert ros.spin_until(lambda: len(episodes) >= switched + 2, 120), ros.logs()
+    assert all(stays_inside(episodes[switched + 1], i) for i in range(4))
+    assert policies.wait_for_output('guards now loop_guard True, loop_memory 8, dc_guard True')

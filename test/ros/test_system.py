@@ -229,7 +229,7 @@ def test_typed_episode_summary_matches_the_json(ros):
     from std_msgs.msg import String
     from sfda_ros.msg import EpisodeSummary
     typed, raw = [], []
-    ros.node.create_subscription(EpisodeSummary, '/sim/summary', typed.append, qos.EPISODE)
+    ros.node.create_subscription(EpisodeSummary, '/sim/summary', typed.append, qos.SUMMARY)
     ros.node.create_subscription(String, '/sim/episode', lambda m: raw.append(json.loads(m.data)),
                                  qos.EPISODE)
     start_team(ros, steps=30, episodes=1)
@@ -241,3 +241,21 @@ def test_typed_episode_summary_matches_the_json(ros):
     assert [a.objects_in_dc for a in msg.agents] == summary['objects_in_dc']
     assert abs(msg.reward - summary['reward_total']) < 1e-9
     assert cv.stamp_to_ns(msg.stamp) == summary['next_episode_stamp_ns']
+
+
+def test_a_late_summary_reader_gets_the_latest_episode_first(ros):
+    """`ros2 topic echo --once /sim/summary` after three episodes prints the third; the JSON
+    topic keeps the history for readers that want every episode."""
+    from std_msgs.msg import String
+    from sfda_ros.msg import EpisodeSummary
+    raw = []
+    ros.node.create_subscription(String, '/sim/episode', raw.append, qos.EPISODE)
+    start_team(ros, steps=10, episodes=3)
+    assert ros.spin_until(lambda: len(raw) == 3, 90), ros.logs()
+    late, history = [], []
+    ros.node.create_subscription(EpisodeSummary, '/sim/summary', late.append, qos.SUMMARY)
+    ros.node.create_subscription(String, '/sim/episode', history.append, qos.EPISODE)
+    assert ros.spin_until(lambda: late and len(history) == 3, 30), ros.logs()
+    import json
+    assert [m.episode for m in late] == [json.loads(raw[-1].data)['episode']]
+    assert len({json.loads(m.data)['episode'] for m in history}) == 3
