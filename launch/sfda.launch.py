@@ -5,6 +5,8 @@
     ros2 launch sfda_ros sfda.launch.py rviz:=true      # + the viz node and RViz 2
 
 Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
+The sim, the manager and the policies are required nodes (as in nav2): one that exits with an
+error (a checkpoint that cannot drive n_agents: status 3) ends the launch with a line naming it.
 """
 
 import os
@@ -48,6 +50,18 @@ def _true(text: str) -> bool:
     return text.lower() in ('1', 'true', 'yes')
 
 
+def _required(node, label: str):
+    """Shut the launch down, with a line, when `node` exits with an error (not on a clean exit
+    or Ctrl-C, which the launch's own shutdown handles)."""
+    def on_exit(event, _context):
+        if event.returncode in (0, -2, 130):
+            return None
+        reason = f'{label} exited with status {event.returncode} (its last lines are above)'
+        return [LogInfo(msg=f'sfda_ros: {reason}; ending the launch'),
+                EmitEvent(event=Shutdown(reason=reason))]
+    return RegisterEventHandler(OnProcessExit(target_action=node, on_exit=on_exit))
+
+
 def _nodes(context):
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     params_file = value['params_file'] or os.path.join(
@@ -65,29 +79,33 @@ def _nodes(context):
     sim['exit_when_done'] = sim['episodes'] > 0
     sim_node = Node(package='sfda_ros', executable='sim', name='sim', output='screen',
                     parameters=[params_file, sim])
+    manager = Node(package='sfda_ros', executable='manager', name='manager', output='screen',
+                   parameters=[params_file, {
+                       'n_agents': n_agents, 'scenario': value['scenario'],
+                       'case': value['case'], 'use_sim_time': sim_time}])
     nodes = [
         sim_node,
+        # the sim ends the launch whichever way it exits (its episodes played, or an error)
         RegisterEventHandler(OnProcessExit(
             target_action=sim_node,
             on_exit=[EmitEvent(event=Shutdown(reason='the sim has played its episodes'))])),
-        Node(package='sfda_ros', executable='manager', name='manager', output='screen',
-             parameters=[params_file, {
-                 'n_agents': n_agents, 'scenario': value['scenario'], 'case': value['case'],
-                 'use_sim_time': sim_time}]),
+        manager, _required(manager, 'manager'),
     ]
     policy = {'policy': value['policy'], 'checkpoint': value['checkpoint'], 'n_agents': n_agents,
               'seed': int(value['seed']), 'use_sim_time': sim_time,
               'dc_guard': _true(value['dc_guard']), 'gap_guard': _true(value['gap_guard'])}
     if _true(value['compose']):
         # One process, namespaces agent_0..: the executable sets each node's agent_id itself.
-        nodes.append(Node(package='sfda_ros', executable='policy', output='screen',
-                          arguments=['--agents', ','.join(map(str, range(n_agents)))],
-                          parameters=[params_file, policy]))
+        team = Node(package='sfda_ros', executable='policy', output='screen',
+                    arguments=['--agents', ','.join(map(str, range(n_agents)))],
+                    parameters=[params_file, policy])
+        nodes += [team, _required(team, 'the policies')]
     else:
         for i in range(n_agents):
-            nodes.append(Node(
+            agent = Node(
                 package='sfda_ros', executable='policy', name='policy', namespace=agent_ns(i),
-                output='screen', parameters=[params_file, {**policy, 'agent_id': i}]))
+                output='screen', parameters=[params_file, {**policy, 'agent_id': i}])
+            nodes += [agent, _required(agent, f'{agent_ns(i)}/policy')]
     return nodes + _viewers(value, n_agents)
 
 

@@ -9,6 +9,9 @@ the same executables (`python -m sfda_ros.ros.<node>`), namespaces and parameter
 It prints objects per episode (from /sim/episode), writes episodes.json and per-agent collection
 heatmaps (PNG) into --out, then stops every child (SIGINT, then SIGTERM, then SIGKILL; children
 also die with this process) and exits 0 when every episode arrived and every child ended.
+Every node is required (nav2's behaviour): one that exits with an error (a policy whose
+checkpoint cannot drive the team: 3; a bad parameter: 2) stops the team, and bringup prints
+that node's last line and exits with its status.
 """
 
 from __future__ import annotations
@@ -147,6 +150,15 @@ class Children:
     def dead(self) -> list[tuple[str, int]]:
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
 
+    def last_line(self, label: str) -> str:
+        """The last non-empty line of a child's log (a node's one-line reason for its exit)."""
+        try:
+            with open(os.path.join(self.log_dir, f'{label}.log'), errors='replace') as log:
+                lines = [line.strip() for line in log if line.strip()]
+        except OSError:
+            return ''
+        return lines[-1] if lines else ''
+
     def stop(self) -> bool:
         """SIGINT to one child after the other, the last started first (policies, manager,
         sim), each given SIGINT_WAIT s; then SIGTERM, then SIGKILL to what is left, whose
@@ -217,10 +229,12 @@ def write_heatmaps(episodes: list[dict], out: str, map_name: str, n_agents: int)
                                       for i in range(n_agents)])
 
 
-def collect_episodes(args, children: Children, episodes: list, closers: list) -> None:
+def collect_episodes(args, children: Children, episodes: list, closers: list) -> tuple | None:
     """Listen on /sim/episode, appending each summary to `episodes`, until --episodes arrived
-    (or a timeout / a dead sim). The listener's teardown goes into `closers`: the caller runs it
-    once the children are stopped and the results written, so a hang in it loses nothing."""
+    (or a timeout / a dead sim). Every node is required, as nav2's are: the first that ends
+    with a non-zero status ends the run, and its (label, status) is returned. The listener's
+    teardown goes into `closers`: the caller runs it once the children are stopped and the
+    results written, so a hang in it loses nothing."""
     import rclpy
     from std_msgs.msg import String
     from sfda_ros.ros import conversions as cv
@@ -250,11 +264,15 @@ def collect_episodes(args, children: Children, episodes: list, closers: list) ->
     while len(episodes) < args.episodes and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.1)
         dead = children.dead()
+        failed = [(label, code) for label, code in dead if code != 0]
+        if failed:
+            return failed[0]
         if any(label in ('sim', 'manager') for label, _ in dead) or \
                 len(dead) == len(children.procs):
             print(f'bringup: node(s) ended early: {dead}; see {children.log_dir}',
                   file=sys.stderr)
             break
+    return None
 
 
 def main(argv=None):
@@ -270,6 +288,7 @@ def main(argv=None):
     interrupted = False
     episodes, closers = [], []   # closers: this process's own ROS teardown, run last
     stopping = False
+    required = None              # (label, status) of a node that ended the run by failing
 
     def on_signal(signum, _frame):
         nonlocal interrupted
@@ -283,7 +302,11 @@ def main(argv=None):
     try:
         for label, cmd in node_commands(args):
             children.start(label, cmd)
-        collect_episodes(args, children, episodes, closers)
+        required = collect_episodes(args, children, episodes, closers)
+        if required is not None:
+            label, status = required
+            print(f'bringup: {label} exited with status {status}, stopping the team: '
+                  f'{children.last_line(label)}', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         interrupted = True
         print('bringup: interrupted, shutting down', file=sys.stderr)
@@ -304,11 +327,13 @@ def main(argv=None):
     if not clean or failed:
         print(f'bringup: not every node ended cleanly: {failed}; see {log_dir}',
               file=sys.stderr)
-    if len(episodes) < args.episodes and not interrupted:
+    if len(episodes) < args.episodes and not interrupted and required is None:
         print(f'bringup: only {len(episodes)} of {args.episodes} episodes arrived; see '
               f'{log_dir}', file=sys.stderr)
     ok = len(episodes) >= args.episodes and clean and not failed
     code = 130 if interrupted else 0 if ok else 1
+    if required is not None and not interrupted:
+        code = required[1] if required[1] > 0 else 1
     with exit_if_stuck():
         for close in closers:
             close()

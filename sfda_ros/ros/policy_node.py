@@ -58,7 +58,9 @@ PARAMETERS = {
     'policy': ('checkpoint', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
     'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'; '': the shipped policy "
                        '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt)'),
-    'n_agents': (0, 'N of untrained models; 0: the default GameConfig N'),
+    'n_agents': (0, 'N of the team: untrained models are built for it, a checkpoint is checked '
+                    'against it at start-up (exit 3 if it cannot drive N agents); 0: the '
+                    'default N for untrained models, a checkpoint checked at the first state'),
     'seed': (0, 'seed of scripted tie-breaks / IQN tau samples / untrained weights'),
     'device': ('cpu', 'torch device of the model'),
     'threads': (1, 'torch.set_num_threads for the model (1 suits one process per agent)'),
@@ -127,6 +129,8 @@ class PolicyNode(Node):
                     p['checkpoint'] = shipped_policy()
                 self.set_brain(checkpoint_brain(p['checkpoint'], agent, None, p['seed'],
                                                 p['device']))
+                if p['n_agents']:         # a team it cannot drive ends the node now
+                    self.brain.fit_team(p['n_agents'], p['checkpoint'])
         self.backlog = Backlog()             # DCs / ADCs that came before /map
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.batch = None          # TeamBatch when composed with --batch

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 
 import pytest
 import yaml
@@ -235,6 +236,47 @@ def test_launch_ends_when_the_sim_has_played_its_episodes(monkeypatch, episodes,
     on_exit = handler.args[0]
     assert on_exit.kwargs['target_action'] is sim
     assert type(on_exit.kwargs['on_exit'][0].kwargs['event']).__name__ == 'Shutdown'
+
+
+@pytest.mark.parametrize('compose', ['false', 'true'])
+def test_launch_ends_when_a_required_node_fails(monkeypatch, compose):
+    """nav2's required nodes: the manager and every policy process end the launch (a line and
+    a Shutdown) when they exit with an error, and not when they end cleanly or on Ctrl-C."""
+    module = load_launch_file_with_stub_launch(monkeypatch)
+    context = {name: default for name, (default, _text) in module.ARGUMENTS.items()}
+    context.update(params_file=PARAMS_FILE, compose=compose, n_agents='3')
+    actions = module._nodes(context)
+    watched = {}
+    for action in actions:
+        if type(action).__name__ == 'RegisterEventHandler':
+            on_exit = action.args[0]
+            watched[id(on_exit.kwargs['target_action'])] = on_exit.kwargs['on_exit']
+    nodes = [a for a in actions if type(a).__name__ == 'Node']
+    required = [n for n in nodes if n.kwargs['executable'] in ('manager', 'policy')]
+    assert len(required) == (2 if compose == 'true' else 4)
+    for node in required:
+        on_exit = watched[id(node)]
+        assert on_exit(types.SimpleNamespace(returncode=0), None) is None
+        assert on_exit(types.SimpleNamespace(returncode=-2), None) is None
+        ended = on_exit(types.SimpleNamespace(returncode=3), None)
+        assert [type(a).__name__ for a in ended] == ['LogInfo', 'EmitEvent']
+        assert 'status 3' in ended[0].kwargs['msg']
+        assert type(ended[1].kwargs['event']).__name__ == 'Shutdown'
+
+
+def test_bringup_ends_with_the_status_of_a_policy_that_cannot_drive_the_team(ros, tmp_path):
+    """A 4-agent checkpoint with per-agent channels and --n-agents 6: the policies exit 3 at
+    start-up, and bringup stops the team, names the node and its reason, and exits 3."""
+    checkpoint = os.path.join(REPO, 'models', 'sfda7_iqn.pt')
+    done = subprocess.run(bringup_cmd(tmp_path / 'out', PARAMS_FILE, '--n-agents', '6',
+                                      '--episodes', '1', '--policy', 'checkpoint',
+                                      '--checkpoint', checkpoint),
+                          cwd=REPO, env=ros.env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 3, done.stdout + done.stderr
+    assert 'policies exited with status 3, stopping the team' in done.stderr, done.stderr
+    assert 'sfda7_iqn.pt' in done.stderr and 'episodes arrived' not in done.stderr
+    log = (tmp_path / 'out' / 'logs' / 'policies.log').read_text()
+    assert 'Traceback' not in log and 'first state' not in log, log
 
 
 def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
