@@ -3,10 +3,12 @@ within restore_within), and a DC an outsider still latches (taken up even when i
 before /map): one DC per agent on the graph, and every ADC consistent with it."""
 
 import signal
+import threading
 import time
 
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
+import pytest
 
 from sfda_ros.core.dc import aggregate_adc, named_dc
 from sfda_ros.core.world import load_world
@@ -82,6 +84,48 @@ def test_restarted_manager_takes_up_the_assignment_it_last_published(ros, tmp_pa
     fresh = start_manager(ros, state_file=state, restore_within=0.0)
     assert fresh.wait_for_output("scenario 'exp2' case 'exp2'", 20), fresh.output()
     assert assignment_is(ros, EXP2), fresh.output()
+
+
+def test_a_dc_given_with_the_dc_command_survives_a_sigterm_restart(ros, tmp_path):
+    """The sequence a user hit: `dc agent_1 lower` (which exits once the manager adopted it),
+    then SIGTERM to the manager, then a new manager: agent 1 keeps `lower`, not the scenario's
+    DC."""
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    state = str(tmp_path / 'state.npz')
+    manager = start_manager(ros, state_file=state)
+    assert assignment_is(ros, EXP2), manager.output()
+    code, out = ros.run('dc_cli', ['agent_1', 'lower'], timeout=60)
+    assert code == 0 and 'adopted' in out, out
+    moved = ('entire', 'lower', 'half1', 'half2')
+    assert assignment_is(ros, moved), manager.output()
+    assert manager.stop(signal.SIGTERM, 10) == 0, manager.output()
+    again = start_manager(ros, state_file=state)
+    assert again.wait_for_output('restored the assignment', 20), again.output()
+    assert assignment_is(ros, moved), again.output()
+
+
+@pytest.mark.parametrize('delay', [0.0, 1.0, 3.0])
+def test_a_dc_given_while_the_manager_restarts_is_adopted(ros, tmp_path, delay):
+    """`dc agent_3 upper` started while no manager runs; the new manager starts `delay` s
+    later, so the DC lands anywhere in its start-up. It is adopted (the command says so) and
+    every sample on the graph agrees, with the other agents' saved DCs."""
+    world_map = ros.node.create_publisher(OccupancyGrid, '/map', qos.LATCHED)
+    world_map.publish(cv.walls_to_msg(WORLD.walls, INFO))
+    state = str(tmp_path / 'state.npz')
+    manager = start_manager(ros, state_file=state)
+    assert assignment_is(ros, EXP2), manager.output()
+    assert manager.stop(signal.SIGTERM, 10) == 0, manager.output()
+    given = {}
+    command = threading.Thread(target=lambda: given.update(
+        result=ros.run('dc_cli', ['agent_3', 'upper', '--timeout', '60'], timeout=90)))
+    command.start()
+    time.sleep(delay)
+    again = start_manager(ros, state_file=state)
+    command.join(100)
+    code, out = given['result']
+    assert code == 0 and 'adopted' in out, out + again.output()
+    assert assignment_is(ros, ('entire', 'half0', 'half1', 'upper')), again.output()
 
 
 def test_a_dc_latched_before_the_map_arrives_is_taken_up(ros, tmp_path):
