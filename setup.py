@@ -51,6 +51,8 @@ setup(
             'fleet_bridge = sfda_ros.launcher:fleet_bridge',
             'standin_robot = sfda_ros.launcher:standin_robot',
             'viz = sfda_ros.launcher:viz',
+            'record = sfda_ros.launcher:record',
+            'replay = sfda_ros.launcher:replay',
             'bringup = sfda_ros.launcher:bringup',
             'train = sfda_ros.launcher:train',
             'imitate = sfda_ros.launcher:imitate',

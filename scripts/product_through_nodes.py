@@ -53,7 +53,7 @@ def main() -> int:
             with open(os.path.join(out, 'episodes.json'), encoding='utf-8') as stream:
                 episodes = json.load(stream)
             for episode in episodes:
-                for agent, x, y, in_dc in episode['collections']:
+                for agent, x, y, in_dc, _step in episode['collections']:
                     if free[agent]:
                         if (adcs[agent] == 0).any():
                             counts[2] += int(adcs[agent][x, y] == 0)

@@ -33,6 +33,8 @@ EXECUTABLES = {
     'fleet_bridge': 'sfda_ros.ros.fleet_bridge_node',
     'standin_robot': 'sfda_ros.ros.standin_robot_node',
     'viz': 'sfda_ros.ros.viz_node',
+    'record': 'sfda_ros.ros.record_node',
+    'replay': 'sfda_ros.ros.replay',
     'bringup': 'sfda_ros.ros.bringup',
     'train': 'sfda_ros.training.train',
     'imitate': 'sfda_ros.training.imitate',

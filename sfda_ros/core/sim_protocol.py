@@ -125,6 +125,8 @@ class EpisodeStats:
     latency_ms: list = field(default_factory=list)
     """Per agent, each decision's state-sent -> goal-received time."""
     dc_change_steps: list = field(default_factory=list)
+    steps: int = 0
+    """Steps counted so far."""
 
     @classmethod
     def start(cls, n: int, positions: np.ndarray, now: float) -> 'EpisodeStats':
@@ -143,10 +145,11 @@ class EpisodeStats:
         self.objects += result.collected[0]
         self.objects_in_dc += result.collected_in_dc[0]
         self.collisions += result.collided[0]
+        self.steps += 1
         for i in np.flatnonzero(result.collected[0]):
             x, y = result.positions[0, i]
             self.collections.append([int(i), int(x), int(y),
-                                     bool(result.collected_in_dc[0, i])])
+                                     bool(result.collected_in_dc[0, i]), self.steps])
         if record_trajectory:
             self.trajectory.append(result.positions[0].tolist())
             self.actions.append(actions.tolist())

@@ -68,9 +68,17 @@ def parse_args(argv):
     parser.add_argument('--mode', default=None, choices=('lockstep', 'realtime'))
     parser.add_argument('--action-timeout', type=float, default=None)
     parser.add_argument('--out', default='runs/demo', help='folder for logs, JSON and PNGs')
+    parser.add_argument('--record', default='',
+                        help='record the run into this MCAP file (the record node; ros2 bag '
+                             'and Foxglove open it); state 0 waits for the recorder')
+    parser.add_argument('--gif', default='',
+                        help='folder for one animation per episode (replayed from the '
+                             'recording; --record defaults to <out>/run.mcap then)')
     parser.add_argument('--timeout', type=float, default=120.0,
                         help='seconds allowed per episode before giving up')
     args = parser.parse_args(argv)
+    if args.gif and not args.record:
+        args.record = os.path.join(args.out, 'run.mcap')
     if args.policy == 'auto':
         args.checkpoint = args.checkpoint or default_checkpoint()
         args.policy = 'checkpoint' if args.checkpoint else 'greedy'
@@ -99,14 +107,18 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
            'episodes': args.episodes, 'episode_steps': args.episode_steps, 'mode': args.mode,
            'action_timeout': args.action_timeout,
            # a manager re-assigning DCs by itself: state 0 waits for each episode's DCs
-           'episode_dcs': True if reassigns_during_play(args.scenario) else None}
+           'episode_dcs': True if reassigns_during_play(args.scenario) else None,
+           'wait_for_recorder': True if args.record else None}
     manager = {'scenario': args.scenario,
                'case': str(args.case),
                'n_agents': args.n_agents}
     policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
               'n_agents': args.n_agents, 'dc_guard': args.dc_guard, 'gap_guard': args.gap_guard}
-    cmds = [('sim', [py, '-m', 'sfda_ros.launcher', 'sim', *head, *ros_params(sim)]),
-            ('manager', [py, '-m', 'sfda_ros.launcher', 'manager', *head, *ros_params(manager)])]
+    cmds = [('record', [py, '-m', 'sfda_ros.launcher', 'record', args.record, '--n-agents',
+                        str(args.n_agents)])] if args.record else []
+    cmds += [('sim', [py, '-m', 'sfda_ros.launcher', 'sim', *head, *ros_params(sim)]),
+             ('manager', [py, '-m', 'sfda_ros.launcher', 'manager', *head,
+                          *ros_params(manager)])]
     if args.compose:
         agents = ','.join(str(i) for i in range(args.n_agents))
         cmds.append(('policies', [py, '-m', 'sfda_ros.launcher', 'policy', '--agents', agents,
@@ -277,7 +289,17 @@ def collect_episodes(args, children: Children, episodes: list, closers: list) ->
 
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    os.makedirs(args.out, exist_ok=True)
+    from sfda_ros.core.animation import check_writable_folder, OutputError
+    try:                          # every output path is checked before a node starts
+        check_writable_folder(args.out, 'output folder')
+        if args.record:
+            check_writable_folder(os.path.dirname(os.path.abspath(args.record)),
+                                  'recording folder')
+        if args.gif:
+            check_writable_folder(args.gif, 'GIF folder')
+    except OutputError as exc:
+        print(f'bringup: {exc}', file=sys.stderr)
+        sys.exit(2)
     log_dir = os.path.join(args.out, 'logs')
     os.makedirs(log_dir, exist_ok=True)
     print(f'bringup: {args.n_agents} agents, scenario {args.scenario} case '
@@ -324,6 +346,11 @@ def main(argv=None):
         total = [e.get('objects_total', sum(e['objects'])) for e in episodes]
         print(f'objects per episode: {total} (mean {sum(total) / len(total):.1f}); '
               f'heatmaps: {", ".join(paths)}', flush=True)
+    if args.record and os.path.exists(args.record):
+        print(f'recording: {args.record} (`replay {args.record}` for its figures)', flush=True)
+        if args.gif:
+            from sfda_ros.ros.replay import main as replay
+            replay([args.record, '--gif', args.gif])
     if not clean or failed:
         print(f'bringup: not every node ended cleanly: {failed}; see {log_dir}',
               file=sys.stderr)

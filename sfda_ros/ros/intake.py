@@ -78,14 +78,18 @@ def sample_key(info) -> tuple | None:
     return int(stamp), (info or {}).get('publication_sequence_number')
 
 
-def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 256):
+def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 256,
+                             raw: bool = False, with_info: bool = False,
+                             latched_qos=None, live_qos=None):
     """Subscribe `callback(msg)` to `topic` for latched *and* volatile publishers, each message
     once.
 
     A transient-local reader gets the latched sample of a late-joined publisher but cannot match
     a volatile writer; a volatile reader matches both. Two readers, then, and a latched writer's
     new samples reach both: the second delivery of a sample (the same `sample_key`, among the
-    last `keep`) is dropped, whichever reader had it first.
+    last `keep`) is dropped, whichever reader had it first. raw: the serialized bytes instead
+    of the message; with_info: `callback(msg, info)` with the message info; the readers'
+    profiles default to qos.LATCHED_READER and qos.LIVE.
     """
     from sfda_ros.core.protocol import RecentKeys
     topic = node.resolve_topic_name(topic)
@@ -94,12 +98,15 @@ def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 2
     def once(msg, info):
         key = sample_key(info)
         if key is None or seen.first(key):
-            callback(msg)
+            if with_info:
+                callback(msg, info)
+            else:
+                callback(msg)
 
     from rclpy.event_handler import SubscriptionEventCallbacks
     # A volatile writer is "incompatible" with the latched reader by design (the live reader
     # takes it): no warning for that.
     quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
-    return (node.create_subscription(msg_type, topic, once, qos.LATCHED_READER,
-                                     event_callbacks=quiet),
-            node.create_subscription(msg_type, topic, once, qos.LIVE))
+    return (node.create_subscription(msg_type, topic, once, latched_qos or qos.LATCHED_READER,
+                                     event_callbacks=quiet, raw=raw),
+            node.create_subscription(msg_type, topic, once, live_qos or qos.LIVE, raw=raw))

@@ -49,6 +49,21 @@ SUMMARY = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+# The record node's readers: deep enough that a recorder a little behind loses nothing (the
+# latched one also takes up to 100 latched samples of a writer, all of /sim/episode's).
+RECORD_LIVE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+RECORD_LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 # /clock: as rclpy's time source subscribes to it (best effort is accepted by a reliable
 # publisher, not the other way round, so publish reliable).
 CLOCK = QoSProfile(

@@ -82,6 +82,9 @@ PARAMETERS = {
                                                   '/sim/episode'),
     'record_latency': (_SIM.record_latency, 'lockstep: add every decision latency (ms) to '
                                             '/sim/episode'),
+    'wait_for_recorder': (False, "state 0 also waits for the `record` node's readers of "
+                                 '/objects, /agents/poses and every /agent_i/goal_pose (a '
+                                 'recording from the first state; bringup --record sets it)'),
     'exit_when_done': (False, 'with episodes > 0: end the process (exit 0) 1 s after the last '
                               'episode (the launch file then ends the launch)'),
 }
@@ -187,6 +190,13 @@ class SimNode(Node):
         for pub, topic in ((self.pub_objects, '/objects'), (self.pub_poses, '/agents/poses')):
             if pub.get_subscription_count() == 0:
                 out.append(f'a subscriber of {topic}')
+        if self.p['wait_for_recorder']:
+            topics = ['/objects', '/agents/poses'] + [f'/{agent_ns(i)}/goal_pose'
+                                                      for i in range(self.n)]
+            if not all(any(info.node_name == 'record'
+                           for info in self.get_subscriptions_info_by_topic(topic))
+                       for topic in topics):
+                out.append('the record node')
         return out
 
     def check_startup(self) -> None:

@@ -315,3 +315,31 @@ def test_sim_with_exit_when_done_ends_cleanly_after_its_episodes(ros):
                                         'exit_when_done': True})
     assert sim.popen.wait(timeout=60) == 0, sim.output()
     assert 'played 1 episodes' in sim.output() and 'Traceback' not in sim.output()
+
+
+def doc_command(path, executable):
+    """The arguments of the first `<executable> ...` line of a doc's code block."""
+    for line in open(os.path.join(REPO, path), encoding='utf-8'):
+        if line.startswith(executable + ' '):
+            return line.split('#')[0].split()[1:]
+    raise AssertionError(f'no {executable} command in {path}')
+
+
+def test_the_watch_it_commands_record_replay_and_animate_as_the_docs_show(ros, tmp_path):
+    """README's "Watch it" (docs/ROS.md has the same lines): bringup with --record and --gif,
+    then replay of the recording; runs/watch is moved under tmp_path."""
+    for doc in ('README.md', 'docs/ROS.md'):
+        assert doc_command(doc, 'bringup') == doc_command('README.md', 'bringup'), doc
+        assert doc_command(doc, 'replay') == doc_command('README.md', 'replay'), doc
+    out = str(tmp_path / 'watch')
+    args = [a.replace('runs/watch', out) for a in doc_command('README.md', 'bringup')]
+    done = subprocess.run([sys.executable, '-m', 'sfda_ros.ros.bringup', *args,
+                           '--policy', 'greedy'], cwd=REPO, env=ros.env, capture_output=True,
+                          text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert ': match' in done.stdout and os.path.getsize(f'{out}/gif/episode_0.gif') > 1000
+    replay_args = [a.replace('runs/watch', out) for a in doc_command('README.md', 'replay')]
+    again = subprocess.run([sys.executable, '-m', 'sfda_ros.ros.replay', *replay_args],
+                           cwd=REPO, env=ros.env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and 'episode 0: 30 states' in again.stdout, again.stdout
+    assert ': match' in again.stdout, again.stdout + again.stderr
