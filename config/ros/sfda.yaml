@@ -65,6 +65,7 @@ manager:
                              # network's own choice)
     gap_guard: true          # model policies: hold an uninstructed agent to the area no
                              # other agent's DC covers, when there is one (beyond the paper)
+    publish_saliency: false  # model policies: /agent_i/saliency/<stream> after every decision
 viz:
   ros__parameters:
     n_agents: 4              # its /agent_i/dc and /agent_i/goal_pose are read

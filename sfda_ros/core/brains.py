@@ -78,6 +78,7 @@ class ModelBrain:
         self.walls = None
         self.guards = None          # core.guards.Guards of this agent, when any is enabled
         self.seen = None            # core.observation.SeenMemory (networks with a memory)
+        self.last_inputs = None     # (position, DC, ADC, memory) of the last decision
         if net.has_memory:
             from sfda_ros.core.observation import SeenMemory
             self.seen = SeenMemory(1, 1, net.grid_shape, config.game.view_size)
@@ -142,8 +143,31 @@ class ModelBrain:
         if self.seen is not None:
             self.seen.update(positions[agent][None, None])
             memory = self.seen.planes(self.net.config.memory_decay)
-        return (view, positions[agent][None, None], dc[None, None],
-                adc[None, None] if self.needs_adc else None, memory)
+        out = (view, positions[agent][None, None], dc[None, None],
+               adc[None, None] if self.needs_adc else None, memory)
+        self.last_inputs = out[1:]
+        return out
+
+    def saliency_maps(self) -> dict:
+        """{stream: (X, Y) float32 in [0, 1]} for the last decision's inputs: where each
+        conditional stream's saliency token attended (core.model.saliency_grid). One extra
+        pass of the conditional module; {} before the first decision."""
+        if self.last_inputs is None:
+            return {}
+        from sfda_ros.core.model import saliency_grid
+        torch = self.torch
+
+        def tensor(array, dtype):
+            return None if array is None else torch.as_tensor(array, device=self.device).to(
+                dtype)
+        position, dc, adc, memory = self.last_inputs
+        with torch.no_grad():
+            _, attention = self.net.conditional(
+                tensor(position, torch.long), tensor(dc, torch.float32),
+                tensor(adc, torch.float32), want_saliency=True,
+                memory=tensor(memory, torch.float32))
+        return {name: saliency_grid(a[0, 0], self.net.grid_shape, self.net.config.cond_patch)
+                for name, a in attention.items() if a is not None}
 
     def taus(self):
         """(1, 1, K) quantile fractions from this agent's own generator."""

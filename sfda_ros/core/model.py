@@ -202,6 +202,25 @@ def pad_and_patch(planes: torch.Tensor, patch: int) -> torch.Tensor:
     return patches.reshape(*lead, px * py, patch * patch)
 
 
+def saliency_grid(attention: torch.Tensor, grid_shape: tuple[int, int],
+                  patch: int) -> np.ndarray:
+    """One stream's saliency as a map: the attention of its saliency token over its patches,
+    averaged over the heads, each patch's weight given to every cell it covers, scaled so the
+    most attended patch is 1.
+
+    attention: (heads, I + 1), the saliency token's row of the last block (index 0: the token
+    itself, dropped), patch-major as pad_and_patch orders the patches.
+    Returns (X, Y) float32 in [0, 1].
+    """
+    x_size, y_size = grid_shape
+    px, py = -(-x_size // patch), -(-y_size // patch)
+    weights = attention[:, 1:].float().mean(0).reshape(px, py)                 # (PX, PY)
+    cells = weights.repeat_interleave(patch, 0).repeat_interleave(patch, 1)
+    cells = cells[:x_size, :y_size].cpu().numpy().astype(np.float32)
+    top = float(cells.max())
+    return cells / top if top > 0 else cells
+
+
 class ConditionalStream(nn.Module):
     """One conditional submodule m: patch embedding E_m, saliency token u_m, L_m blocks."""
 

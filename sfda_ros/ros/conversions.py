@@ -199,6 +199,17 @@ def msg_to_grid(msg: OccupancyGrid, expected: MapMetaData | None = None,
     return data.reshape(height, width).T.copy()
 
 
+def saliency_to_msg(saliency: np.ndarray, info: MapMetaData, stamp: Time | None = None,
+                    frame_id: str = MAP_FRAME) -> OccupancyGrid:
+    """/agent_i/saliency/<stream>: an (X, Y) map in [0, 1] as occupancy 0-100 (100: the most
+    attended patch)."""
+    values = np.asarray(saliency, dtype=np.float64)
+    if values.size and not (np.isfinite(values).all() and values.min() >= 0
+                            and values.max() <= 1):
+        raise ConversionError('saliency values must be finite and in [0, 1]')
+    return grid_to_msg(np.rint(values * 100).astype(np.int8), info, stamp, frame_id)
+
+
 def walls_to_msg(walls: np.ndarray, info: MapMetaData, stamp: Time | None = None,
                  frame_id: str = MAP_FRAME) -> OccupancyGrid:
     """/map: walls 100, free 0."""

@@ -78,6 +78,10 @@ PARAMETERS = {
     'gap_guard': (NODE_EXECUTION.gap_guard,
                   'model policies: hold an uninstructed agent (DC entire) to the area no '
                   "other agent's DC covers, when there is one; beyond the paper"),
+    'publish_saliency': (False, 'model policies: publish /agent_i/saliency/<stream> (position, '
+                                'dc, adc, memory) after every decision: where each conditional '
+                                "stream's saliency token attended, 0-100 (one extra pass of the "
+                                'conditional module)'),
 }
 GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard')
 """Live: `ros2 param set` switches them from the next decision on (the loop guard's history
@@ -136,6 +140,7 @@ class PolicyNode(Node):
         self.batch = None          # TeamBatch when composed with --batch
 
         self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
+        self.pub_saliency = {}     # stream -> publisher, made at the first decision
         self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
         subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
                                  self.on_dc)
@@ -304,6 +309,17 @@ class PolicyNode(Node):
         goal = cv.goal_to_msg(cell, self.info, cv.ns_to_stamp(stamp))
         self.last_goal = (stamp, goal)
         self.pub_goal.publish(goal)
+        if self.p['publish_saliency'] and isinstance(self.brain, ModelBrain):
+            self.publish_saliency(goal.header.stamp)
+
+    def publish_saliency(self, stamp) -> None:
+        """The last decision's saliency maps, one topic per conditional stream."""
+        for stream, grid in self.brain.saliency_maps().items():
+            if stream not in self.pub_saliency:
+                self.pub_saliency[stream] = self.create_publisher(
+                    OccupancyGrid, f'/{self.ns}/saliency/{stream}', qos.STATE)
+            self.pub_saliency[stream].publish(cv.saliency_to_msg(grid, self.info, stamp,
+                                                                 self.frame))
 
 
 # ------------------------------------------------------------------------------ mains

@@ -289,3 +289,33 @@ def test_local_planes_append_the_windows_of_the_conditional_planes():
                                    taus, memory.numpy())
     assert torch.allclose(dense, planes, atol=1e-5) and torch.allclose(dense, cached, atol=1e-5)
     assert net.local_embed.weight.shape[1] == 9                 # (6 + 3) channels x 1 x 1
+
+
+def test_saliency_grid_gives_each_patch_weight_to_the_cells_it_covers():
+    """A 5 x 3 map in patches of 2: 3 x 2 patches, the last row and column cut off; the
+    heads' mean, the token's own column dropped, the most attended patch 1."""
+    import torch
+    from sfda_ros.core.model import saliency_grid
+    weights = torch.tensor([[0.0, 1, 2, 3, 4, 5, 6], [0.0, 3, 2, 1, 4, 5, 6]])  # (heads, 1 + 6)
+    grid = saliency_grid(weights, (5, 3), 2)
+    assert grid.shape == (5, 3) and grid.dtype == np.float32
+    patches = np.array([[2, 2], [2, 4], [5, 6]]) / 6                       # (3, 2) means / max
+    want = np.repeat(np.repeat(patches, 2, 0), 2, 1)[:5, :3]
+    assert np.allclose(grid, want)
+
+
+def test_a_brain_gives_a_saliency_map_per_conditional_stream():
+    from sfda_ros.core.brains import untrained_brain
+    from sfda_ros.core.dc import aggregate_adc, named_dc
+    from sfda_ros.core.world import load_world
+    world = load_world('central_room')
+    brain = untrained_brain('sfda7', 4, world.shape, 1, 0, 'cpu')
+    assert brain.saliency_maps() == {}                                   # nothing decided yet
+    dcs = np.stack([named_dc(n, world.shape) for n in ('entire', 'half0', 'half1', 'half2')])
+    objects = np.zeros(world.shape, bool)
+    positions = np.asarray(world.start_cells[:4])
+    brain.act(1, world.walls, objects, positions, dcs[1], aggregate_adc(dcs)[1])
+    maps = brain.saliency_maps()
+    assert {'position', 'dc', 'adc'} <= set(maps)
+    for grid in maps.values():
+        assert grid.shape == world.shape and grid.min() >= 0 and np.isclose(grid.max(), 1)

@@ -338,3 +338,26 @@ def test_guards_switched_live_apply_from_the_next_decision(ros):
     assert ros.spin_until(lambda: len(episodes) >= switched + 2, 120), ros.logs()
     assert all(stays_inside(episodes[switched + 1], i) for i in range(4))
     assert policies.wait_for_output('guards now loop_guard True, loop_memory 8, dc_guard True')
+
+
+def test_publish_saliency_gives_a_map_per_stream_stamped_like_the_goal(ros):
+    """publish_saliency:=true: after each decision /agent_i/saliency/<stream> (position, dc,
+    adc for sfDA7), 0-100 with 100 on the most attended patch, stamped like the goal."""
+    from geometry_msgs.msg import PoseStamped
+    streams = ('position', 'dc', 'adc')
+    maps = {s: [] for s in streams}
+    goals = []
+    for s in streams:
+        ros.node.create_subscription(OccupancyGrid, f'/agent_1/saliency/{s}', maps[s].append,
+                                     qos.STATE)
+    ros.node.create_subscription(PoseStamped, '/agent_1/goal_pose', goals.append, qos.STATE)
+    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 15, 'max_rate_hz': 20.0})
+    ros.start('manager_node')
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'],
+              params={'policy': 'untrained_sfda7', 'publish_saliency': True})
+    assert ros.spin_until(lambda: all(len(m) >= 3 for m in maps.values()), 90), ros.logs()
+    goal_stamps = {cv.stamp_to_ns(g.header.stamp) for g in goals}
+    for s in streams:
+        grid = cv.msg_to_grid(maps[s][0])
+        assert grid.shape == SHAPE and grid.min() >= 0 and grid.max() == 100, s
+        assert cv.stamp_to_ns(maps[s][0].header.stamp) in goal_stamps, s
