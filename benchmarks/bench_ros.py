@@ -2,6 +2,7 @@
 
 Configurations (sfDA7 networks with untrained weights, `policy:=untrained_sfda7`):
   4 agents, 4 policy processes   | 4 agents, composed in one process (one batched forward pass)
+  4 agents, composed + the viz node (the markers' cost)
   16 agents, composed            | 16 agents, 16 processes (--with-16-processes)
 Each runs sim + manager (+ policies) on its own ROS_DOMAIN_ID, one warm-up episode and then the
 measured ones. The sim times every decision itself (`record_latency:=true`): decision latency =
@@ -9,9 +10,9 @@ goal k received by the sim - state k published by the sim, per agent and state; 
 / wall seconds of the measured episodes. This script only reads the latched /sim/episode
 summaries, so it adds no process that works per step.
 
-The last three lines are `decision_latency_p95_ms: <x>`, `decision_latency_p99_ms: <x>` and
+Then `decision_latency_p95_ms: <x>`, `decision_latency_p99_ms: <x>` and
 `lockstep_steps_per_s_4agents: <x>` (all of the 4-agent, 4-process configuration, the ROS
-default).
+default), and `viz_cost_steps_per_s_4agents_composed: ...` (composed, without and with viz).
 
     .venv/bin/python benchmarks/bench_ros.py [--episodes 3] [--with-16-processes]
 """
@@ -124,7 +125,7 @@ def decision_cost(calls: int = 500) -> dict:
     return out
 
 
-def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir):
+def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, viz=False):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
@@ -146,6 +147,8 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir):
     else:
         cmds += [[py, '-m', 'sfda_ros.ros.policy_node', '--ros-args', '-r',
                   f'__ns:=/agent_{i}', *policy] for i in range(n_agents)]
+    if viz:       # the markers node beside the team: what RViz / Foxglove users add
+        cmds.append([py, '-m', 'sfda_ros.ros.viz_node', '--ros-args', *p(n_agents=n_agents)])
 
     # The reader takes one latched message per episode, so it adds no load while the system
     # runs; the sim itself times each decision (state k published -> goal k received).
@@ -223,13 +226,15 @@ def main():
           f"{100 * stalls['lost']:.1f} % of the time lost", flush=True)
     with tempfile.TemporaryDirectory() as folder:
         map16 = big_map(folder)
-        configs = [('4 agents, 4 processes', 4, False, args.episodes, 'central_room'),
-                   ('4 agents, composed', 4, True, args.episodes, 'central_room'),
-                   ('16 agents, composed', 16, True, args.episodes_16, map16)]
+        configs = [('4 agents, 4 processes', 4, False, args.episodes, 'central_room', False),
+                   ('4 agents, composed', 4, True, args.episodes, 'central_room', False),
+                   ('4 agents, composed + viz', 4, True, args.episodes, 'central_room', True),
+                   ('16 agents, composed', 16, True, args.episodes_16, map16, False)]
         if args.with_16_processes:
-            configs.append(('16 agents, 16 processes', 16, False, args.episodes_16, map16))
-        for k, (label, n, compose, episodes, map_path) in enumerate(configs):
-            r = run_config(label, n, compose, episodes, base + k, map_path, folder)
+            configs.append(('16 agents, 16 processes', 16, False, args.episodes_16, map16,
+                            False))
+        for k, (label, n, compose, episodes, map_path, viz) in enumerate(configs):
+            r = run_config(label, n, compose, episodes, base + k, map_path, folder, viz)
             results.append(r)
             print(f"{r['label']:<26} {r['steps_per_s']:7.1f} steps/s   decision latency "
                   f"p50 {r['p50']:6.2f} ms  p95 {r['p95']:6.2f} ms  p99 {r['p99']:6.2f} ms  "
@@ -244,6 +249,10 @@ def main():
     print(f"decision_latency_p95_ms: {main4['p95']:.2f}")
     print(f"decision_latency_p99_ms: {main4['p99']:.2f}")
     print(f"lockstep_steps_per_s_4agents: {main4['steps_per_s']:.1f}")
+    plain, with_viz = results[1], results[2]
+    print(f"viz_cost_steps_per_s_4agents_composed: {plain['steps_per_s']:.1f} without, "
+          f"{with_viz['steps_per_s']:.1f} with the viz node; decision latency p95 "
+          f"{plain['p95']:.2f} / {with_viz['p95']:.2f} ms")
 
 
 if __name__ == '__main__':
