@@ -1,4 +1,4 @@
-"""Goal latency and decisions per second of fleet_bridge with 4 and 16 robots (real processes).
+"""Goal latency and decisions per second of fleet_bridge with N robots (real processes).
 
 Per configuration, on its own ROS_DOMAIN_ID: fleet_bridge on the game's central_room written as
 a map_server map (0.5 m cells: 49 x 25), the manager, and the policies composed in one process
@@ -11,9 +11,11 @@ the robot's pose in the goal cell (the robot got there). Goal latency = that pos
 -> the robot's next goal received (pose in -> bridge -> state -> policy -> bridge -> goal out),
 per goal; decisions/s = goals received / measured seconds.
 
-The last two lines are `fleet_goal_latency_p95_ms_16: <x>` and `fleet_decisions_per_s_16: <x>`.
+Per N it also prints the CPU seconds the policy process spent per decision and each process's
+resident memory (from /proc). It ends with `fleet_goal_latency_p95_ms_N: <x>` and
+`fleet_decisions_per_s_N: <x>` for every N of `--robots` (default 4 16).
 
-    .venv/bin/python benchmarks/bench_fleet.py [--seconds 20] [--drive 0.2]
+    .venv/bin/python benchmarks/bench_fleet.py [--robots 4 16 64] [--seconds 20] [--drive 0.2]
 """
 
 from __future__ import annotations
@@ -79,9 +81,27 @@ def start(module: str, env: dict, log, *args) -> subprocess.Popen:
 
 
 def start_cells(n: int) -> list[tuple[int, int]]:
-    """n free cells in the middle of central_room (two rows of 8)."""
-    cells = [(x, y) for y in (13, 11) for x in range(21, 29)]
-    return cells[:n]
+    """n free cells of central_room, every other cell, nearest the centre first (16: the two
+    middle rows of 8)."""
+    from sfda_ros.core.world import load_world
+    walls = load_world('central_room').walls
+    free = [(x, y) for x in range(1, walls.shape[0] - 1)
+            for y in range(1, walls.shape[1] - 1, 2) if not walls[x, y]]
+    centre = np.array(walls.shape) / 2
+    free.sort(key=lambda c: (abs(c[1] + 0.5 - centre[1]), abs(c[0] + 0.5 - centre[0])))
+    if len(free) < n:
+        raise SystemExit(f'{n} robots do not fit on the map ({len(free)} start cells)')
+    return free[:n]
+
+
+def process_figures(pid: int) -> tuple[float, float]:
+    """(CPU seconds used so far, resident MiB) of a process, from /proc."""
+    with open(f'/proc/{pid}/stat') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    with open(f'/proc/{pid}/status') as stream:
+        rss = next(int(line.split()[1]) for line in stream if line.startswith('VmRSS:'))
+    return cpu, rss / 1024
 
 
 def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
@@ -163,9 +183,13 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                 executor.spin_once(timeout_sec=0.002)
         spin(20.0)                                  # start-up, discovery, first passes
         measuring[0] = True
+        cpu_before = [process_figures(proc.pid)[0] for proc in procs]
         started = time.perf_counter()
         spin(seconds)
         elapsed = time.perf_counter() - started
+        figures = [process_figures(proc.pid) for proc in procs]
+        cpu = [after - before for (after, _rss), before in zip(figures, cpu_before)]
+        rss = [mib for _cpu, mib in figures]
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -182,7 +206,7 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                 os.killpg(proc.pid, signal.SIGKILL)
         log.close()
     return {'latency_ms': latencies, 'goals': goals[0], 'seconds': elapsed,
-            'status': status.get('last')}
+            'status': status.get('last'), 'cpu_s': cpu, 'rss_mib': rss}
 
 
 def main() -> int:
@@ -194,6 +218,8 @@ def main() -> int:
     parser.add_argument('--checkpoint', default=os.path.join(REPO, 'models', 'sfda7_fleet.pt'),
                         help='an N-independent checkpoint (default: the shipped fleet policy; '
                              'missing: sfDA7 with untrained weights, the same compute)')
+    parser.add_argument('--robots', type=int, nargs='+', default=[4, 16],
+                        help='fleet sizes to measure (default 4 16)')
     args = parser.parse_args()
     if os.path.isfile(args.checkpoint):
         policy = ['-p', 'policy:=checkpoint', '-p', f'checkpoint:={args.checkpoint}']
@@ -203,7 +229,7 @@ def main() -> int:
         print(f'policy: untrained sfDA7 ({args.checkpoint} not found)', flush=True)
     results = {}
     with tempfile.TemporaryDirectory() as folder:
-        for k, n in enumerate((4, 16)):
+        for k, n in enumerate(args.robots):
             r = measure(n, args.seconds, args.drive, folder, args.domain + k, policy)
             lat = np.asarray(r['latency_ms'])
             if lat.size == 0:
@@ -218,8 +244,14 @@ def main() -> int:
                   f'{r["goals"] / r["seconds"]:.1f} decisions/s; goal latency p50 {p50:.1f} ms, '
                   f'p95 {p95:.1f} ms, p99 {p99:.1f} ms, max {lat.max():.1f} ms '
                   f'({lat.size} samples, drive {args.drive:g} s)', flush=True)
-    print(f'fleet_goal_latency_p95_ms_16: {results[16][0]:.1f}')
-    print(f'fleet_decisions_per_s_16: {results[16][1]:.1f}')
+            per_decision = 1e3 * r['cpu_s'][2] / max(1, r['goals'])
+            print(f'{n:2d} robots: CPU per decision (policy process) {per_decision:.2f} ms; '
+                  f'CPU s over the run: bridge {r["cpu_s"][0]:.1f}, manager {r["cpu_s"][1]:.1f}, '
+                  f'policies {r["cpu_s"][2]:.1f}; resident MiB: bridge {r["rss_mib"][0]:.0f}, '
+                  f'manager {r["rss_mib"][1]:.0f}, policies {r["rss_mib"][2]:.0f}', flush=True)
+    for n in args.robots:
+        print(f'fleet_goal_latency_p95_ms_{n}: {results[n][0]:.1f}')
+        print(f'fleet_decisions_per_s_{n}: {results[n][1]:.1f}')
     return 0
 
 
