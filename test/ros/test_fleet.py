@@ -73,7 +73,9 @@ class Status:
                 'tasks_done_in_dc': r.tasks_done_in_dc, 'goals': r.goals}
 
 
-def start_fleet(ros, tmp_path, starts, dcs, tasks_pub=None):
+def start_fleet(ros, tmp_path, starts, dcs, tasks_pub=None, groups=None):
+    """The bridge, a stand-in robot per start cell, the manager and the policies: one composed
+    process, or one per group of agent ids (`groups`, the scale-out layout)."""
     ros.start('fleet_bridge_node', params={'fleet': fleet_file(tmp_path),
                                            'map': facility(tmp_path), 'cell_size': CELL})
     robots = {}
@@ -83,8 +85,29 @@ def start_fleet(ros, tmp_path, starts, dcs, tasks_pub=None):
             'x': px, 'y': py, 'speed': 2.0, 'pose_type': 'amcl' if k == 1 else 'odometry'})
     ros.start('manager_node', params={'scenario': scenario_file(tmp_path, dcs),
                                       'n_agents': len(starts)})
-    ros.start('policy_node', extra=['--agents', ','.join(str(k) for k in range(len(starts)))])
+    for group in groups or [range(len(starts))]:
+        ros.start('policy_node', extra=['--agents', ','.join(str(k) for k in group)])
     return robots
+
+
+def test_policy_groups_in_separate_processes_drive_one_fleet(ros, tmp_path):
+    """Scale-out (docs/FLEET.md): one bridge, the policies split over two processes (agent 0;
+    agents 1 and 2), each taking the state once for its group. Every robot collects in its
+    DC."""
+    status = Status(ros)
+    pub = ros.node.create_publisher(PoseArray, '/tasks', qos.LATCHED)
+    pub.publish(tasks_msg([(x, y) for x in range(1, 15, 2) for y in (2, 5)]))
+    start_fleet(ros, tmp_path, [(3, 3), (12, 3), (7, 4)], ['half0', 'half1', 'entire'],
+                groups=[[0], [1, 2]])
+
+    def done(name):
+        robot = status.robot(name)
+        return robot['tasks_done_in_dc'] if robot else 0
+    assert ros.spin_until(lambda: all(done(r) >= 1 for r in ('r0', 'r1', 'r2')), 90), \
+        (status.last, ros.logs())
+    for name in ('r0', 'r1'):
+        robot = status.robot(name)
+        assert robot['tasks_done'] == robot['tasks_done_in_dc'], robot
 
 
 def test_standin_robots_collect_in_their_dcs_follow_a_dc_change_and_survive_a_dead_robot(
