@@ -3,6 +3,7 @@
     ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 episodes:=3
     ros2 launch sfda_ros sfda.launch.py policy:=checkpoint checkpoint:=/path/sfda7.pt
     ros2 launch sfda_ros sfda.launch.py rviz:=true      # + the viz node and RViz 2
+    ros2 launch sfda_ros sfda.launch.py record:=run.mcap episodes:=1   # + a recording
 
 Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
 The sim, the manager and the policies are required nodes (as in nav2): one that exits with an
@@ -43,6 +44,8 @@ ARGUMENTS = {
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
     'viz': ('false', 'true: the viz node publishes the team as markers on /sim/markers'),
     'rviz': ('false', 'true: the viz node and rviz2 with share/sfda_ros/rviz/sfda.rviz'),
+    'record': ('', 'an MCAP file: the record node records the run into it (state 0 waits for '
+                   'its readers)'),
 }
 
 
@@ -77,6 +80,7 @@ def _nodes(context):
         sim['episode_dcs'] = True      # random draws, schedules: state 0 waits for the DCs
     # episodes > 0: the sim exits after the last one and the whole launch ends with it
     sim['exit_when_done'] = sim['episodes'] > 0
+    sim['wait_for_recorder'] = bool(value['record'])
     sim_node = Node(package='sfda_ros', executable='sim', name='sim', output='screen',
                     parameters=[params_file, sim])
     manager = Node(package='sfda_ros', executable='manager', name='manager', output='screen',
@@ -106,6 +110,10 @@ def _nodes(context):
                 package='sfda_ros', executable='policy', name='policy', namespace=agent_ns(i),
                 output='screen', parameters=[params_file, {**policy, 'agent_id': i}])
             nodes += [agent, _required(agent, f'{agent_ns(i)}/policy')]
+    if value['record']:
+        recorder = Node(package='sfda_ros', executable='record', name='record', output='screen',
+                        arguments=[value['record'], '--n-agents', str(n_agents)])
+        nodes += [recorder, _required(recorder, 'record')]
     return nodes + _viewers(value, n_agents)
 
 

@@ -151,15 +151,16 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
              and getattr(node.func, 'id', '') == 'Node']
     executables = {kw.value.value for call in calls for kw in call.keywords
                    if kw.arg == 'executable'}
-    assert executables == {'sim', 'manager', 'policy', 'viz', 'rviz2'}
+    assert executables == {'sim', 'manager', 'policy', 'viz', 'record', 'rviz2'}
     names = {kw.value.value for call in calls for kw in call.keywords if kw.arg == 'name'}
-    assert names == {'sim', 'manager', 'policy', 'viz', 'rviz2'}
+    assert names == {'sim', 'manager', 'policy', 'viz', 'record', 'rviz2'}
     assert 'namespace=agent_ns(i)' in source
     assert 'generate_launch_description' in source
     from sfda_ros.launcher import module_of
     setup = open(os.path.join(REPO, 'setup.py')).read()
     for exe, module in (('sim', 'sim_node'), ('manager', 'manager_node'),
-                        ('policy', 'policy_node'), ('dc', 'dc_cli'), ('bringup', 'bringup')):
+                        ('policy', 'policy_node'), ('dc', 'dc_cli'), ('bringup', 'bringup'),
+                        ('record', 'record_node'), ('replay', 'replay')):
         assert f"'{exe} = sfda_ros.launcher:{exe}'" in setup
         assert module_of(exe) == f'sfda_ros.ros.{module}'
 
@@ -277,6 +278,19 @@ def test_bringup_ends_with_the_status_of_a_policy_that_cannot_drive_the_team(ros
     assert 'sfda7_iqn.pt' in done.stderr and 'episodes arrived' not in done.stderr
     log = (tmp_path / 'out' / 'logs' / 'policies.log').read_text()
     assert 'Traceback' not in log and 'first state' not in log, log
+
+
+def test_launch_records_when_asked_and_the_sim_waits_for_the_recorder(monkeypatch):
+    module = load_launch_file_with_stub_launch(monkeypatch)
+    context = {name: default for name, (default, _text) in module.ARGUMENTS.items()}
+    context.update(params_file=PARAMS_FILE, n_agents='3')
+    plain = module._nodes(context)
+    assert not any(a.kwargs.get('executable') == 'record' for a in plain)
+    actions = module._nodes({**context, 'record': '/tmp/run.mcap'})
+    recorder = next(a for a in actions if a.kwargs.get('executable') == 'record')
+    assert recorder.kwargs['arguments'] == ['/tmp/run.mcap', '--n-agents', '3']
+    sim = next(a for a in actions if a.kwargs.get('executable') == 'sim')
+    assert sim.kwargs['parameters'][1]['wait_for_recorder'] is True
 
 
 def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
