@@ -54,14 +54,15 @@ def ip(*args):
 
 
 @pytest.fixture
-def namespaces():
-    """Two network namespaces, each joined to this one by a veth pair on its own /24."""
-    tag = os.getpid() % 10000
+def namespaces(ros):
+    """Two network namespaces, each joined to this one by a veth pair on its own /24 (named
+    by the run's ROS_DOMAIN_ID, which no other run on this machine holds)."""
+    tag = int(ros.env['ROS_DOMAIN_ID'])
     made = []
     try:
         for k in (1, 2):
             ns, host, peer = f'sfda{tag}g{k}', f'sfh{tag}{k}', f'sfn{tag}{k}'
-            subnet = f'10.{76 + k}.{tag % 250}'
+            subnet = f'10.{76 + k}.{tag}'
             ip('netns', 'add', ns)
             made.append(ns)
             ip('link', 'add', host, 'type', 'veth', 'peer', 'name', peer)
