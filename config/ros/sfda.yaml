@@ -29,7 +29,7 @@ sim:
     publish_odom: true
     record_trajectory: false
     record_latency: false    # lockstep: every decision latency (ms) in /sim/episode
-    wait_for_recorder: false # state 0 also waits for the record node's readers (bringup --record)
+    wait_for_recorder: false # state 0 also waits for /record/ready (bringup --record)
     exit_when_done: false    # with episodes > 0: exit 1 s after the last episode (the launch file
                              # sets it, so `ros2 launch ... episodes:=3` ends)
 manager:

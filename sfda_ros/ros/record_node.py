@@ -13,6 +13,11 @@ recorder are in the file, and volatile ones too (a `dc` command's DC).
   readable up to its last complete chunk), the node stays up and the system keeps playing.
 - Ctrl-C / SIGTERM: the file is finished (summary and footer); a kill leaves it readable up to
   its last complete chunk (`replay` reads it and says it was cut).
+- `/record/ready` (std_msgs/String, latched) goes out READY_SETTLE s after the readers of
+  /objects, /agents/poses and every /agent_i/goal_pose have matched a publisher: a sim with
+  `wait_for_recorder` holds state 0 until then, so the recording starts with the first state.
+  (A reader matched does not yet mean the writer has matched it back: DDS exchanges the two
+  sides' endpoint data separately; without the settle a loaded machine lost the first goal.)
 - Without the `mcap` package (a distro install): one line naming what to pip install, exit 2.
 """
 
@@ -35,6 +40,8 @@ from sfda_ros.ros.intake import subscribe_any_durability
 from sfda_ros.ros.process import spin_nodes
 
 INSTALL_HINT = 'pip install mcap==1.6.0 mcap-ros2-support==0.6.0'
+READY_SETTLE = 1.0
+"""Seconds between the readers' match and /record/ready (see the module docstring)."""
 
 
 def type_name(msg_type) -> str:
@@ -96,9 +103,31 @@ class RecordNode(Node):
             chunk_size=chunk_kib * 1024)
         self.path = path
         self.subscriptions_made = []
+        self.per_step = []           # the readers of /objects, /agents/poses and the goals
         for topic, msg_type, latched in self.topics:
-            self.subscriptions_made += self._subscribe(topic, msg_type, latched)
+            made = self._subscribe(topic, msg_type, latched)
+            self.subscriptions_made += made
+            if topic in ('/objects', '/agents/poses') or topic.endswith('/goal_pose'):
+                self.per_step += made
+        from std_msgs.msg import String
+        self.pub_ready = self.create_publisher(String, '/record/ready', qos.LATCHED)
+        self.matched_at = None
+        self.ready_timer = self.create_timer(0.1, self.check_ready)
         self.get_logger().info(f'recording {len(self.topics)} topics into {path}')
+
+    def check_ready(self) -> None:
+        """Say `/record/ready` once every per-step reader has matched a publisher."""
+        if not all(sub.get_publisher_count() > 0 for sub in self.per_step):
+            self.matched_at = None
+            return
+        now = time.monotonic()
+        self.matched_at = self.matched_at or now
+        if now - self.matched_at < READY_SETTLE:
+            return
+        from std_msgs.msg import String
+        self.ready_timer.cancel()
+        self.pub_ready.publish(String(data=f'recording into {self.path}'))
+        self.get_logger().info('matched the publishers of the state and every goal: ready')
 
     def _subscribe(self, topic: str, msg_type, latched: bool) -> list:
         qos_yaml = offered_qos_yaml(latched, 100 if topic == '/sim/episode' else 1 if latched

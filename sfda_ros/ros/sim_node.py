@@ -82,9 +82,10 @@ PARAMETERS = {
                                                   '/sim/episode'),
     'record_latency': (_SIM.record_latency, 'lockstep: add every decision latency (ms) to '
                                             '/sim/episode'),
-    'wait_for_recorder': (False, "state 0 also waits for the `record` node's readers of "
-                                 '/objects, /agents/poses and every /agent_i/goal_pose (a '
-                                 'recording from the first state; bringup --record sets it)'),
+    'wait_for_recorder': (False, 'state 0 also waits for /record/ready (the record node has '
+                                 'matched the state and goal publishers) and for every state '
+                                 'reader to be matched: a recording from the first state '
+                                 '(bringup --record sets it)'),
     'exit_when_done': (False, 'with episodes > 0: end the process (exit 0) 1 s after the last '
                               'episode (the launch file then ends the launch)'),
 }
@@ -148,6 +149,10 @@ class SimNode(Node):
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
             for i in range(self.n)]
+        self.recorder_ready = False        # wait_for_recorder: /record/ready arrived
+        if p['wait_for_recorder']:
+            self.create_subscription(String, '/record/ready', self.on_recorder_ready,
+                                     qos.LATCHED)
         self.reported_unknown = set()      # /agent_k/goal_pose topics with k >= n, said once
         self.create_timer(1.0, lambda: report_unknown_agents(self, '/goal_pose', self.n,
                                                              self.reported_unknown))
@@ -191,13 +196,21 @@ class SimNode(Node):
             if pub.get_subscription_count() == 0:
                 out.append(f'a subscriber of {topic}')
         if self.p['wait_for_recorder']:
-            topics = ['/objects', '/agents/poses'] + [f'/{agent_ns(i)}/goal_pose'
-                                                      for i in range(self.n)]
-            if not all(any(info.node_name == 'record'
-                           for info in self.get_subscriptions_info_by_topic(topic))
-                       for topic in topics):
-                out.append('the record node')
+            # the recorder says when it has matched this sim's and every policy's publishers;
+            # then every reader on the graph must be matched by the state writers too
+            if not self.recorder_ready:
+                out.append('the record node (/record/ready)')
+            for pub, topic in ((self.pub_objects, '/objects'),
+                               (self.pub_poses, '/agents/poses')):
+                if pub.get_subscription_count() < len(self.get_subscriptions_info_by_topic(
+                        topic)):
+                    out.append(f'every reader of {topic} matched')
         return out
+
+    def on_recorder_ready(self, msg: String) -> None:
+        if not self.recorder_ready:
+            self.recorder_ready = True
+            self.get_logger().info(f'the record node is ready: {msg.data}')
 
     def check_startup(self) -> None:
         now = time.monotonic()
