@@ -138,7 +138,7 @@ class ModelBrain:
         from sfda_ros.core.observation import local_views
         game = self.config.game
         view = local_views(walls, objects[None], positions[None], game.view_size,
-                           game.agent_channels)[:, agent:agent + 1]          # (1, 1, C, R, R)
+                           game.agent_channels, observers=[agent])          # (1, 1, C, R, R)
         memory = None
         if self.seen is not None:
             self.seen.update(positions[agent][None, None])
@@ -188,7 +188,10 @@ class ModelBrain:
 
 class TeamBatch:
     """Composition with one forward pass: the model brains of the nodes in this process become
-    the members of one ensemble network (the core's G axis), run once per state.
+    the members of one ensemble network (the core's G axis), run once per state. Brains with
+    the same weights (one shared-parameter checkpoint, the fleet's case) run as one network
+    over a batch of just the agents that decide (the B axis): the cost follows the deciding
+    agents, not the team size.
 
     Each agent keeps its own tau generator, so the actions are those of the separate nodes.
     A node that has not answered within `flush_after` s of the first one of a state (waiting for
@@ -203,6 +206,7 @@ class TeamBatch:
         self.start_timer = start_timer
         self.flush_after = flush_after
         self.cache = None           # of the ensemble; members in node order
+        self.shared = False         # one network for every member (the B axis)
         self.pending = {}           # agent -> (node, stamp, inputs, positions, avoid)
         self.stamp = None
         self.cancel_timer = None
@@ -219,9 +223,14 @@ class TeamBatch:
         import torch
         from sfda_ros.core.model import ConditionalCache, SfdaNet
         first = brains[0].net
+        states = [b.net.state_dict() for b in brains]
+        self.shared = all(all(torch.equal(s[k], states[0][k]) for k in states[0])
+                          for s in states[1:])
+        if self.shared:
+            self.cache = ConditionalCache(first)
+            return True
         net = SfdaNet(first.config, first.n_local_channels, first.view_size, first.grid_shape,
                       len(brains), first.adc_scale, first.n_actions)
-        states = [b.net.state_dict() for b in brains]
         net.load_state_dict({k: torch.cat([s[k] for s in states], dim=0) for k in states[0]})
         self.cache = ConditionalCache(net.to(brains[0].device).eval())
         return True
@@ -252,6 +261,9 @@ class TeamBatch:
         import torch
         from sfda_ros.core.iqn import greedy_actions
         pending, self.pending, self.stamp = self.pending, {}, None
+        if self.shared:
+            self.decide_shared(pending)
+            return
         template = next(iter(pending.values()))[2]
         stacked = [[] for _ in template]        # view, position, DC, ADC, memory: a row each
         taus = []
@@ -274,6 +286,30 @@ class TeamBatch:
             if entry:
                 node.brain.record(actions[g])
                 node.publish_action(entry[1], entry[3], actions[g])
+
+    def decide_shared(self, pending: dict) -> None:
+        """One network, the deciding agents as its batch: inputs (1, k, ...) in node order."""
+        import torch
+        from sfda_ros.core.iqn import greedy_actions
+        deciding, taus = [], []
+        for node in self.nodes:
+            node_taus = node.brain.taus()       # one per state for every member, as above
+            if node.agent in pending:
+                deciding.append(pending[node.agent])
+                taus.append(node_taus)
+        view, position, dc, adc, memory = (
+            None if column[0] is None else np.concatenate(column, axis=1)
+            for column in zip(*(entry[2] for entry in deciding)))
+        avoid = torch.zeros(1, len(deciding), len(ACTION_DELTAS), dtype=torch.bool)
+        for b, entry in enumerate(deciding):
+            if entry[4] is not None:
+                avoid[0, b] = entry[4][0, 0]
+        quantiles = self.cache(view, position, dc, adc, torch.cat(taus, dim=1),
+                               memory)                                     # (1, k, T, A)
+        actions = greedy_actions(quantiles, avoid)[0].tolist()
+        for (node, stamp, _inputs, positions, _avoid), action in zip(deciding, actions):
+            node.brain.record(action)
+            node.publish_action(stamp, positions, action)
 
 
 def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int, device: str):

@@ -54,8 +54,8 @@ def agent_channel_index(n_agents: int, agent_channels: str = 'per_agent') -> np.
 
 def local_views(walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
                 view_size: int = 7, agent_channels: str = 'per_agent',
-                dtype=np.float32) -> np.ndarray:
-    """Build every agent's local view.
+                dtype=np.float32, observers=None) -> np.ndarray:
+    """Build the agents' local views.
 
     Args:
         walls: (X, Y) bool.
@@ -63,27 +63,32 @@ def local_views(walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
         positions: (B, N, 2) int [x, y], inside the map.
         view_size: R, odd.
         agent_channels: 'per_agent' or 'self_others'.
+        observers: (M,) int, the agents whose views to build (default: all N, M = N). One
+            agent's view costs O(N) this way instead of the O(N^2) of every view.
     Returns:
-        (B, N, C, R, R) of `dtype`, C = n_local_channels(N, agent_channels).
+        (B, M, C, R, R) of `dtype`, C = n_local_channels(N, agent_channels).
     """
     objects = np.asarray(objects, dtype=bool)
     positions = np.asarray(positions, dtype=np.int64)
     n_envs, n_agents, _ = positions.shape
+    observers = (np.arange(n_agents) if observers is None
+                 else np.asarray(observers, dtype=np.int64).reshape(-1))
+    mine = positions[:, observers]                   # (B, M, 2)
     radius = view_size // 2
     n_channels = n_local_channels(n_agents, agent_channels)
     walls_padded = np.pad(np.asarray(walls, dtype=bool), radius, constant_values=True)
     objects_padded = np.pad(objects, ((0, 0), (radius, radius), (radius, radius)))
     offsets = np.arange(view_size)
-    xs = positions[..., 0, None] + offsets          # (B, N, R) in padded coordinates
-    ys = positions[..., 1, None] + offsets
-    view = np.zeros((n_envs, n_agents, n_channels, view_size, view_size), dtype=dtype)
+    xs = mine[..., 0, None] + offsets                # (B, M, R) in padded coordinates
+    ys = mine[..., 1, None] + offsets
+    view = np.zeros((n_envs, len(observers), n_channels, view_size, view_size), dtype=dtype)
     view[:, :, -2] = walls_padded[xs[..., :, None], ys[..., None, :]]
     env_index = np.arange(n_envs)[:, None, None, None]
     view[:, :, -1] = objects_padded[env_index, xs[..., :, None], ys[..., None, :]]
     # Agent channels: observer i sees agent j at offset pos_j - pos_i when inside the window.
-    relative = positions[:, None, :, :] - positions[:, :, None, :] + radius   # (B, i, j, 2)
-    visible = ((relative >= 0) & (relative < view_size)).all(-1)             # (B, i, j)
-    channel = np.broadcast_to(agent_channel_index(n_agents, agent_channels),
+    relative = positions[:, None, :, :] - mine[:, :, None, :] + radius       # (B, M, j, 2)
+    visible = ((relative >= 0) & (relative < view_size)).all(-1)             # (B, M, j)
+    channel = np.broadcast_to(agent_channel_index(n_agents, agent_channels)[observers],
                               visible.shape)
     b, i, j = np.nonzero(visible)
     view[b, i, channel[b, i, j], relative[b, i, j, 0], relative[b, i, j, 1]] = 1

@@ -249,3 +249,45 @@ def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     action = brain.act(0, WORLD.walls, np.zeros(SHAPE, bool), positions,
                        named_dc('lower', SHAPE), None)
     assert action in range(4)
+
+
+@pytest.mark.parametrize('memory', [None, 'seen'])
+def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, memory):
+    """A shared-parameter checkpoint: the batch is one network over the B axis (each agent its
+    own DC, ADC, memory and tau stream) and gives the actions of separate nodes; with a late
+    member it runs only the agents that decided."""
+    model = {'kind': 'sfda7', **({'memory': memory} if memory else {})}
+    config = Config.from_dict({'game': {'n_agents': 4, 'agent_channels': 'self_others'},
+                               'learner': {'shared_params': True}, 'model': model})
+    path = str(tmp_path / 'shared.pt')
+    save_checkpoint(path, config, build_model(config, SHAPE, 4, n_members=1))
+    batched = [_FakeNode(i, checkpoint_brain(path, i, SHAPE, i, 'cpu')) for i in range(4)]
+    solo = [checkpoint_brain(path, i, SHAPE, i, 'cpu') for i in range(4)]
+    for brain in [node.brain for node in batched] + solo:
+        brain.fit_team(4, path)
+    timers = []
+    batch = TeamBatch(batched, lambda delay, run: timers.append(run) or (lambda: None))
+    dcs = np.stack([named_dc(n, SHAPE) for n in ('entire', 'half0', 'half1', 'half2')])
+    adcs = aggregate_adc(dcs)
+    game = Game(WORLD, GameConfig(), 1, 0)
+    game.set_dcs(dcs)
+    for step in range(12):
+        objects, positions = game.objects[0].copy(), game.positions[0].copy()
+        members = batched if step % 4 else batched[:3]           # agent 3 late every 4th step
+        for node in members:
+            assert batch.submit(node, step, objects, positions, dcs[node.agent],
+                                adcs[node.agent])
+        if len(members) < 4:
+            assert batch.shared and [n.action for n in batched[3:]] == [batched[3].action]
+            timers.pop()()                                        # the flush timer fires
+        want = [solo[i].act(i, WORLD.walls, objects, positions, dcs[i], adcs[i])
+                for i in range(len(members))]
+        assert [node.action for node in members] == want
+        if len(members) < 4:        # the late one acts alone; the batch drew its taus too
+            late = batched[3]
+            late.action = late.brain.act(3, WORLD.walls, objects, positions, dcs[3], adcs[3])
+            solo[3].taus()
+            assert late.action == solo[3].act(3, WORLD.walls, objects, positions, dcs[3],
+                                              adcs[3])
+            want.append(late.action)
+        game.step(np.array([want]))

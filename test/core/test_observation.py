@@ -1,5 +1,6 @@
 """Local views and positional matrices: the exact tensors the networks take."""
 import numpy as np
+import pytest
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import Game
@@ -78,3 +79,15 @@ def test_seen_memory_ages_every_cell_since_it_was_in_view():
     for _ in range(300):                                 # ages saturate, never wrap
         memory.update(np.array([[[9, 5], [8, 7]]]))
     assert memory.ages[0, 1, 8, 5] == NEVER_SEEN and memory.ages.max() == NEVER_SEEN
+
+
+@pytest.mark.parametrize('agent_channels', ['per_agent', 'self_others'])
+def test_the_views_of_some_observers_equal_those_slices_of_every_view(agent_channels):
+    rng = np.random.default_rng(3)
+    walls = rng.random((12, 9)) < 0.2
+    objects = rng.random((2, 12, 9)) < 0.3
+    positions = np.stack([rng.choice(np.argwhere(~walls), 6, replace=False) for _ in range(2)])
+    every = local_views(walls, objects, positions, 5, agent_channels)
+    for observers in ([3], [0, 5], [4, 1, 2]):
+        some = local_views(walls, objects, positions, 5, agent_channels, observers=observers)
+        assert np.array_equal(some, every[:, observers])
