@@ -70,3 +70,4 @@ viz:
   ros__parameters:
     n_agents: 4              # its /agent_i/dc and /agent_i/goal_pose are read
     trail_steps: 10          # collections stay visible (fading) for this many states
+    max_rate_hz: 10.0        # markers of at most this many states per second (0: every one)

@@ -11,6 +11,7 @@ A bad message is logged (rate-limited) and skipped; the last good one of each ki
 from __future__ import annotations
 
 import collections
+import time
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -32,6 +33,8 @@ from sfda_ros.ros.process import spin_single_node
 PARAMETERS = {
     'n_agents': (4, 'N, number of agents (their /agent_i/dc and /agent_i/goal_pose are read)'),
     'trail_steps': (10, 'collections stay visible for this many states, fading'),
+    'max_rate_hz': (10.0, 'publish the markers of at most this many states per wall second '
+                          '(the trail still takes every state); 0: every state'),
 }
 
 
@@ -43,6 +46,9 @@ class VizNode(Node):
         p = declare(self, PARAMETERS)
         check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
         check(p['trail_steps'] >= 1, 'trail_steps', p['trail_steps'], '>= 1')
+        check(p['max_rate_hz'] >= 0, 'max_rate_hz', p['max_rate_hz'], '>= 0')
+        self.min_period = 1.0 / p['max_rate_hz'] if p['max_rate_hz'] > 0 else 0.0
+        self.last_published = None      # monotonic time of the last MarkerArray
         self.p = p
         self.n = p['n_agents']
         self.counters = collections.Counter()
@@ -121,11 +127,15 @@ class VizNode(Node):
             self.trail.add(collected_cells(self.last_objects, objects, positions))
         if objects is not None:
             self.last_objects = objects
+        self.counters['states'] += 1
+        now = time.monotonic()
+        if self.last_published is not None and now - self.last_published < self.min_period:
+            return                     # a display needs no more (lockstep runs 100+ states/s)
+        self.last_published = now
         markers = team_markers(self.info, positions, self.goals, self.dcs,
                                self.last_objects, self.trail.cells(), self.p['trail_steps'],
                                self.frame, msg.header.stamp)
         self.pub.publish(markers)
-        self.counters['states'] += 1
 
 
 def main(args=None):

@@ -124,3 +124,20 @@ def test_a_dc_latched_before_the_map_is_outlined(ros):
         return any(by_key(a).get(('dc', 1)) is not None and
                    by_key(a)[('dc', 1)].action == Marker.ADD for a in got)
     assert ros.spin_until(outlined, 30), viz.output()
+
+
+def test_viz_node_publishes_at_most_max_rate_hz_while_the_trail_takes_every_state(ros):
+    """max_rate_hz 0.05 (one MarkerArray per 20 s): 30 states after the first array bring no
+    second one, unless the machine is so loaded that 30 states take over 20 s."""
+    from geometry_msgs.msg import PoseArray
+    markers, poses = [], []
+    ros.node.create_subscription(MarkerArray, '/sim/markers', markers.append, qos.STATE)
+    ros.node.create_subscription(PoseArray, '/agents/poses', poses.append, qos.STATE)
+    viz = ros.start('viz_node', params={'max_rate_hz': 0.05})
+    ros.start('sim_node', params={'episodes': 0, 'action_timeout': 1.0, 'max_rate_hz': 20.0})
+    ros.start('manager_node')
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'])
+    assert ros.spin_until(lambda: markers, 60), viz.output()
+    seen = len(poses)
+    assert ros.spin_until(lambda: len(poses) >= seen + 30, 60), ros.logs()
+    assert len(markers) <= 2, len(markers)
