@@ -79,7 +79,7 @@ def message_definition(type_name: str, read_msg: Callable[[str, str], str]) -> s
         text = read_msg(package, name)
         for line in text.splitlines():
             used = _field_type(line)
-            if used is None or used in PRIMITIVES or '=' in line.split('#', 1)[0].split()[1:2]:
+            if used is None or used in PRIMITIVES:      # constants are primitive too
                 continue
             key = split(used, package)
             if key not in done:
