@@ -1,5 +1,6 @@
 """`pip install .` gives a working ROS-free core and trainer, outside the source tree."""
 import os
+import shutil
 import site
 import subprocess
 import sys
@@ -23,9 +24,20 @@ def test_pip_install_gives_a_core_and_trainer_that_run(tmp_path):
             if os.path.isdir(p)]
     with open(os.path.join(purelib, 'deps.pth'), 'w', encoding='utf-8') as stream:
         stream.write('\n'.join(deps) + '\n')
+    # From a copy: setuptools builds in <source>/build, which the other distro's suite (run
+    # side by side by .ci/run) builds in at the same time.
+    source = tmp_path / 'source'
+    outputs = ('.git', 'runs', 'build', 'install', 'log')         # and the -jazzy ones
+
+    def skip(folder, names):
+        if os.path.abspath(folder) != ROOT:
+            return [n for n in names if n == '__pycache__']
+        return [n for n in names if n.startswith('.venv') or n.endswith('.egg-info')
+                or n in outputs or n.replace('-jazzy', '') in outputs]
+    shutil.copytree(ROOT, source, ignore=skip)
     done = subprocess.run([str(python), '-m', 'pip', 'install', '--no-deps',
-                           '--no-build-isolation', '--quiet', ROOT], capture_output=True,
-                          text=True, cwd=str(tmp_path))
+                           '--no-build-isolation', '--quiet', str(source)],
+                          capture_output=True, text=True, cwd=str(tmp_path))
     assert done.returncode == 0, done.stdout + done.stderr
     away = tmp_path / 'elsewhere'
     away.mkdir()

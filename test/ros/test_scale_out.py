@@ -1,7 +1,9 @@
 """Scale-out across network namespaces (docs/FLEET.md): fleet_bridge, its stand-in robots and
 the manager here; two policy groups, each in a network namespace of its own joined to this one
-by a veth link, as on other hosts. DDS discovers across the links (multicast), so every
-process of this test uses the default discovery range instead of LOCALHOST."""
+by a veth link, as on other hosts. Every process of this test uses the SUBNET discovery range
+instead of LOCALHOST, with the other side of its links as static peers (ROS_STATIC_PEERS: the
+unicast discovery a network without multicast between hosts needs; multicast alone found one
+group but not the other in one of four loaded CI runs)."""
 
 import os
 import shutil
@@ -56,7 +58,8 @@ def ip(*args):
 @pytest.fixture
 def namespaces(ros):
     """Two network namespaces, each joined to this one by a veth pair on its own /24 (named
-    by the run's ROS_DOMAIN_ID, which no other run on this machine holds)."""
+    by the run's ROS_DOMAIN_ID, which no other run on this machine holds): a list of
+    (namespace, address here, address there)."""
     tag = int(ros.env['ROS_DOMAIN_ID'])
     made = []
     try:
@@ -64,7 +67,7 @@ def namespaces(ros):
             ns, host, peer = f'sfda{tag}g{k}', f'sfh{tag}{k}', f'sfn{tag}{k}'
             subnet = f'10.{76 + k}.{tag}'
             ip('netns', 'add', ns)
-            made.append(ns)
+            made.append((ns, f'{subnet}.1', f'{subnet}.2'))
             ip('link', 'add', host, 'type', 'veth', 'peer', 'name', peer)
             ip('link', 'set', peer, 'netns', ns)
             ip('addr', 'add', f'{subnet}.1/24', 'dev', host)
@@ -76,12 +79,13 @@ def namespaces(ros):
             ip(*inside, 'route', 'add', '224.0.0.0/4', 'dev', peer)
         yield made
     finally:
-        for ns in made:
+        for ns, _here, _there in made:
             subprocess.run(['ip', 'netns', 'del', ns], capture_output=True)
 
 
 def test_policy_groups_in_two_network_namespaces_drive_one_bridge(ros, tmp_path, namespaces):
-    env = {**ros.env, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    env = {**ros.env, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+           'ROS_STATIC_PEERS': ';'.join(there for _ns, _here, there in namespaces)}
     ros.start('fleet_bridge_node', env=env, params={
         'fleet': fleet_file(tmp_path), 'map': facility(tmp_path), 'cell_size': 0.5})
     for k, (x, y) in enumerate([(3, 3), (12, 3), (7, 4)]):
@@ -90,9 +94,9 @@ def test_policy_groups_in_two_network_namespaces_drive_one_bridge(ros, tmp_path,
             'pose_type': 'amcl' if k == 1 else 'odometry'})
     ros.start('manager_node', env=env, params={
         'scenario': scenario_file(tmp_path, ['half0', 'half1', 'entire']), 'n_agents': 3})
-    groups = {namespaces[0]: '0', namespaces[1]: '1,2'}
-    policies = [ros.start('policy_node', env=env, prefix=['ip', 'netns', 'exec', ns],
-                          extra=['--agents', agents]) for ns, agents in groups.items()]
+    policies = [ros.start('policy_node', env={**env, 'ROS_STATIC_PEERS': here},
+                          prefix=['ip', 'netns', 'exec', ns], extra=['--agents', agents])
+                for (ns, here, _there), agents in zip(namespaces, ('0', '1,2'))]
     done = subprocess.run([sys.executable, '-c', CHECKER, '120'], env=env, capture_output=True,
                           text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr + ros.logs()
