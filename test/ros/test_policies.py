@@ -352,7 +352,9 @@ def test_publish_saliency_gives_a_map_per_stream_stamped_like_the_goal(ros):
         ros.node.create_subscription(OccupancyGrid, f'/agent_1/saliency/{s}', maps[s].append,
                                      qos.STATE)
     ros.node.create_subscription(PoseStamped, '/agent_1/goal_pose', goals.append, qos.STATE)
-    ros.start('sim_node', params={'episodes': 1, 'episode_steps': 15, 'max_rate_hz': 20.0})
+    # episodes 0: states until the maps came (the saliency publishers appear with the first
+    # decision, so this reader misses the first few while it discovers them)
+    ros.start('sim_node', params={'episodes': 0, 'episode_steps': 15, 'max_rate_hz': 20.0})
     ros.start('manager_node')
     ros.start('policy_node', extra=['--agents', '0,1,2,3'],
               params={'policy': 'untrained_sfda7', 'publish_saliency': True})
