@@ -411,12 +411,18 @@ def test_sigint_at_any_time_ends_every_node(ros, delay):
         assert 'Traceback' not in proc.output(), proc.output()
 
 
+def run_python(ros, code: str):
+    """Run `code` in a fresh interpreter with the test's ROS environment (rc, stdout, stderr)."""
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, '-c', code], env=ros.env, capture_output=True,
+                          text=True, timeout=60)
+
+
 def test_executor_built_after_a_signal_leaves_no_traceback(ros):
     """Ctrl-C while rclpy builds the executor (seen on Jazzy 0.3 s into start-up): rclpy's
     __init__ fails before it sets `_sigint_gc`, and its __del__ then printed an AttributeError
     traceback at exit. make_executor's executor fails without one; the failure still raises."""
-    import subprocess
-    import sys
     code = ('import gc, rclpy\n'
             'from sfda_ros.ros.process import make_executor\n'
             'rclpy.init()\n'
@@ -427,8 +433,7 @@ def test_executor_built_after_a_signal_leaves_no_traceback(ros):
             '    print("raised", type(exc).__name__)\n'
             'gc.collect()\n'
             'print("clean end")\n')
-    done = subprocess.run([sys.executable, '-c', code], env=ros.env, capture_output=True,
-                          text=True, timeout=60)
+    done = run_python(ros, code)
     assert 'raised' in done.stdout and 'clean end' in done.stdout, done.stdout + done.stderr
     assert 'Traceback' not in done.stderr, done.stderr
 
@@ -437,8 +442,6 @@ def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
     """Ctrl-C between rclpy.init and the node's construction: rclpy's handler shuts the context
     down, the node's constructor raises RCLError; main() ends quietly instead of a traceback.
     Any other failure still propagates."""
-    import subprocess
-    import sys
     code = ('import rclpy\n'
             'from rclpy.node import Node\n'
             'from sfda_ros.ros.process import spin_single_node\n'
@@ -450,8 +453,7 @@ def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
             'spin_single_node(interrupted, "t")\n'
             'print("clean end")\n'
             'spin_single_node(broken, "t")\n')
-    done = subprocess.run([sys.executable, '-c', code], env=ros.env, capture_output=True,
-                          text=True, timeout=60)
+    done = run_python(ros, code)
     assert 'clean end' in done.stdout, done.stdout + done.stderr
     assert done.returncode == 1 and 'RuntimeError: a real bug' in done.stderr
     assert done.stderr.count('Traceback') == 1, done.stderr
