@@ -30,6 +30,7 @@ import sys
 import time
 
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.recording import (message_definition, offered_qos_yaml, RecordingError,
@@ -64,7 +65,6 @@ def recorded_topics(n_agents: int) -> list[tuple[str, type, bool]]:
     """(topic, message type, latched) of everything `record` takes."""
     from geometry_msgs.msg import PoseArray, PoseStamped
     from nav_msgs.msg import OccupancyGrid
-    from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
     from sfda_ros.msg import EpisodeSummary
     topics = [('/map', OccupancyGrid, True), ('/objects', OccupancyGrid, False),
@@ -109,7 +109,6 @@ class RecordNode(Node):
             self.subscriptions_made += made
             if topic in ('/objects', '/agents/poses') or topic.endswith('/goal_pose'):
                 self.per_step += made
-        from std_msgs.msg import String
         self.pub_ready = self.create_publisher(String, '/record/ready', qos.LATCHED)
         self.matched_at = None
         self.ready_timer = self.create_timer(0.1, self.check_ready)
@@ -124,7 +123,6 @@ class RecordNode(Node):
         self.matched_at = self.matched_at or now
         if now - self.matched_at < READY_SETTLE:
             return
-        from std_msgs.msg import String
         self.ready_timer.cancel()
         self.pub_ready.publish(String(data=f'recording into {self.path}'))
         self.get_logger().info('matched the publishers of the state and every goal: ready')
