@@ -38,7 +38,7 @@ install(DIRECTORY config launch models rviz DESTINATION share/${PROJECT_NAME})
 
 # Executables where `ros2 run` looks (lib/<package>): thin wrappers of sfda_ros.launcher, the
 # same names as its EXECUTABLES (test/test_launcher.py checks the two lists agree).
-set(SFDA_EXECUTABLES sim manager policy dc fleet_bridge standin_robot viz record replay bringup train imitate
+set(SFDA_EXECUTABLES sim manager policy dc fleet_bridge standin_robot standin_tasks viz record replay bringup train imitate
     evaluate compare baselines reproduce)
 foreach(exe ${SFDA_EXECUTABLES})
   file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/bin/${exe}"

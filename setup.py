@@ -50,6 +50,7 @@ setup(
             'dc = sfda_ros.launcher:dc',
             'fleet_bridge = sfda_ros.launcher:fleet_bridge',
             'standin_robot = sfda_ros.launcher:standin_robot',
+            'standin_tasks = sfda_ros.launcher:standin_tasks',
             'viz = sfda_ros.launcher:viz',
             'record = sfda_ros.launcher:record',
             'replay = sfda_ros.launcher:replay',

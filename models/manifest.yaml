@@ -8,6 +8,8 @@
 #                    episodes, and the team reward above zero
 #   team_sizes:      (N-independent policies) other team sizes it must drive, each at
 #                    min_vs_random times the random policy's objects
+#   maps:            (map-independent policies) the maps every check plays instead of the
+#                    checkpoint's own: held-out procedural maps it never trained on
 #   min_vs_local_adc_greedy: the network alone (loop guard, no area guard) earns at least this
 #                    share of the reward of local_adc_greedy, the script with its information
 sfda7_iqn.pt:
@@ -41,3 +43,9 @@ sfda7_teacher.pt:
   min_vs_random: 5.0
   team_sizes: [2, 6]
   min_vs_local_adc_greedy: 0.95     # it has 1.04 on the check (184.6 vs 177.9)
+sfda7_anymap.pt:
+  kind: sfda7
+  maps: [procedural/1001, procedural/rooms/60x36/1002, procedural/aisles/36x20/1003]
+  min_compliance: 0.9
+  min_vs_random: 5.0
+  team_sizes: [3, 6]

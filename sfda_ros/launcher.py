@@ -32,6 +32,7 @@ EXECUTABLES = {
     'dc': 'sfda_ros.ros.dc_cli',
     'fleet_bridge': 'sfda_ros.ros.fleet_bridge_node',
     'standin_robot': 'sfda_ros.ros.standin_robot_node',
+    'standin_tasks': 'sfda_ros.ros.standin_tasks_node',
     'viz': 'sfda_ros.ros.viz_node',
     'record': 'sfda_ros.ros.record_node',
     'replay': 'sfda_ros.ros.replay',

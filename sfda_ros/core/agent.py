@@ -47,19 +47,22 @@ def greedy_policy_actions(net: SfdaNet, local_view: torch.Tensor, positions: tor
                           dc, adc, n_quantiles: int,
                           generator: torch.Generator | None = None,
                           avoid: torch.Tensor | None = None,
-                          memory: torch.Tensor | None = None) -> torch.Tensor:
+                          memory: torch.Tensor | None = None, walls=None) -> torch.Tensor:
     """argmax_a mean_k Z_tau_k(s, a) for inputs already laid out (G, b, ...) -> (G, b);
     `avoid` (G, b, A) bool masks actions out (iqn.greedy_actions); `memory` (G, b, X, Y) the
-    seen-memory planes of a model with model.memory."""
+    seen-memory planes of a model with model.memory; `walls` the wall planes (dense or Planes)
+    of a model with model.map_stream."""
     g, b = local_view.shape[:2]
     taus = torch.rand(g, b, n_quantiles, generator=generator, device=local_view.device)
-    return greedy_actions(net(local_view, positions, dc, adc, taus, memory=memory), avoid)
+    return greedy_actions(net(local_view, positions, dc, adc, taus, memory=memory,
+                              walls=walls), avoid)
 
 
 def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         epsilon: float, n_quantiles: int, rng: np.random.Generator,
         generator: torch.Generator | None = None, device='cpu',
-        avoid: np.ndarray | None = None, memory: np.ndarray | None = None) -> np.ndarray:
+        avoid: np.ndarray | None = None, memory: np.ndarray | None = None,
+        walls: np.ndarray | None = None) -> np.ndarray:
     """Epsilon-greedy joint action, batched over all B * N agents.
 
     Args:
@@ -73,6 +76,7 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
         rng: draws the exploration; generator: draws the taus.
         avoid: optional (B, N, A) bool, greedy actions not to take (core/loops.py).
         memory: (B, N, X, Y) seen-memory planes (models with model.memory), else None.
+        walls: (X, Y) bool walls of the map (models with model.map_stream), else None.
     Returns:
         (B, N) int64 actions.
     """
@@ -97,9 +101,19 @@ def act(net: SfdaNet, local_view: np.ndarray, positions: np.ndarray, dc, adc,
                                    prep(positions, torch.int64), prep_planes(dc),
                                    prep_planes(adc), n_quantiles, generator,
                                    None if avoid is None else prep(avoid, torch.bool),
-                                   None if memory is None else prep(memory, torch.float32))
+                                   None if memory is None else prep(memory, torch.float32),
+                                   wall_planes(walls, g, b * n // g, device)
+                                   if net.has_map else None)
     greedy = from_members(greedy, b, n).cpu().numpy()
     return np.where(explore, random_actions, greedy)
+
+
+def wall_planes(walls: np.ndarray | None, n_members: int, batch: int, device='cpu') -> Planes:
+    """The one wall plane (X, Y) of a map as Planes for (G, b) samples (model.map_stream)."""
+    if walls is None:
+        raise ValueError('a model with model.map_stream needs the map walls')
+    table = torch.as_tensor(np.asarray(walls, dtype=np.float32), device=device).unsqueeze(0)
+    return Planes(table, torch.zeros(n_members, batch, dtype=torch.int64, device=device))
 
 
 class Learner:

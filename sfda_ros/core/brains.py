@@ -52,6 +52,16 @@ class ScriptedBrain:
         return int(actions[0, agent])
 
 
+def on_map(grid: np.ndarray, map_shape: tuple[int, int]) -> np.ndarray:
+    """A (W_X, W_Y) working-grid map (model.working_grid) read at the cells of a (X, Y) map:
+    each cell takes the value of the working cell holding its centre. Unchanged if equal."""
+    if tuple(grid.shape) == tuple(map_shape):
+        return grid
+    xs = ((2 * np.arange(map_shape[0]) + 1) * grid.shape[0]) // (2 * map_shape[0])
+    ys = ((2 * np.arange(map_shape[1]) + 1) * grid.shape[1]) // (2 * map_shape[1])
+    return grid[np.ix_(xs, ys)]
+
+
 class ModelBrain:
     """A single-agent sfDA6-X / sfDA7-X network (G = 1), greedy over the IQN quantile means.
 
@@ -78,10 +88,7 @@ class ModelBrain:
         self.walls = None
         self.guards = None          # core.guards.Guards of this agent, when any is enabled
         self.seen = None            # core.observation.SeenMemory (networks with a memory)
-        self.last_inputs = None     # (position, DC, ADC, memory) of the last decision
-        if net.has_memory:
-            from sfda_ros.core.observation import SeenMemory
-            self.seen = SeenMemory(1, 1, net.grid_shape, config.game.view_size)
+        self.last_inputs = None     # (position, DC, ADC, memory, walls) of the last decision
 
     def enable_loop_guard(self, memory: int) -> None:
         self.set_execution(dataclasses.replace(self.execution, loop_guard=True,
@@ -132,7 +139,8 @@ class ModelBrain:
 
     def inputs(self, agent: int, walls, objects, positions, dc, adc):
         """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None,
-        seen memory (1, 1, X, Y) or None). Called once per decision: it advances the memory."""
+        seen memory (1, 1, X, Y) or None, walls (1, 1, X, Y) float or None (model.map_stream)).
+        Called once per decision: it advances the memory."""
         if self.needs_adc and self.adc_factor != 1.0:
             adc = adc * np.float32(self.adc_factor)
         from sfda_ros.core.observation import local_views
@@ -140,11 +148,16 @@ class ModelBrain:
         view = local_views(walls, objects[None], positions[None], game.view_size,
                            game.agent_channels, observers=[agent])          # (1, 1, C, R, R)
         memory = None
+        if self.net.has_memory and (self.seen is None or
+                                    self.seen.shape[2:] != tuple(np.shape(walls))):
+            from sfda_ros.core.observation import SeenMemory
+            self.seen = SeenMemory(1, 1, np.shape(walls), game.view_size)  # this map's cells
         if self.seen is not None:
             self.seen.update(positions[agent][None, None])
             memory = self.seen.planes(self.net.config.memory_decay)
         out = (view, positions[agent][None, None], dc[None, None],
-               adc[None, None] if self.needs_adc else None, memory)
+               adc[None, None] if self.needs_adc else None, memory,
+               np.asarray(walls, np.float32)[None, None] if self.net.has_map else None)
         self.last_inputs = out[1:]
         return out
 
@@ -160,13 +173,15 @@ class ModelBrain:
         def tensor(array, dtype):
             return None if array is None else torch.as_tensor(array, device=self.device).to(
                 dtype)
-        position, dc, adc, memory = self.last_inputs
+        position, dc, adc, memory, walls = self.last_inputs
         with torch.no_grad():
             _, attention = self.net.conditional(
                 tensor(position, torch.long), tensor(dc, torch.float32),
                 tensor(adc, torch.float32), want_saliency=True,
-                memory=tensor(memory, torch.float32))
-        return {name: saliency_grid(a[0, 0], self.net.grid_shape, self.net.config.cond_patch)
+                memory=tensor(memory, torch.float32), walls=tensor(walls, torch.float32))
+        map_shape = tuple(np.shape(dc)[-2:])
+        return {name: on_map(saliency_grid(a[0, 0], self.net.grid_shape,
+                                           self.net.config.cond_patch), map_shape)
                 for name, a in attention.items() if a is not None}
 
     def taus(self):
@@ -176,10 +191,10 @@ class ModelBrain:
 
     def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
         from sfda_ros.core.iqn import greedy_actions
-        view, position, dc_in, adc_in, memory = self.inputs(agent, walls, objects, positions,
-                                                            dc, adc)
+        view, position, dc_in, adc_in, memory, wall_plane = self.inputs(
+            agent, walls, objects, positions, dc, adc)
         quantiles = self.cache(view, position, dc_in, adc_in, self.taus(),
-                               memory)                                     # (1, 1, T, A)
+                               memory, wall_plane)                         # (1, 1, T, A)
         action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc,
                                                           objects))[0, 0])
         self.record(action)
@@ -265,7 +280,7 @@ class TeamBatch:
             self.decide_shared(pending)
             return
         template = next(iter(pending.values()))[2]
-        stacked = [[] for _ in template]        # view, position, DC, ADC, memory: a row each
+        stacked = [[] for _ in template]        # view, position, DC, ADC, memory, walls
         taus = []
         avoid = torch.zeros(len(self.nodes), 1, len(ACTION_DELTAS), dtype=torch.bool)
         for g, node in enumerate(self.nodes):
@@ -276,10 +291,10 @@ class TeamBatch:
                 column.append(value if entry or like is None else np.zeros_like(like))
             node_taus = node.brain.taus()       # drawn for absent members too: one per state
             taus.append(node_taus if entry else torch.zeros_like(node_taus))
-        view, position, dc, adc, memory = (None if column[0] is None
-                                           else np.concatenate(column) for column in stacked)
+        view, position, dc, adc, memory, walls = (
+            None if column[0] is None else np.concatenate(column) for column in stacked)
         quantiles = self.cache(view, position, dc, adc, torch.cat(taus),
-                               memory)                                     # (G, 1, T, A)
+                               memory, walls)                              # (G, 1, T, A)
         actions = greedy_actions(quantiles, avoid)[:, 0].tolist()
         for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)
@@ -297,7 +312,7 @@ class TeamBatch:
             if node.agent in pending:
                 deciding.append(pending[node.agent])
                 taus.append(node_taus)
-        view, position, dc, adc, memory = (
+        view, position, dc, adc, memory, walls = (
             None if column[0] is None else np.concatenate(column, axis=1)
             for column in zip(*(entry[2] for entry in deciding)))
         avoid = torch.zeros(1, len(deciding), len(ACTION_DELTAS), dtype=torch.bool)
@@ -305,7 +320,7 @@ class TeamBatch:
             if entry[4] is not None:
                 avoid[0, b] = entry[4][0, 0]
         quantiles = self.cache(view, position, dc, adc, torch.cat(taus, dim=1),
-                               memory)                                     # (1, k, T, A)
+                               memory, walls)                              # (1, k, T, A)
         actions = greedy_actions(quantiles, avoid)[0].tolist()
         for (node, stamp, _inputs, positions, _avoid), action in zip(deciding, actions):
             node.brain.record(action)
@@ -347,7 +362,8 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
     else:
         raise CheckpointError(f'checkpoint {path!r} was trained for {len(nets)} agents; there '
                               f'is no network for agent {agent}')
-    if grid_shape is not None and tuple(net.grid_shape) != tuple(grid_shape):
+    if grid_shape is not None and not net.map_independent and \
+            tuple(net.grid_shape) != tuple(grid_shape):
         raise CheckpointError(f'checkpoint {path!r} was trained on a {net.grid_shape} map; '
                               f'/map is {tuple(grid_shape)}')
     return ModelBrain(net, config, seed + agent, device)

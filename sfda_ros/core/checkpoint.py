@@ -182,15 +182,20 @@ the users' policy (trained by the privileged teacher, any DC shape and team size
 IQN users' policy, then the faithful sfDA7."""
 
 
-def shipped_policy() -> str:
-    """Path of the first of SHIPPED_POLICIES in models/ (share/sfda_ros/models when
-    installed), or '' when none is there."""
+MAP_INDEPENDENT_POLICY = 'sfda7_anymap.pt'
+"""The shipped policy that plays any map (model.working_grid): what a node takes by default
+when the map is not the one SHIPPED_POLICIES were trained on."""
+
+
+def shipped_policy(map_independent: bool = False) -> str:
+    """Path of the first of SHIPPED_POLICIES (or, map_independent, of MAP_INDEPENDENT_POLICY)
+    in models/ (share/sfda_ros/models when installed), or '' when none is there."""
     from sfda_ros.core.data_files import package_share_dir
     try:
         folder = os.path.join(package_share_dir(), 'models')
     except FileNotFoundError:
         return ''
-    for name in SHIPPED_POLICIES:
+    for name in (MAP_INDEPENDENT_POLICY,) if map_independent else SHIPPED_POLICIES:
         if os.path.isfile(os.path.join(folder, name)):
             return os.path.join(folder, name)
     return ''

@@ -35,6 +35,9 @@ class GameConfig:
     """N, number of agents (paper: 4)."""
     n_objects: int = 80
     """Objects kept in the world; a collected one respawns at once (paper/baseline: 80)."""
+    object_density: float = 0.0
+    """Beyond the paper: > 0 keeps round(object_density x object cells) objects instead of
+    n_objects, the same density on maps of any size (the paper's map: 80 / 1000 = 0.08)."""
     episode_steps: int = 200
     """H, steps per episode (paper: 200)."""
     view_size: int = 7
@@ -90,6 +93,15 @@ class ModelConfig:
     the observation is the paper's."""
     memory_decay: float = 0.98
     """Per-step decay of the seen memory (0.98: a cell seen 34 steps ago reads 0.5)."""
+    working_grid: tuple = ()
+    """Beyond the paper: () builds the conditional streams for the training map's grid (the
+    paper; the checkpoint then plays that map only). [W_X, W_Y] makes the network
+    map-independent: the conditional planes of any map are resampled to W_X x W_Y cells (area
+    average) and the agent's cell to the working cell holding its centre, while the local view
+    and the local planes stay at the map's own cells (docs/TRAINING.md)."""
+    map_stream: bool = False
+    """Beyond the paper: one more conditional stream over the map's walls (1 wall, 0 free),
+    so a network that plays many maps sees the one it is on."""
 
 
 @dataclass(frozen=True)
@@ -217,6 +229,12 @@ class ImitationConfig:
     the teacher labels the states the deployed policy visits."""
     team_sizes: tuple = ()
     """Team sizes played every round (N-independent students); () means (game.n_agents,)."""
+    maps: tuple = ()
+    """Maps played every round (names or paths, as game.map); () means (game.map,). More than
+    one map needs a map-independent student (model.working_grid)."""
+    procedural_maps: int = 0
+    """Also play the procedural maps procedural/0 ... procedural/<this - 1> (core/procedural.py;
+    seeds from 1000 on are held out for evaluation)."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +253,7 @@ class Config:
         checks = [
             (g.n_agents >= 1, 'game.n_agents', g.n_agents, '>= 1'),
             (g.n_objects >= 0, 'game.n_objects', g.n_objects, '>= 0'),
+            (0 <= g.object_density < 1, 'game.object_density', g.object_density, 'in [0, 1)'),
             (g.cell_size >= 0 and g.cell_size != float('inf'), 'game.cell_size', g.cell_size,
              'a finite number of metres >= 0'),
             (g.episode_steps >= 1, 'game.episode_steps', g.episode_steps, '>= 1'),
@@ -252,6 +271,10 @@ class Config:
             (m.adc_scale >= 0, 'model.adc_scale', m.adc_scale, '>= 0'),
             (m.memory in ('', 'seen'), 'model.memory', m.memory, "'' or 'seen'"),
             (0 < m.memory_decay < 1, 'model.memory_decay', m.memory_decay, 'in (0, 1)'),
+            (m.working_grid == () or (len(m.working_grid) == 2 and all(
+                isinstance(v, int) and v >= m.cond_patch for v in m.working_grid)),
+             'model.working_grid', m.working_grid,
+             '[] or [W_X, W_Y], integers of at least model.cond_patch'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),
@@ -286,6 +309,10 @@ class Config:
             (im.updates_per_round >= 0, 'imitation.updates_per_round', im.updates_per_round,
              '>= 0'),
             (im.batch_group >= 1, 'imitation.batch_group', im.batch_group, '>= 1'),
+            (0 <= im.procedural_maps <= 1000, 'imitation.procedural_maps', im.procedural_maps,
+             'in [0, 1000] (seeds from 1000 on are held out)'),
+            (len(im.maps) + im.procedural_maps <= 1 or bool(m.working_grid), 'imitation.maps',
+             im.maps, 'one map unless model.working_grid makes the student map-independent'),
             (im.lr_end >= 0, 'imitation.lr_end', im.lr_end, '>= 0'),
             (im.loss in ('margin', 'ce'), 'imitation.loss', im.loss, "'margin' or 'ce'"),
             (im.margin > 0, 'imitation.margin', im.margin, '> 0'),

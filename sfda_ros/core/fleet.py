@@ -321,3 +321,19 @@ class FleetTracker:
         robot.awaiting_since, robot.covered_by = None, None
         robot.goals += 1
         return GoalVerdict.FORWARD
+
+
+def top_up_tasks(open_tasks: np.ndarray, walls: np.ndarray, count: int,
+                 rng: np.random.Generator) -> np.ndarray:
+    """A stand-in task source's next task set: the open tasks (X, Y) bool, plus new tasks on
+    random free cells that hold none until `count` are open (fewer when the map runs out).
+
+    Returns (K, 2) int [x, y] cells, the open ones first (as they were, in cell order).
+    """
+    open_cells = np.argwhere(open_tasks & ~walls)
+    missing = count - len(open_cells)
+    if missing <= 0:
+        return open_cells
+    candidates = np.argwhere(~walls & ~open_tasks)
+    picks = rng.choice(len(candidates), size=min(missing, len(candidates)), replace=False)
+    return np.concatenate([open_cells, candidates[np.sort(picks)]])

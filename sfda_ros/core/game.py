@@ -93,8 +93,10 @@ class Game:
         if len(env_ids) != n_envs or n_envs < 1:
             raise GameError(f'env_ids {env_ids} must list n_envs = {n_envs} ids')
         self._object_cells = np.flatnonzero(world.object_area)
-        if config.n_objects > len(self._object_cells) - config.n_agents:
-            raise GameError(f'{config.n_objects} objects do not fit in the '
+        self.n_objects = config.n_objects if config.object_density <= 0 else \
+            max(1, round(config.object_density * len(self._object_cells)))
+        if self.n_objects > len(self._object_cells) - config.n_agents:
+            raise GameError(f'{self.n_objects} objects do not fit in the '
                             f'{len(self._object_cells)} object cells of map {world.name!r}')
         self.world = world
         self.config = config
@@ -125,7 +127,7 @@ class Game:
         occupied = self._flat(self.positions)
         for k, rng in enumerate(self.rngs):
             free = np.setdiff1d(self._object_cells, occupied[k])
-            flat_objects[k, rng.choice(free, self.config.n_objects, replace=False)] = True
+            flat_objects[k, rng.choice(free, self.n_objects, replace=False)] = True
         self.t = 0
         self.episode += 1
 
@@ -249,7 +251,7 @@ class Game:
         flat_objects = self.objects.reshape(self.n_envs, -1)
         occupied = self._flat(self.positions)
         cells = self._object_cells
-        sparse = self.config.n_objects + self.n_agents <= len(cells) // 2
+        sparse = self.n_objects + self.n_agents <= len(cells) // 2
         for env in np.flatnonzero(counts):
             rng, objects_here, agents_here = self.rngs[env], flat_objects[env], occupied[env]
             if sparse:

@@ -65,10 +65,11 @@ class EncodedPlanes(NamedTuple):
     """(G, B) int64 rows."""
 
 
-def stream_names(kind: str, memory: str = '') -> tuple[str, ...]:
+def stream_names(kind: str, memory: str = '', map_stream: bool = False) -> tuple[str, ...]:
     """Conditional streams of a model kind: sfda6 (position, dc), sfda7 (+ adc); a model
-    with a memory (model.memory) has a 'memory' stream last."""
-    extra = ('memory',) if memory else ()
+    with a memory (model.memory) has a 'memory' stream, then one with model.map_stream a
+    'map' stream, last."""
+    extra = (('memory',) if memory else ()) + (('map',) if map_stream else ())
     if kind == 'sfda6':
         return ('position', 'dc') + extra
     if kind == 'sfda7':
@@ -80,7 +81,8 @@ def stream_width(config: ModelConfig) -> int:
     """Width C_m of every conditional stream (see the module docstring)."""
     if config.cond_dim > 0:
         return config.cond_dim
-    width = (config.embed_dim // len(stream_names(config.kind, config.memory))) // config.n_heads
+    width = (config.embed_dim // len(stream_names(config.kind, config.memory, config.map_stream))
+             ) // config.n_heads
     return max(1, width) * config.n_heads
 
 
@@ -202,6 +204,28 @@ def pad_and_patch(planes: torch.Tensor, patch: int) -> torch.Tensor:
     return patches.reshape(*lead, px * py, patch * patch)
 
 
+def to_working_grid(planes: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+    """(..., X, Y) planes of any map -> (..., W_X, W_Y) by area averaging (model.working_grid;
+    adaptive average pooling, which also upsamples a map smaller than the grid). Unchanged when
+    the map already has the grid's shape."""
+    if tuple(planes.shape[-2:]) == tuple(grid):
+        return planes
+    lead = planes.shape[:-2]
+    flat = planes.reshape(-1, 1, *planes.shape[-2:]).float()
+    return F.adaptive_avg_pool2d(flat, tuple(grid)).reshape(*lead, *grid)
+
+
+def working_cells(positions: torch.Tensor, map_shape: tuple[int, int],
+                  grid: tuple[int, int]) -> torch.Tensor:
+    """(..., 2) int cells of a (X, Y) map -> the (W_X, W_Y) grid's cells holding their
+    centres: u = floor((x + 1/2) W_X / X). The identity when the shapes are equal."""
+    if tuple(map_shape) == tuple(grid):
+        return positions
+    scale = torch.tensor([grid[0], grid[1]], device=positions.device)
+    size = torch.tensor([map_shape[0], map_shape[1]], device=positions.device)
+    return torch.div((2 * positions.long() + 1) * scale, 2 * size, rounding_mode='floor')
+
+
 def saliency_grid(attention: torch.Tensor, grid_shape: tuple[int, int],
                   patch: int) -> np.ndarray:
     """One stream's saliency as a map: the attention of its saliency token over its patches,
@@ -276,10 +300,15 @@ class SfdaNet(nn.Module):
         self.view_size = view_size
         self.adc_scale = float(adc_scale)
         self.n_actions = n_actions
-        self.streams_order = stream_names(config.kind, config.memory)
+        self.streams_order = stream_names(config.kind, config.memory, config.map_stream)
         self.has_memory = 'memory' in self.streams_order
+        self.has_map = 'map' in self.streams_order
+        self.map_independent = bool(config.working_grid)
+        if self.map_independent:
+            self.grid_shape = tuple(int(v) for v in config.working_grid)
         # local_planes: the windows of the DC (, ADC, memory) planes join the local channels
-        self.local_plane_names = tuple(n for n in self.streams_order if n != 'position') \
+        self.local_plane_names = tuple(n for n in self.streams_order
+                                       if n not in ('position', 'map')) \
             if config.local_planes else ()
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
@@ -302,6 +331,10 @@ class SfdaNet(nn.Module):
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
         stream = self.streams[name]
+        if isinstance(planes, Planes):
+            planes = Planes(to_working_grid(planes.table, self.grid_shape), planes.index)
+        elif not isinstance(planes, EncodedPlanes):
+            planes = to_working_grid(planes, self.grid_shape)
         if isinstance(planes, EncodedPlanes):
             vectors = planes.vectors
             return torch.gather(vectors, 1, planes.index.unsqueeze(-1).expand(
@@ -322,7 +355,8 @@ class SfdaNet(nn.Module):
         return stream(planes, want_saliency)
 
     def encode_planes(self, name: str, table: torch.Tensor) -> torch.Tensor:
-        """Stream `name` ('dc' or 'adc') applied to every plane of a table (U, X, Y).
+        """Stream `name` ('dc', 'adc' or 'map') applied to every plane of a table (U, X, Y)
+        (of any map for a map-independent network: resampled to its working grid).
 
         Returns (G, U, C_m), to pass as EncodedPlanes(vectors, index) while the weights do
         not change (the learner does this for the target network between syncs).
@@ -330,19 +364,43 @@ class SfdaNet(nn.Module):
         if name == 'adc':
             table = table / self.adc_scale
         g = self.n_members
+        table = to_working_grid(table, self.grid_shape)
         vectors, _ = self.streams[name](table.unsqueeze(0).expand(g, -1, -1, -1))
         return vectors
 
+    @staticmethod
+    def map_shape_of(planes) -> tuple[int, int] | None:
+        """(X, Y) of the map dense planes or a Planes table were drawn on; None if encoded."""
+        if isinstance(planes, EncodedPlanes) or planes is None:
+            return None
+        table = planes.table if isinstance(planes, Planes) else planes
+        return tuple(int(v) for v in table.shape[-2:])
+
+    def check_map(self, map_shape: tuple[int, int] | None) -> None:
+        """ValueError unless this network plays a map of this shape."""
+        if map_shape is not None and not self.map_independent and \
+                tuple(map_shape) != self.grid_shape:
+            raise ValueError(f'this network was built for a {self.grid_shape} map, not '
+                             f'{tuple(map_shape)} (model.working_grid makes one that plays '
+                             'any map)')
+
     def conditional(self, positions: torch.Tensor, dc, adc=None, want_saliency: bool = False,
-                    memory: torch.Tensor | None = None):
+                    memory: torch.Tensor | None = None, walls=None):
         """The conditional module: v^sal (G, B, sum C_m) and per-stream saliency.
 
+        positions are cells of the map the planes were drawn on; a map-independent network
+        (model.working_grid) resamples them and the planes to its grid.
         memory: (G, B, X, Y) seen-memory planes, for a model with model.memory only.
+        walls: (G, B, X, Y) or Planes of the map's walls, for a model with model.map_stream.
         """
         vectors = []
         saliency = {}
+        map_shape = self.map_shape_of(dc)
+        self.check_map(map_shape)
+        cells = positions if map_shape is None else working_cells(positions, map_shape,
+                                                                  self.grid_shape)
         v, saliency['position'] = self.streams['position'].forward_positions(
-            positions, want_saliency)
+            cells, want_saliency)
         vectors.append(v)
         v, saliency['dc'] = self._stream('dc', dc, want_saliency)
         vectors.append(v)
@@ -360,10 +418,16 @@ class SfdaNet(nn.Module):
                 raise ValueError('a model with model.memory needs the memory planes')
             v, saliency['memory'] = self._stream('memory', memory, want_saliency)
             vectors.append(v)
+        if self.has_map:
+            if walls is None:
+                raise ValueError('a model with model.map_stream needs the wall planes')
+            v, saliency['map'] = self._stream('map', walls, want_saliency)
+            vectors.append(v)
         return torch.cat(vectors, dim=-1), saliency
 
     def embed_state(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
-                    want_saliency: bool = False, memory: torch.Tensor | None = None):
+                    want_saliency: bool = False, memory: torch.Tensor | None = None,
+                    walls=None):
         """State embedding h^0_{L_L}.
 
         Args:
@@ -372,6 +436,7 @@ class SfdaNet(nn.Module):
             dc: (G, B, X, Y) float or Planes.
             adc: same, or None for sfda6 (ignored by sfda6).
             memory: (G, B, X, Y) float seen-memory planes (models with model.memory).
+            walls: (G, B, X, Y) float or Planes of the map's walls (model.map_stream).
         Returns:
             (G, B, d) and a saliency dict {stream name: (G, B, heads, I_m + 1),
             'local': (G, B, heads, I_L + 1)} (values None unless want_saliency).
@@ -380,7 +445,7 @@ class SfdaNet(nn.Module):
         assert local_view.shape[2:] == (self.n_local_channels, self.view_size,
                                         self.view_size), local_view.shape
         assert positions.shape == (g, b, 2), positions.shape
-        v_sal, saliency = self.conditional(positions, dc, adc, want_saliency, memory)
+        v_sal, saliency = self.conditional(positions, dc, adc, want_saliency, memory, walls)
         local_view = self.with_local_planes(local_view, positions, dc, adc, memory)
         h, saliency['local'] = self.embed_local(local_view, v_sal, want_saliency)
         return h, saliency
@@ -402,7 +467,8 @@ class SfdaNet(nn.Module):
         offsets = torch.arange(r, device=pos.device)
         xs = pos[..., 0, None] + offsets                                        # (G, B, R)
         ys = pos[..., 1, None] + offsets
-        width = self.grid_shape[1] + 2 * half
+        map_shape = self.map_shape_of(dc) or self.grid_shape
+        width = map_shape[1] + 2 * half
         index = (xs[..., :, None] * width + ys[..., None, :]).flatten(2)         # (G, B, R*R)
         windows = []
         for name in self.local_plane_names:
@@ -450,9 +516,10 @@ class SfdaNet(nn.Module):
 
     def forward(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc,
                 taus: torch.Tensor, want_saliency: bool = False,
-                memory: torch.Tensor | None = None):
+                memory: torch.Tensor | None = None, walls=None):
         """Quantiles Z_tau(s, a): (G, B, T, A); with want_saliency also the saliency dict."""
-        h, saliency = self.embed_state(local_view, positions, dc, adc, want_saliency, memory)
+        h, saliency = self.embed_state(local_view, positions, dc, adc, want_saliency, memory,
+                                       walls)
         quantiles = self.head(h, taus)
         return (quantiles, saliency) if want_saliency else quantiles
 
@@ -512,15 +579,18 @@ class ConditionalCache:
             vector = self.plane_vectors[key] = vectors[member, 0]
         return vector
 
-    def v_sal(self, positions, dc, adc=None, memory=None) -> torch.Tensor:
+    def v_sal(self, positions, dc, adc=None, memory=None, walls=None) -> torch.Tensor:
         """positions (G, B, 2) int, dc (G, B, X, Y), adc like dc or None, memory like dc
-        (models with model.memory; it changes every step, so it is encoded, not cached)
-        (numpy) -> v^sal (G, B, sum C_m), as SfdaNet.conditional computes it."""
-        positions = np.asarray(positions, dtype=np.int64)
+        (models with model.memory; it changes every step, so it is encoded, not cached),
+        walls like dc (models with model.map_stream) (numpy) -> v^sal (G, B, sum C_m), as
+        SfdaNet.conditional computes it."""
+        positions = np.array(positions, dtype=np.int64)             # a writable copy
         g, b, _ = positions.shape
         assert g == self.net.n_members, (g, self.net.n_members)
-        cells = torch.from_numpy(positions[..., 0] * self.net.grid_shape[1]
-                                 + positions[..., 1]).to(self.device)              # (G, B)
+        map_shape = tuple(np.shape(dc)[-2:])
+        self.net.check_map(map_shape)
+        cells = working_cells(torch.from_numpy(positions), map_shape, self.net.grid_shape)
+        cells = (cells[..., 0] * self.net.grid_shape[1] + cells[..., 1]).to(self.device)
         parts = [torch.gather(self.position_table, 1, cells.unsqueeze(-1).expand(
             -1, -1, self.position_table.shape[-1]))]
         names = [('dc', dc)]
@@ -536,13 +606,18 @@ class ConditionalCache:
                 raise ValueError('a model with model.memory needs the memory planes')
             with torch.inference_mode():
                 planes = torch.as_tensor(memory, dtype=torch.float32, device=self.device)
-                parts.append(self.net.streams['memory'](planes)[0])
+                parts.append(self.net._stream('memory', planes, False)[0])
+        if self.net.has_map:
+            if walls is None:
+                raise ValueError('a model with model.map_stream needs the wall planes')
+            parts.append(torch.stack([torch.stack([self._plane_vector('map', m, walls[m, k])
+                                                   for k in range(b)]) for m in range(g)]))
         return torch.cat(parts, dim=-1)
 
     def __call__(self, local_view, positions, dc, adc, taus: torch.Tensor,
-                 memory=None) -> torch.Tensor:
+                 memory=None, walls=None) -> torch.Tensor:
         """Quantiles (G, B, T, A) of SfdaNet.forward; local_view (G, B, C, R, R) numpy or
-        tensor, positions / dc / adc / memory as in v_sal, taus (G, B, T)."""
+        tensor, positions / dc / adc / memory / walls as in v_sal, taus (G, B, T)."""
         with torch.inference_mode():
             view = torch.as_tensor(local_view, dtype=torch.float32, device=self.device)
             if self.net.local_plane_names:
@@ -552,7 +627,7 @@ class ConditionalCache:
                 view = self.net.with_local_planes(
                     view, torch.as_tensor(np.asarray(positions), device=self.device),
                     dense(dc), dense(adc), dense(memory))
-            h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc, memory))
+            h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc, memory, walls))
             return self.net.head(h, taus)
 
 
@@ -603,6 +678,33 @@ def adapt_weights(weights: dict[str, torch.Tensor], source_channels: str, source
             others = per_channel[:, 1:source_n_agents].mean(dim=1, keepdim=True)
             have = torch.cat([per_channel[:, :1], others, per_channel[:, -2:]], dim=1)
             have = have.reshape(g, -1, d)
+        if have.shape != want.shape:
+            raise ValueError(f'{name}: {tuple(have.shape)} does not fit {tuple(want.shape)}')
+        out[name] = have.clone()
+    return out
+
+
+def map_independent_start(weights: dict[str, torch.Tensor],
+                          target: SfdaNet) -> dict[str, torch.Tensor]:
+    """Weights of a fixed-map SfdaNet to start a map-independent one (model.working_grid) of
+    the same streams, widths and token counts, plus a new map stream (model.map_stream).
+
+    Every tensor of the source is taken as it is; the map stream keeps the target's fresh
+    initialisation and phi's rows for it start at zero, so the started network first acts as
+    the source does on its own map (the map stream's output is ignored until it learns).
+    Returns a state dict that target.load_state_dict accepts; ValueError if a shape differs.
+    """
+    out = {}
+    for name, want in target.state_dict().items():
+        if name.startswith('streams.map.'):
+            out[name] = want.clone()
+            continue
+        have = weights.get(name)
+        if have is None:
+            raise ValueError(f'{name}: missing from the source weights')
+        if name == 'phi.weight' and target.has_map and have.shape[1] < want.shape[1]:
+            have = torch.cat([have, torch.zeros(have.shape[0], want.shape[1] - have.shape[1],
+                                                have.shape[2], dtype=have.dtype)], dim=1)
         if have.shape != want.shape:
             raise ValueError(f'{name}: {tuple(have.shape)} does not fit {tuple(want.shape)}')
         out[name] = have.clone()

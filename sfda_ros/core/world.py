@@ -21,7 +21,7 @@ import os
 
 import numpy as np
 
-from sfda_ros.core import maps
+from sfda_ros.core import maps, procedural
 from sfda_ros.core.data_files import load_data_yaml
 
 WALL, OBJECT_CELL, FREE_CELL = '#', '.', '_'
@@ -110,7 +110,10 @@ def load_world(name_or_path: str = 'central_room', cell_size: float = 0.0) -> Wo
     A map_server YAML (it has `image`) is tiled with cells of `cell_size` metres (0: one cell
     per pixel); every free cell may hold objects and the start cells are spread over the
     largest free region (core/maps.py). ASCII maps have fixed cells: cell_size must be 0.
+    'procedural/...' names a generated facility map (core/procedural.py).
     """
+    if name_or_path.startswith(procedural.PREFIX + '/'):
+        return procedural_world(name_or_path)
     path, data = load_data_yaml(name_or_path, 'maps', WorldError, 'map')
     name = os.path.splitext(os.path.basename(path))[0]
     if isinstance(data, dict) and 'image' in data:
@@ -132,3 +135,18 @@ def load_world(name_or_path: str = 'central_room', cell_size: float = 0.0) -> Wo
                          f'({cell_size}) applies to map_server maps only')
     name = str(data.get('name', name))
     return World.from_ascii(data['rows'], data['start_cells'], name=name)
+
+
+def procedural_world(spec: str) -> World:
+    """The World of a procedural map spec (core/procedural.py): objects may appear on every
+    cell of the largest connected free region, the start cells are spread over it."""
+    try:
+        kind, size, seed = procedural.parse_spec(spec)
+    except procedural.ProceduralMapError as exc:
+        raise WorldError(str(exc)) from exc
+    walls = procedural.generate(kind, size, seed)
+    region = procedural.largest_region(walls)
+    starts = maps.spread_start_cells(walls)
+    chars = np.where(walls, WALL, np.where(region, OBJECT_CELL, FREE_CELL))
+    rows = [''.join(chars[:, y]) for y in range(walls.shape[1] - 1, -1, -1)]
+    return World.from_ascii(rows, starts, name=spec)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
 import time
 
@@ -127,6 +128,8 @@ class PolicyNode(Node):
             import torch
             if p['threads'] > 0:
                 torch.set_num_threads(p['threads'])
+            # the shipped default may give way to the map-independent policy on another map
+            self.shipped_default = p['policy'] == 'checkpoint' and not p['checkpoint']
             if p['policy'] == 'checkpoint':   # fail fast, before any topic arrives
                 if not p['checkpoint']:
                     from sfda_ros.core.checkpoint import shipped_policy
@@ -228,12 +231,36 @@ class PolicyNode(Node):
             self.set_brain(self.make_model_brain())
         else:
             self.apply_guards()          # the area guards need the walls
-        grid = getattr(getattr(self.brain, 'net', None), 'grid_shape', None)
+        net = getattr(self.brain, 'net', None)
+        grid = None if net is None or net.map_independent else net.grid_shape
+        if grid is not None and tuple(grid) != cv.info_shape(msg.info) and \
+                getattr(self, 'shipped_default', False):
+            self.take_map_independent_policy(grid, cv.info_shape(msg.info))
+            grid = None
         if grid is not None and tuple(grid) != cv.info_shape(msg.info):
             raise CheckpointError(f"{self.p['checkpoint'] or self.p['policy']}: the model was "
                                   f'built for a {tuple(grid)} map; /map is '
                                   f'{cv.info_shape(msg.info)}')
         take_up_backlog(self, self.backlog, 'DC / ADC')
+
+    def take_map_independent_policy(self, grid, shape) -> None:
+        """The shipped default plays the map it was trained on only: on another map, take the
+        shipped map-independent policy (core.checkpoint.MAP_INDEPENDENT_POLICY) instead."""
+        from sfda_ros.core.checkpoint import shipped_policy
+        path = shipped_policy(map_independent=True)
+        if not path:
+            raise CheckpointError(f"{self.p['checkpoint']}: the model was built for a "
+                                  f'{tuple(grid)} map; /map is {shape}, and no shipped '
+                                  'map-independent policy is installed')
+        self.get_logger().info(
+            f"the shipped {os.path.basename(self.p['checkpoint'])} plays the {tuple(grid)} "
+            f'map only; /map is {shape}: taking the shipped map-independent '
+            f'{os.path.basename(path)}')
+        self.p['checkpoint'] = path
+        self.set_brain(checkpoint_brain(path, self.agent, None, self.p['seed'],
+                                        self.p['device']))
+        if self.p['n_agents']:
+            self.brain.fit_team(self.p['n_agents'], path)
 
     def make_model_brain(self):
         p = self.p

@@ -1,7 +1,8 @@
 """The product figures: a policy as the node plays it, beside the scripts that see what it sees.
 
     compare --checkpoint models/sfda7_teacher.pt [--seeds 101 102 103 104]
-            [--scenario paper_biased ...] [--episodes-per-seed 16] [--out FILE.md] [--json F]
+            [--scenario paper_biased ...] [--episodes-per-seed 16] [--map MAP ...]
+            [--out FILE.md] [--json F]
 
 For every scenario (default: the paper's and the users' families) and every held-out seed, one
 rollout per player; each player's figures are the mean +- standard error over the seeds:
@@ -62,8 +63,18 @@ def act_fn(player: str, net, config, seed: int):
     return scripted_policy(player, seed)
 
 
-def run(net, config, players, scenarios, seeds, episodes_per_seed: int, n_envs: int = 16):
-    """{scenario: {player: [summarize() record per seed]}}."""
+def run(net, config, players, scenarios, seeds, episodes_per_seed: int, n_envs: int = 16,
+        maps=()):
+    """{scenario: {player: [summarize() record per seed]}}; with `maps` (map names, for a
+    map-independent checkpoint) every scenario on every map, keyed '<scenario> on <map>'."""
+    if maps:
+        out = {}
+        for name in maps:
+            on_map = dataclasses.replace(config, game=dataclasses.replace(config.game,
+                                                                          map=name))
+            part = run(net, on_map, players, scenarios, seeds, episodes_per_seed, n_envs)
+            out.update({f'{scenario} on {name}': v for scenario, v in part.items()})
+        return out
     game = config.game
     world = load_world(game.map, game.cell_size)
     out = {}
@@ -121,6 +132,9 @@ def main(argv=None) -> int:
     parser.add_argument('--players', nargs='+', default=list(PLAYERS), choices=PLAYERS)
     parser.add_argument('--episodes-per-seed', type=int, default=16)
     parser.add_argument('--n-envs', type=int, default=16)
+    parser.add_argument('--map', action='append', default=None,
+                        help="play on this map instead of the checkpoint's (repeatable; a "
+                             'map-independent checkpoint plays any, e.g. procedural/1000)')
     parser.add_argument('--out', help='write the markdown tables here as well')
     parser.add_argument('--json', help='write every record here')
     args = parser.parse_args(argv)
@@ -129,7 +143,7 @@ def main(argv=None) -> int:
         data = load_checkpoint(args.checkpoint)
         net = build_net(data, args.checkpoint)
         results = run(net, data['config_object'], args.players, args.scenario or FAMILIES,
-                      args.seeds, args.episodes_per_seed, args.n_envs)
+                      args.seeds, args.episodes_per_seed, args.n_envs, args.map or ())
     except (CheckpointError, DCError, WorldError, FileNotFoundError) as exc:
         print(f'compare: {exc}', file=sys.stderr)
         return 2

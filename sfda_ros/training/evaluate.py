@@ -55,8 +55,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    shape = net.grid_shape
-    dc_table, adc_table = PlaneTable(shape), PlaneTable(shape)
+    dc_table = adc_table = None             # on the map of the game played (any map for a
+    #                                         map-independent network)
     k = config.learner.n_action_quantiles
     execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
                           gap_guard=gap_guard)
@@ -64,7 +64,9 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     seen = None
 
     def act_fn(game):
-        nonlocal guards, seen
+        nonlocal guards, seen, dc_table, adc_table
+        if dc_table is None or dc_table.shape != tuple(game.world.shape):
+            dc_table, adc_table = PlaneTable(game.world.shape), PlaneTable(game.world.shape)
         if guards is None or game.t == 0:         # a new game (run_episodes plays one at a time)
             guards = Guards(execution, *game.positions.shape[:2], game.walls)
         avoid = guards.avoid(game.positions, game.dcs, game.adcs, game.objects) \
@@ -84,7 +86,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
             adc_ids = adc_table.ids(np.zeros_like(game.adcs) if zero_adc else game.adcs)
             adc = Planes(adc_table.tensor(device), adc_ids)
         actions = act(net, obs.local_view, obs.positions, dc, adc, epsilon, k, rng, generator,
-                      device, avoid, memory)
+                      device, avoid, memory, game.walls if net.has_map else None)
         guards.record(actions)
         return actions
     return act_fn
@@ -387,7 +389,7 @@ def main(argv=None) -> int:
                 fit_team(net, config, args.n_agents, args.checkpoint)
                 game_config = dataclasses.replace(game_config, n_agents=args.n_agents)
             world = load_world(game_config.map, game_config.cell_size)
-            if tuple(world.shape) != tuple(net.grid_shape):
+            if not net.map_independent and tuple(world.shape) != tuple(net.grid_shape):
                 raise CheckpointError(f'checkpoint {args.checkpoint!r} was trained on a '
                                       f'{tuple(net.grid_shape)} map, not {world.shape}')
             if args.zero_adc and net.kind != 'sfda7':

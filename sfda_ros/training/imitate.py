@@ -64,6 +64,27 @@ CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc',
 
 
 @dataclasses.dataclass
+class MapSlot:
+    """One training map: its games (one per team size it plays), the DAgger aggregate of its
+    states and the plane tables its samples' DC / ADC ids point into."""
+
+    world: object                     # core.world.World
+    games: list                       # [(Game, DCSampler)]
+    dataset: LabelledStates
+    dc_table: PlaneTable
+    adc_table: PlaneTable
+    round_samples: int                # agent-states one round adds (LabelledStates window)
+
+
+def training_maps(config: Config) -> list[str]:
+    """The maps a run plays: imitation.maps, then procedural/0 ... (imitation.procedural_maps),
+    or game.map alone when neither is set."""
+    im = config.imitation
+    names = list(im.maps) + [f'procedural/{k}' for k in range(im.procedural_maps)]
+    return names or [config.game.map]
+
+
+@dataclasses.dataclass
 class ImitationState(RunState):
     """`imitate`'s counters (train.RunState)."""
 
@@ -89,7 +110,8 @@ class ImitationTrainer:
             torch.set_num_threads(t.threads)
         torch.manual_seed(t.seed)
         self.rng = np.random.default_rng([t.seed, 2])
-        self.world = load_world(g.map, g.cell_size)
+        worlds = [load_world(name, g.cell_size) for name in training_maps(config)]
+        self.world = worlds[0]
         self.team_sizes = tuple(im.team_sizes) or (g.n_agents,)
         self.n_channels = n_local_channels(g.n_agents, g.agent_channels)
         self.net = build_model(config, self.world.shape, self.n_channels).to(self.device)
@@ -98,19 +120,25 @@ class ImitationTrainer:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(t.seed + 1)
         self.teacher = make_teacher(im.teacher, t.seed + 2, g.view_size)
-        per_size = max(1, t.n_envs // len(self.team_sizes))
-        self.games = []
-        for k, n in enumerate(self.team_sizes):
-            game_config = dataclasses.replace(g, n_agents=n)
-            game = Game(self.world, game_config, n_envs=per_size, seed=t.seed * 1000 + k)
-            sampler = DCSampler(t.dc_sampler, t.dc_set, self.world.object_area, n)
-            self.games.append((game, sampler))
-        self.dataset = LabelledStates(im.dataset_capacity, self.n_channels, g.view_size,
-                                      self.world.shape if self.net.has_memory else None)
-        self._round_samples = sum(game.n_envs * game.n_agents for game, _ in self.games) * \
-            g.episode_steps
-        self.dc_table = PlaneTable(self.world.shape)
-        self.adc_table = PlaneTable(self.world.shape)
+        # One map plays every team size; with several, map k plays team_sizes[k % len] and
+        # the environments are shared out among the maps.
+        self.slots = []
+        for m, world in enumerate(worlds):
+            sizes = self.team_sizes if len(worlds) == 1 else \
+                (self.team_sizes[m % len(self.team_sizes)],)
+            per_size = max(1, t.n_envs // (len(worlds) * len(sizes)))
+            games = []
+            for k, n in enumerate(sizes):
+                game_config = dataclasses.replace(g, n_agents=n)
+                seed = t.seed * 1000 + m * len(sizes) + k
+                games.append((Game(world, game_config, n_envs=per_size, seed=seed),
+                              DCSampler(t.dc_sampler, t.dc_set, world.object_area, n)))
+            dataset = LabelledStates(im.dataset_capacity // len(worlds), self.n_channels,
+                                     g.view_size, world.shape if self.net.has_memory else None)
+            self.slots.append(MapSlot(
+                world, games, dataset, PlaneTable(world.shape), PlaneTable(world.shape),
+                sum(game.n_envs * game.n_agents for game, _ in games) * g.episode_steps))
+        self.games = [pair for slot in self.slots for pair in slot.games]
         self.state = ImitationState(beta=im.beta_start)
         self.window_rewards: list[float] = []
         os.makedirs(os.path.join(run_dir, 'checkpoints'), exist_ok=True)
@@ -131,18 +159,18 @@ class ImitationTrainer:
         n = game.n_agents
         return game.adcs * (self.net.adc_scale / max(1, n - 1))
 
-    def _play(self, game: Game, sampler: DCSampler) -> dict:
-        """One episode in each of the game's environments; the aggregate grows."""
+    def _play(self, slot: MapSlot, game: Game, sampler: DCSampler) -> dict:
+        """One episode in each of the game's environments; the map's aggregate grows."""
         b, n = game.n_envs, game.n_agents
         game.reset(sampler.draw(self.rng, b))
         self.teacher.reset()
-        dc_ids = self.dc_table.ids(game.dcs)
-        adc_ids = self.adc_table.ids(self._adc_planes(game))
-        dc = Planes(self.dc_table.tensor(self.device), dc_ids)
-        adc = Planes(self.adc_table.tensor(self.device), adc_ids)
+        dc_ids = slot.dc_table.ids(game.dcs)
+        adc_ids = slot.adc_table.ids(self._adc_planes(game))
+        dc = Planes(slot.dc_table.tensor(self.device), dc_ids)
+        adc = Planes(slot.adc_table.tensor(self.device), adc_ids)
         guards = Guards(STUDENT_EXECUTION if self.config.imitation.loop_guard
                         else PAPER_EXECUTION, b, n, game.walls)
-        seen = SeenMemory(b, n, self.world.shape, game.config.view_size) \
+        seen = SeenMemory(b, n, game.world.shape, game.config.view_size) \
             if self.net.has_memory else None
         decay = self.config.model.memory_decay
         figures = {k: np.zeros(b) for k in ('objects', 'reward', 'in_dc', 'collisions')}
@@ -156,7 +184,8 @@ class ImitationTrainer:
             student = act(self.net, obs.local_view, obs.positions, dc, adc, 0.0,
                           self.config.learner.n_action_quantiles, self.rng, self.generator,
                           self.device, avoid,
-                          None if ages is None else seen.planes(decay))
+                          None if ages is None else seen.planes(decay),
+                          game.walls if self.net.has_map else None)
             has_label = best.any(-1)
             chosen = np.take_along_axis(best, student[..., None], -1)[..., 0]
             agree += int((chosen & has_label).sum())
@@ -165,7 +194,7 @@ class ImitationTrainer:
             teacher = ties.argmax(-1)
             use_teacher = has_label & (self.rng.random((b, n)) < self.state.beta)
             actions = np.where(use_teacher, teacher, student)
-            self.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
+            slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
                              ages)
             guards.record(actions)
             result = game.step(actions)
@@ -178,25 +207,35 @@ class ImitationTrainer:
         return figures
 
     def _learn(self) -> float:
-        """imitation.updates_per_round gradient steps on the aggregate; the mean loss."""
+        """imitation.updates_per_round gradient steps on the aggregates; the mean loss. Each
+        batch comes from one map, drawn in proportion to the states its aggregate holds."""
         im, lc = self.config.imitation, self.config.learner
-        if len(self.dataset) < im.batch_size or im.updates_per_round == 0:
+        sizes = np.array([len(slot.dataset) for slot in self.slots], dtype=np.float64)
+        if sizes.max() < im.batch_size or im.updates_per_round == 0:
             return float('nan')
-        dc_table = self.dc_table.tensor(self.device)
-        adc_table = self.adc_table.tensor(self.device)
+        sizes[sizes < im.batch_size] = 0
+        tables = [(slot.dc_table.tensor(self.device), slot.adc_table.tensor(self.device),
+                   torch.as_tensor(np.array(slot.world.walls), dtype=torch.float32,
+                                   device=self.device).unsqueeze(0)) for slot in self.slots]
         for group in self.optimizer.param_groups:
             group['lr'] = self.learning_rate()
         losses = []
         self.net.train()
         for _ in range(im.updates_per_round):
-            batch = self.dataset.sample(im.batch_size, self.rng, self.device, im.batch_group,
-                                        self._round_samples, self.config.model.memory_decay)
+            k = 0 if len(self.slots) == 1 else int(self.rng.choice(len(sizes),
+                                                                   p=sizes / sizes.sum()))
+            slot, (dc_table, adc_table, walls) = self.slots[k], tables[k]
+            batch = slot.dataset.sample(im.batch_size, self.rng, self.device, im.batch_group,
+                                        slot.round_samples, self.config.model.memory_decay)
             taus = torch.rand(1, im.batch_size, lc.n_quantiles, generator=self.generator,
                               device=self.device)
+            wall_planes = Planes(walls, torch.zeros(1, im.batch_size, dtype=torch.int64,
+                                                    device=self.device)) \
+                if self.net.has_map else None
             quantiles = self.net(batch['local_view'], batch['positions'],
                                  Planes(dc_table, batch['dc_id']),
                                  Planes(adc_table, batch['adc_id']), taus,
-                                 memory=batch['memory'])                   # (1, b, T, A)
+                                 memory=batch['memory'], walls=wall_planes)  # (1, b, T, A)
             best = unpack_labels(batch['labels'], N_ACTIONS)
             loss = imitation_loss(quantiles[0].mean(dim=1), best, im.loss, im.margin).mean()
             self.optimizer.zero_grad(set_to_none=True)
@@ -216,9 +255,11 @@ class ImitationTrainer:
         return lr + (end - lr) * done
 
     def _round(self) -> dict:
-        if len(self.dc_table) + len(self.adc_table) > PLANE_TABLE_COMPACT_AT:
-            self._compact_plane_tables()
-        parts = [self._play(game, sampler) for game, sampler in self.games]
+        for slot in self.slots:
+            if len(slot.dc_table) + len(slot.adc_table) > PLANE_TABLE_COMPACT_AT:
+                self._compact_plane_tables(slot)
+        parts = [self._play(slot, game, sampler) for slot in self.slots
+                 for game, sampler in slot.games]
         figures = {k: np.concatenate([p[k] for p in parts])
                    for k in ('objects', 'reward', 'in_dc', 'collisions')}
         labelled = sum(p['labelled'] for p in parts)
@@ -277,7 +318,8 @@ class ImitationTrainer:
         row = [self.state.round, self.state.episodes, round(figures['beta'], 5),
                float(figures['objects'].mean()), float(figures['reward'].mean()),
                float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
-               round(figures['agreement'], 4), figures['loss'], len(self.dataset),
+               round(figures['agreement'], 4), figures['loss'],
+               sum(len(slot.dataset) for slot in self.slots),
                round(rate, 1), round(wall, 1), figures['lr']]
         with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
             csv.writer(stream).writerow(row)
@@ -302,18 +344,25 @@ class ImitationTrainer:
                  'game_rngs': [[r.bit_generator.state for r in game.rngs]
                                for game, _ in self.games],
                  'game_episodes': [game.episode for game, _ in self.games],
-                 'dc_table': self.dc_table.state_dict(),
-                 'adc_table': self.adc_table.state_dict(),
                  'torch_rng': torch.get_rng_state()}
+        if len(self.slots) == 1:
+            state['dc_table'] = self.slots[0].dc_table.state_dict()
+            state['adc_table'] = self.slots[0].adc_table.state_dict()
+            aggregate = {'dataset': self.slots[0].dataset.state_dict()}
+        else:
+            state['plane_tables'] = [[slot.dc_table.state_dict(), slot.adc_table.state_dict()]
+                                     for slot in self.slots]
+            aggregate = {'datasets': [slot.dataset.state_dict() for slot in self.slots]}
         # the aggregate first: a checkpoint never points at a round the dataset has not reached
-        atomic_torch_save({'round': self.state.round, 'dataset': self.dataset.state_dict()},
+        atomic_torch_save({'round': self.state.round, **aggregate},
                           os.path.join(self.run_dir, 'dataset.pt'))
         return save_periodic(self.run_dir, self.state.episodes, self.config, self.net, state)
 
-    def _compact_plane_tables(self) -> None:
-        dc_used, adc_used = self.dataset.used_plane_ids()
-        self.dataset.remap_planes(self.dc_table.compact(dc_used),
-                                  self.adc_table.compact(adc_used))
+    @staticmethod
+    def _compact_plane_tables(slot: MapSlot) -> None:
+        dc_used, adc_used = slot.dataset.used_plane_ids()
+        slot.dataset.remap_planes(slot.dc_table.compact(dc_used),
+                                  slot.adc_table.compact(adc_used))
 
     def _resume(self, path: str) -> None:
         data = load_checkpoint(path, self.device)
@@ -337,14 +386,20 @@ class ImitationTrainer:
             for r, s in zip(game.rngs, saved):
                 r.bit_generator.state = s
             game.episode = episode
-        self.dc_table.load_state_dict(state['dc_table'])
-        self.adc_table.load_state_dict(state['adc_table'])
+        tables = state.get('plane_tables') or [[state['dc_table'], state['adc_table']]]
+        if len(tables) != len(self.slots):
+            raise CheckpointError(f'checkpoint {path!r} was trained on {len(tables)} maps, '
+                                  f'this config plays {len(self.slots)}')
+        for slot, (dc_state, adc_state) in zip(self.slots, tables):
+            slot.dc_table.load_state_dict(dc_state)
+            slot.adc_table.load_state_dict(adc_state)
         torch.set_rng_state(state['torch_rng'])
         dataset_path = os.path.join(take_up_run(path, self.run_dir), 'dataset.pt')
         saved = torch.load(dataset_path, weights_only=True) \
             if os.path.exists(dataset_path) else None
         if saved is not None and saved['round'] == self.state.round:
-            self.dataset.load_state_dict(saved['dataset'])
+            for slot, dataset in zip(self.slots, saved.get('datasets') or [saved['dataset']]):
+                slot.dataset.load_state_dict(dataset)
         else:
             print(f'warning: no dataset saved at round {self.state.round} next to {path}; '
                   'resuming with an empty aggregate (not an exact resume)', file=sys.stderr)

@@ -44,7 +44,7 @@ from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_c
 from sfda_ros.core.config import Config, load_config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game, GameError
-from sfda_ros.core.model import adapt_weights, Planes
+from sfda_ros.core.model import adapt_weights, map_independent_start, Planes, stream_width
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
 from sfda_ros.core.world import load_world, WorldError
@@ -396,6 +396,22 @@ def warm_start(net, config: Config, path: str, device='cpu') -> None:
     source = data['config_object']
     layout_change = (source.game.agent_channels, source.learner.shared_params) != \
         (config.game.agent_channels, config.learner.shared_params)
+    if config.model.working_grid and not source.model.working_grid:
+        # a fixed-map network starting a map-independent one (core.model.map_independent_start)
+        same = dataclasses.replace(source.model, working_grid=config.model.working_grid,
+                                   map_stream=config.model.map_stream,
+                                   cond_dim=config.model.cond_dim)
+        if same != config.model or stream_width(source.model) != stream_width(config.model) \
+                or layout_change:
+            raise CheckpointError(f'train.init_from {path!r}: only model.working_grid and '
+                                  'model.map_stream may differ from this config, and the '
+                                  'stream width must stay (set model.cond_dim)')
+        try:
+            net.load_state_dict(map_independent_start(data['weights'], net))
+        except (RuntimeError, ValueError) as exc:
+            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+                from exc
+        return
     if source.model != config.model or source.game.n_agents != config.game.n_agents:
         raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
                               'from this config')

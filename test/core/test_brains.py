@@ -38,9 +38,9 @@ def test_sfda6_ignores_the_adc_and_sfda7_reads_it(tmp_path):
         calls = []
         original = brain.cache
 
-        def spy(local_view, positions_, dc_, adc_, taus, memory=None):
+        def spy(local_view, positions_, dc_, adc_, taus, memory=None, walls=None):
             calls.append(adc_)
-            return original(local_view, positions_, dc_, adc_, taus, memory)
+            return original(local_view, positions_, dc_, adc_, taus, memory, walls)
         brain.cache = spy
         for adc in adcs:
             brain.act(0, WORLD.walls, objects, positions, dc, adc)

@@ -217,3 +217,39 @@ def test_plot_curves_reads_an_imitate_run(tmp_path):
     assert plot_main([str(run), '--metric', 'agreement', '--metric', 'loss', '--smoothing',
                       '0.5', '--out', str(out)]) == 0
     assert out.stat().st_size > 1000
+
+
+ANYMAP = ['game.agent_channels=self_others', 'learner.shared_params=true',
+          'model.memory=seen', 'model.local_planes=true', 'model.working_grid=[9, 6]',
+          'model.map_stream=true', 'game.object_density=0.08',
+          'imitation.maps=[tiny, procedural/hall/20x12/1]', 'imitation.procedural_maps=1',
+          'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5', 'train.n_envs=3']
+
+
+def test_a_map_independent_student_learns_on_several_maps_and_resumes_exactly(tmp_path):
+    sets = sum((['--set', o] for o in QUICK + ANYMAP), [])
+    whole, part = tmp_path / 'whole', tmp_path / 'part'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(whole)] + sets +
+                ['--set', 'imitation.rounds=4']) == 0
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(part)] + sets) == 0
+    assert main(['--resume', str(part / 'last.pt'), '--no-progress', '--set',
+                 'imitation.rounds=4']) == 0
+    a, b = _weights(whole / 'last.pt'), _weights(part / 'last.pt')
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    config = load_config(TINY, QUICK + ANYMAP)
+    trainer = ImitationTrainer(config, str(tmp_path / 'look'), progress=False)
+    shapes = [slot.world.shape for slot in trainer.slots]
+    assert shapes[:2] == [(9, 7), (20, 12)] and len(shapes) == 3
+    assert [[g.n_agents for g, _ in slot.games] for slot in trainer.slots] == [[2], [3], [2]]
+    # it plays a map it never saw, of yet another size
+    from sfda_ros.training.evaluate import main as evaluate_main
+    out = tmp_path / 'eval.json'
+    assert evaluate_main(['--checkpoint', str(whole / 'last.pt'), '--map',
+                          'procedural/rooms/31x17/1000', '--scenario', 'pattern1',
+                          '--episodes', '1', '--json', str(out)]) == 0
+    assert out.exists()
+
+
+def test_several_maps_need_a_map_independent_student():
+    with pytest.raises(ConfigError, match='model.working_grid'):
+        load_config(TINY, QUICK + [o for o in ANYMAP if 'working_grid' not in o])

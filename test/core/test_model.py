@@ -319,3 +319,114 @@ def test_a_brain_gives_a_saliency_map_per_conditional_stream():
     assert {'position', 'dc', 'adc'} <= set(maps)
     for grid in maps.values():
         assert grid.shape == world.shape and grid.min() >= 0 and np.isclose(grid.max(), 1)
+
+
+# ------------------------------------------------------------- map-independent networks
+
+def map_inputs(shape, g=1, b=3, seed=0):
+    """Inputs on a (X, Y) map of any shape: view, positions, dc, adc, memory, walls, taus."""
+    gen = torch.Generator().manual_seed(seed)
+    local_view = (torch.rand(g, b, 6, 7, 7, generator=gen) < 0.3).float()
+    positions = torch.stack([torch.randint(0, shape[0], (g, b), generator=gen),
+                             torch.randint(0, shape[1], (g, b), generator=gen)], dim=-1)
+    dc = (torch.rand(g, b, *shape, generator=gen) < 0.5).float()
+    adc = torch.randint(0, 4, (g, b, *shape), generator=gen).float()
+    memory = torch.rand(g, b, *shape, generator=gen)
+    walls = (torch.rand(g, b, *shape, generator=gen) < 0.2).float()
+    walls[:, :] = walls[0, 0]                                     # one map for every sample
+    return local_view, positions, dc, adc, memory, walls, torch.rand(g, b, 4, generator=gen)
+
+
+def anymap_net(members=1):
+    torch.manual_seed(0)
+    config = ModelConfig(kind='sfda7', memory='seen', local_planes=True, working_grid=(20, 10),
+                         map_stream=True, cond_dim=16)
+    return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
+
+
+def test_working_cells_hold_each_cell_centre():
+    from sfda_ros.core.model import working_cells
+    cells = torch.tensor([[0, 0], [99, 59], [50, 30], [1, 1]])
+    got = working_cells(cells, (100, 60), (50, 25)).tolist()
+    assert got == [[0, 0], [49, 24], [25, 12], [0, 0]]
+    small = working_cells(torch.tensor([[0, 0], [19, 11]]), (20, 12), (50, 25)).tolist()
+    assert small == [[1, 1], [48, 23]]                    # upsampled: the centre's cell
+    same = torch.tensor([[3, 4]])
+    assert working_cells(same, (50, 25), (50, 25)) is same
+
+
+def test_a_map_independent_network_plays_maps_of_any_shape():
+    net = anymap_net()
+    assert net.streams_order == ('position', 'dc', 'adc', 'memory', 'map')
+    assert net.map_independent and net.grid_shape == (20, 10)
+    for shape in ((24, 12), (20, 10), (61, 37), (9, 30)):
+        view, pos, dc, adc, memory, walls, taus = map_inputs(shape)
+        with torch.inference_mode():
+            q = net(view, pos, dc, adc, taus, memory=memory, walls=walls)
+            other_map = net(view, pos, dc, adc, taus, memory=memory, walls=1 - walls)
+        assert q.shape == (1, 3, 4, 4) and torch.isfinite(q).all()
+        assert not torch.allclose(q, other_map)                  # the map stream is read
+        with pytest.raises(ValueError, match='wall'):
+            net(view, pos, dc, adc, taus, memory=memory)
+
+
+def test_a_fixed_map_network_refuses_another_map():
+    net = make('sfda7', members=1).eval()
+    view, pos, dc, adc, _, _, taus = map_inputs((24, 12))
+    with pytest.raises(ValueError, match=r'built for a \(49, 25\) map, not \(24, 12\)'):
+        net(view, pos, dc, adc, taus)
+    with pytest.raises(ValueError, match='built for a'):
+        ConditionalCache(net)(view, pos.numpy(), dc.numpy(), adc.numpy(), taus)
+
+
+def test_conditional_cache_equals_forward_on_any_map():
+    net = anymap_net(members=2)
+    cache = ConditionalCache(net)
+    for shape in ((24, 12), (61, 37)):                          # one cache, two maps
+        view, pos, dc, adc, memory, walls, taus = map_inputs(shape, g=2)
+        with torch.inference_mode():
+            want = net(view, pos, dc, adc, taus, memory=memory, walls=walls)
+        got = cache(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus, memory.numpy(),
+                    walls.numpy())
+        assert torch.allclose(got, want, atol=1e-5), (got - want).abs().max()
+
+
+def test_a_map_independent_start_first_plays_as_its_source():
+    from sfda_ros.core.model import map_independent_start
+    torch.manual_seed(0)
+    source = SfdaNet(ModelConfig(kind='sfda7', memory='seen', local_planes=True), 6, 7,
+                     (20, 10), n_members=1, adc_scale=3.0).eval()
+    target = anymap_net()
+    target.load_state_dict(map_independent_start(source.state_dict(), target))
+    view, pos, dc, adc, memory, walls, taus = map_inputs((20, 10))
+    with torch.inference_mode():
+        want = source(view, pos, dc, adc, taus, memory=memory)
+        got = target(view, pos, dc, adc, taus, memory=memory, walls=walls)
+    assert torch.allclose(got, want, atol=1e-5)          # the map stream starts ignored
+    wider = SfdaNet(ModelConfig(kind='sfda7', memory='seen', local_planes=True), 6, 7, (30, 10),
+                    n_members=1, adc_scale=3.0)
+    with pytest.raises(ValueError, match='does not fit'):
+        map_independent_start(wider.state_dict(), target)     # another token count
+
+
+def test_a_map_independent_brain_acts_and_maps_saliency_on_its_map():
+    from sfda_ros.core.brains import ModelBrain
+    from sfda_ros.core.dc import aggregate_adc, named_dc
+    from sfda_ros.core.world import load_world
+    config = Config.from_dict({'game': {'agent_channels': 'self_others'},
+                               'model': {'memory': 'seen', 'local_planes': True,
+                                         'working_grid': [20, 10], 'map_stream': True,
+                                         'cond_dim': 16}})
+    torch.manual_seed(0)
+    net = build_model(config, (20, 10), 4, n_members=1)
+    brain = ModelBrain(net, config, 0, 'cpu')
+    for spec in ('procedural/rooms/40x20/1', 'procedural/hall/23x13/2'):
+        world = load_world(spec)
+        dcs = np.stack([named_dc(n, world.shape) for n in ('entire', 'half0', 'half1')])
+        positions = np.asarray(world.start_cells[:3])
+        action = brain.act(1, world.walls, np.zeros(world.shape, bool), positions, dcs[1],
+                           aggregate_adc(dcs)[1])
+        assert 0 <= action < 4
+        maps = brain.saliency_maps()
+        assert set(maps) == {'position', 'dc', 'adc', 'memory', 'map'}
+        assert all(grid.shape == world.shape for grid in maps.values())

@@ -1,8 +1,9 @@
 """Every shipped policy in models/ still plays: DC compliance and a wide margin over random.
 
 Four cases of the paper's biased scenario (one per combination, the free agent rotating),
-two seeded episodes each, loop guard on (the policy node's default). models/manifest.yaml says
-what each file guarantees.
+two seeded episodes each, loop guard on (the policy node's default), on the checkpoint's own
+map or on each of the manifest's `maps` (a map-independent policy: maps it never saw).
+models/manifest.yaml says what each file guarantees.
 """
 import glob
 import os
@@ -37,20 +38,25 @@ def play(world, game_config, act_fn):
     return RolloutStats.concatenate(parts), parts, instructed
 
 
+def checked(names):
+    """(file, map) pairs: every map a file's promise is checked on (None: its own)."""
+    return [(name, map_name) for name in names for map_name in MANIFEST[name].get('maps', [None])]
+
+
 def test_every_shipped_checkpoint_is_in_the_manifest():
     shipped = sorted(os.path.basename(p) for p in glob.glob(os.path.join(MODELS, '*.pt')))
     assert shipped and shipped == sorted(MANIFEST)
 
 
-@pytest.mark.parametrize('name', sorted(MANIFEST))
-def test_shipped_policy_obeys_its_dc_and_beats_random(name):
+@pytest.mark.parametrize('name, map_name', checked(sorted(MANIFEST)))
+def test_shipped_policy_obeys_its_dc_and_beats_random(name, map_name):
     torch.set_num_threads(1)
     promise = MANIFEST[name]
     data = load_checkpoint(os.path.join(MODELS, name))
     config = data['config_object']
     assert config.model.kind == promise['kind']
     net = build_net(data, name)
-    world = load_world(config.game.map)
+    world = load_world(map_name or config.game.map)
     stats, parts, instructed = play(world, config.game,
                                     network_policy(net, config, SEED, loop_guard=True,
                                                    loop_memory=8))
@@ -66,8 +72,8 @@ def test_shipped_policy_obeys_its_dc_and_beats_random(name):
 TEAMED = sorted(name for name, promise in MANIFEST.items() if promise.get('team_sizes'))
 
 
-@pytest.mark.parametrize('name', TEAMED)
-def test_n_independent_policy_drives_other_team_sizes(name):
+@pytest.mark.parametrize('name, map_name', checked(TEAMED))
+def test_n_independent_policy_drives_other_team_sizes(name, map_name):
     """team_sizes: the policy drives teams of these sizes (everyone `entire`, one seeded
     episode) at min_vs_random times the random policy's objects."""
     import dataclasses
@@ -76,7 +82,7 @@ def test_n_independent_policy_drives_other_team_sizes(name):
     promise = MANIFEST[name]
     data = load_checkpoint(os.path.join(MODELS, name))
     config = data['config_object']
-    world = load_world(config.game.map)
+    world = load_world(map_name or config.game.map)
     for n in promise['team_sizes']:
         net = build_net(data, name)
         fit_team(net, config, n, name)
@@ -109,8 +115,8 @@ SCRIPTED_BAR = sorted(name for name, promise in MANIFEST.items()
                       if promise.get('min_vs_local_adc_greedy'))
 
 
-@pytest.mark.parametrize('name', SCRIPTED_BAR)
-def test_policy_stays_above_the_script_that_sees_what_it_sees(name):
+@pytest.mark.parametrize('name, map_name', checked(SCRIPTED_BAR))
+def test_policy_stays_above_the_script_that_sees_what_it_sees(name, map_name):
     """min_vs_local_adc_greedy: the network alone (the node's loop guard, no area guard) earns
     at least this share of local_adc_greedy's reward on the checked cases, and its
     instructed agents stay in their DC at min_compliance (models/manifest.yaml)."""
@@ -120,7 +126,7 @@ def test_policy_stays_above_the_script_that_sees_what_it_sees(name):
     data = load_checkpoint(os.path.join(MODELS, name))
     config = data['config_object']
     net = build_net(data, name)
-    world = load_world(config.game.map)
+    world = load_world(map_name or config.game.map)
     ours, _, _ = play(world, config.game, network_policy(
         net, config, SEED, loop_guard=True, loop_memory=NODE_EXECUTION.loop_memory))
     script, _, _ = play(world, config.game, scripted_policy('local_adc_greedy', SEED))

@@ -272,3 +272,51 @@ def test_a_per_agent_checkpoint_refuses_another_team_size_in_one_line(ros):
         'checkpoint': os.path.join(REPO_ROOT, 'models', 'sfda7_iqn.pt')})
     assert policy.popen.wait(60) == 3, policy.output()
     assert 'cannot drive a team of 3' in policy.output(), policy.output()
+
+
+def walkthrough_lines():
+    """The command lines of docs/FLEET.md's walk-through block, as written."""
+    with open(os.path.join(REPO_ROOT, 'docs', 'FLEET.md'), encoding='utf-8') as stream:
+        text = stream.read()
+    block = text.split('<!-- walkthrough')[1].split('```bash\n', 1)[1].split('```', 1)[0]
+    return [line for line in block.splitlines() if line.strip() and not line.startswith('#')]
+
+
+def test_the_walkthrough_runs_as_written(ros):
+    """docs/FLEET.md's walk-through, line by line (background lines as processes; the `dc`
+    re-direction once every robot has collected): the shipped default gives way to the
+    map-independent policy on the facility, the robots collect tasks, and robot_c, sent to
+    the hall, drives there and collects inside it."""
+    import shlex
+    import subprocess
+    status = Status(ros)
+    lines = walkthrough_lines()
+    assert [shlex.split(line)[0] for line in lines] == [
+        'standin_robot', 'standin_robot', 'standin_robot', 'fleet_bridge', 'manager', 'policy',
+        'standin_tasks', 'dc']
+    procs = {}
+    ROBOTS = ('robot_a', 'robot_b', 'robot_c')
+
+    def done(name, key='tasks_done'):
+        robot = status.robot(name)
+        return robot[key] if robot else 0
+    for line in lines:
+        words = shlex.split(line.rstrip().rstrip('&'))
+        if line.rstrip().endswith('&'):
+            procs[words[0]] = ros.start(words[0], extra=words[1:], bare=True)
+            continue
+        assert ros.spin_until(lambda: all(done(r) >= 1 for r in ROBOTS), 150), \
+            ([status.robot(r) for r in ROBOTS], ros.logs())
+        redirect = subprocess.run([sys.executable, '-m', 'sfda_ros.launcher', *words],
+                                  cwd=REPO_ROOT, env=ros.env, capture_output=True, text=True,
+                                  timeout=60)
+        assert redirect.returncode == 0, redirect.stdout + redirect.stderr
+    assert 'taking the shipped map-independent sfda7_anymap.pt' in procs['policy'].output()
+    before = done('robot_c', 'tasks_done_in_dc')
+
+    def in_hall():                      # the polygon's cells: x 1..19, y 1..14
+        cell = status.robot('robot_c')['cell']
+        return cell[0] <= 19 and cell[1] <= 14
+    assert ros.spin_until(lambda: in_hall() and done('robot_c', 'tasks_done_in_dc') > before,
+                          150), ([status.robot(r) for r in ROBOTS], ros.logs())
+    assert all(proc.popen.poll() is None for proc in procs.values()), ros.logs()
