@@ -2,7 +2,7 @@
 
     compare --checkpoint models/sfda7_teacher.pt [--seeds 101 102 103 104]
             [--scenario paper_biased ...] [--episodes-per-seed 16] [--map MAP ...]
-            [--out FILE.md] [--json F]
+            [--cell-size M] [--out FILE.md] [--json F]
 
 For every scenario (default: the paper's and the users' families) and every held-out seed, one
 rollout per player; each player's figures are the mean +- standard error over the seeds:
@@ -135,6 +135,8 @@ def main(argv=None) -> int:
     parser.add_argument('--map', action='append', default=None,
                         help="play on this map instead of the checkpoint's (repeatable; a "
                              'map-independent checkpoint plays any, e.g. procedural/1000)')
+    parser.add_argument('--cell-size', type=float, default=None,
+                        help='metres per game cell of the map_server maps of --map')
     parser.add_argument('--out', help='write the markdown tables here as well')
     parser.add_argument('--json', help='write every record here')
     args = parser.parse_args(argv)
@@ -142,7 +144,11 @@ def main(argv=None) -> int:
     try:
         data = load_checkpoint(args.checkpoint)
         net = build_net(data, args.checkpoint)
-        results = run(net, data['config_object'], args.players, args.scenario or FAMILIES,
+        config = data['config_object']
+        if args.cell_size is not None:
+            config = dataclasses.replace(config, game=dataclasses.replace(
+                config.game, cell_size=args.cell_size))
+        results = run(net, config, args.players, args.scenario or FAMILIES,
                       args.seeds, args.episodes_per_seed, args.n_envs, args.map or ())
     except (CheckpointError, DCError, WorldError, FileNotFoundError) as exc:
         print(f'compare: {exc}', file=sys.stderr)

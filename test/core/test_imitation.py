@@ -253,3 +253,21 @@ def test_a_map_independent_student_learns_on_several_maps_and_resumes_exactly(tm
 def test_several_maps_need_a_map_independent_student():
     with pytest.raises(ConfigError, match='model.working_grid'):
         load_config(TINY, QUICK + [o for o in ANYMAP if 'working_grid' not in o])
+
+
+def test_the_fleet_doc_training_command_runs(tmp_path):
+    """docs/FLEET.md, "Training on your own maps": its `imitate` command as written, with one
+    round of two updates on two environments (later --set win) and the run directory moved."""
+    import os
+    import shlex
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with open(os.path.join(root, 'docs', 'FLEET.md'), encoding='utf-8') as stream:
+        text = stream.read().replace('\\\n', ' ')
+    line = next(li for li in text.splitlines() if li.startswith('imitate '))
+    args = shlex.split(line)[1:]
+    args[args.index('--run-dir') + 1] = str(tmp_path / 'facility')
+    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
+             'imitation.batch_size=16']
+    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
+    data = load_checkpoint(str(tmp_path / 'facility' / 'last.pt'))
+    assert data['config_object'].imitation.maps == ('config/examples/facility.yaml',)
