@@ -49,7 +49,8 @@ manager:
     policy: checkpoint       # checkpoint | greedy | adc_greedy | local_greedy | local_adc_greedy
                              # | random | untrained_sfda7 | untrained_sfda6
     checkpoint: ''           # for policy: checkpoint; '': the shipped models/sfda7_teacher.pt
-                             # (else models/sfda7_rich.pt, models/sfda7_iqn.pt)
+                             # (else models/sfda7_rich.pt, models/sfda7_iqn.pt); on another map
+                             # than the paper's: the map-independent models/sfda7_anymap.pt
     n_agents: 0              # untrained models: N (0: 4)
     seed: 0
     device: cpu

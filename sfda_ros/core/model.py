@@ -14,6 +14,10 @@ Beyond the paper, model.memory 'seen' adds one more stream of the same kind over
 seen memory (core.observation.SeenMemory), given densely: it changes every step; and
 model.local_planes appends the R x R windows of the DC, ADC and memory planes around the agent
 to its local view (the local encoder then sees which cells in view lie in its DC).
+model.working_grid makes a network map-independent: the conditional planes of a map of any
+size are resampled to a fixed W_X x W_Y grid (to_working_grid) and the agent's cell to the
+working cell holding its centre (working_cells), while the local view and local planes keep
+the map's own cells; model.map_stream adds a stream over the map's walls.
 
 Ensembles: every parameter carries a leading member axis G, so G independent networks (the
 paper's one network per agent) run as one batched computation; G = 1 is a single network.

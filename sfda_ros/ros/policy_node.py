@@ -58,7 +58,8 @@ PARAMETERS = {
     'agent_id': (-1, 'agent this node drives; -1: from the namespace agent_<i>'),
     'policy': ('checkpoint', f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}'),
     'checkpoint': ('', "checkpoint file (.pt) for policy 'checkpoint'; '': the shipped policy "
-                       '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt)'),
+                       '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt; on another '
+                       'map than theirs the map-independent models/sfda7_anymap.pt)'),
     'n_agents': (0, 'N of the team: untrained models are built for it, a checkpoint is checked '
                     'against it at start-up (exit 3 if it cannot drive N agents); 0: the '
                     'default N for untrained models, a checkpoint checked at the first state'),

@@ -291,3 +291,10 @@ def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, me
                                               adcs[3])
             want.append(late.action)
         game.step(np.array([want]))
+
+
+def test_a_map_independent_checkpoint_serves_any_map_and_a_fixed_one_refuses():
+    brain = checkpoint_brain('models/sfda7_anymap.pt', 0, (40, 24), 0, 'cpu')
+    assert brain.net.map_independent and brain.net.grid_shape == (50, 25)
+    with pytest.raises(CheckpointError, match=r'trained on a \(49, 25\) map; /map is \(40, 24\)'):
+        checkpoint_brain('models/sfda7_teacher.pt', 0, (40, 24), 0, 'cpu')

@@ -1,8 +1,10 @@
 """The fleet file: robot names to agent ids, topics, and clear errors."""
 
+import numpy as np
 import pytest
 
-from sfda_ros.core.fleet import FleetError, GoalVerdict, load_fleet, parse_fleet, PoseEvent
+from sfda_ros.core.fleet import (FleetError, GoalVerdict, load_fleet, parse_fleet, PoseEvent,
+                                 top_up_tasks)
 
 
 def test_example_fleet_file():
@@ -105,3 +107,23 @@ def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
     assert t.on_goal(0, 6, (1, 2), 1.6) == 'forward'
     assert t.tick(7.0, pose_timeout=100.0, goal_timeout=5.0) == [(0, 'timeout')]
     assert t.robots[0].timeouts == 1 and 0 in t.waiting(7.0)
+
+
+def test_the_walkthrough_fleet_file_loads():
+    fleet = load_fleet('config/examples/fleet.yaml')
+    assert [r.name for r in fleet.robots] == ['robot_a', 'robot_b', 'robot_c']
+    assert [r.pose_type for r in fleet.robots] == ['amcl', 'amcl', 'odometry']
+    assert fleet.robots[2].pose_topic == '/robot_c/odom'
+
+
+def test_a_standin_task_source_keeps_its_open_tasks_and_tops_up_on_free_cells():
+    walls = np.zeros((6, 5), bool)
+    walls[0, :] = walls[:, 0] = True
+    open_tasks = np.zeros_like(walls)
+    open_tasks[2, 3] = open_tasks[4, 1] = True
+    rng = np.random.default_rng(0)
+    cells = top_up_tasks(open_tasks, walls, 5, rng)
+    assert cells.shape == (5, 2) and cells[:2].tolist() == [[2, 3], [4, 1]]
+    assert len({tuple(c) for c in cells}) == 5 and not walls[cells[:, 0], cells[:, 1]].any()
+    assert top_up_tasks(open_tasks, walls, 2, rng).tolist() == [[2, 3], [4, 1]]
+    assert len(top_up_tasks(open_tasks, walls, 100, rng)) == (~walls).sum()   # map full
