@@ -31,7 +31,8 @@ ARGUMENTS = {
     'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | local_greedy | '
                              'local_adc_greedy | random | untrained_sfda7'),
     'checkpoint': ('', "checkpoint file for policy:=checkpoint; '': the shipped policy "
-                       '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt)'),
+                       '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt; on '
+                       'another map the map-independent models/sfda7_anymap.pt)'),
     'episodes': ('0', 'episodes to play (0: forever)'),
     'episode_steps': ('200', 'H, steps per episode'),
     'seed': (str(TEAM.seed), 'game seed'),

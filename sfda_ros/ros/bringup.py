@@ -79,6 +79,9 @@ def parse_args(argv):
     args = parser.parse_args(argv)
     if args.gif and not args.record:
         args.record = os.path.join(args.out, 'run.mcap')
+    # auto without --checkpoint: the nodes' own default (on another map than the shipped
+    # policy's they take the map-independent one), reported as the shipped policy
+    args.shipped_default = args.policy == 'auto' and not args.checkpoint
     if args.policy == 'auto':
         args.checkpoint = args.checkpoint or default_checkpoint()
         args.policy = 'checkpoint' if args.checkpoint else 'greedy'
@@ -112,7 +115,9 @@ def node_commands(args) -> list[tuple[str, list[str]]]:
     manager = {'scenario': args.scenario,
                'case': str(args.case),
                'n_agents': args.n_agents}
-    policy = {'policy': args.policy, 'checkpoint': args.checkpoint or None, 'seed': args.seed,
+    policy = {'policy': args.policy,
+              'checkpoint': None if args.shipped_default else args.checkpoint or None,
+              'seed': args.seed,
               'n_agents': args.n_agents, 'dc_guard': args.dc_guard, 'gap_guard': args.gap_guard}
     cmds = [('record', [py, '-m', 'sfda_ros.launcher', 'record', args.record, '--n-agents',
                         str(args.n_agents)])] if args.record else []
@@ -302,9 +307,12 @@ def main(argv=None):
         sys.exit(2)
     log_dir = os.path.join(args.out, 'logs')
     os.makedirs(log_dir, exist_ok=True)
+    default_note = ' (the shipped default; on another map the policies take the ' \
+        'map-independent one)' if args.shipped_default else ''
     print(f'bringup: {args.n_agents} agents, scenario {args.scenario} case '
           f'{args.case or 0}, policy {args.policy}'
-          f'{" " + args.checkpoint if args.checkpoint else ""}, {args.episodes} episodes; '
+          f'{" " + args.checkpoint if args.checkpoint else ""}{default_note}'
+          f', {args.episodes} episodes; '
           f'logs in {log_dir}', flush=True)
     children = Children(log_dir)
     interrupted = False

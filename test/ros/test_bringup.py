@@ -2,6 +2,7 @@
 
 import ast
 import functools
+import glob
 import json
 import os
 import shutil
@@ -61,6 +62,23 @@ def test_bringup_plays_episodes_writes_heatmaps_and_leaves_nothing_behind(ros, t
     episodes = json.loads((out / 'episodes.json').read_text())
     assert [e['steps'] for e in episodes] == [30, 30]
     assert alive_with(str(params)) == []
+
+
+def test_bringup_on_a_map_of_its_own_plays_the_map_independent_default(ros, tmp_path):
+    """`bringup --map procedural/...` with no policy options: the shipped policy plays the
+    paper's map only, so every policy takes the map-independent one, and the team collects."""
+    done = subprocess.run([sys.executable, '-m', 'sfda_ros.ros.bringup', '--out',
+                           str(tmp_path / 'demo'), '--compose', '--map',
+                           'procedural/rooms/36x20/1007', '--scenario', 'three_quadrants',
+                           '--episodes', '1', '--episode-steps', '40'],
+                          cwd=REPO, env=ros.env, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    episodes = json.loads((tmp_path / 'demo' / 'episodes.json').read_text())
+    assert [e['steps'] for e in episodes] == [40] and sum(episodes[0]['objects']) > 0, episodes
+    logs = ''.join(open(p, encoding='utf-8', errors='replace').read()
+                   for p in glob.glob(str(tmp_path / 'demo' / 'logs' / '*.log')))
+    assert 'taking the shipped map-independent sfda7_anymap.pt' in logs + done.stdout, \
+        done.stdout
 
 
 @pytest.mark.parametrize('sigint_at_start', ['default', 'ignored'])
