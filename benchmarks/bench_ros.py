@@ -2,7 +2,7 @@
 
 Configurations (sfDA7 networks with untrained weights, `policy:=untrained_sfda7`):
   4 agents, 4 policy processes   | 4 agents, composed in one process (one batched forward pass)
-  4 agents, composed + the viz node (the markers' cost)
+  4 agents, composed + the viz node | 4 agents, composed + the sim's own markers (markers:=true)
   16 agents, composed            | 16 agents, 16 processes (--with-16-processes)
 Each runs sim + manager (+ policies) on its own ROS_DOMAIN_ID, one warm-up episode and then the
 measured ones. The sim times every decision itself (`record_latency:=true`): decision latency =
@@ -12,9 +12,12 @@ summaries, so it adds no process that works per step.
 
 Then `decision_latency_p95_ms: <x>`, `decision_latency_p99_ms: <x>` and
 `lockstep_steps_per_s_4agents: <x>` (all of the 4-agent, 4-process configuration, the ROS
-default), and `viz_cost_steps_per_s_4agents_composed: ...` (composed, without and with viz).
+default), and `viz_cost_steps_per_s_4agents_composed: ...` (composed: without markers, with
+the viz node, with the sim's markers). `--markers-only --repeats K` runs just those three, K
+times each and interleaved, so that the spread between repeats shows what is measurable.
 
     .venv/bin/python benchmarks/bench_ros.py [--episodes 3] [--with-16-processes]
+    .venv/bin/python benchmarks/bench_ros.py --markers-only --repeats 3 --episodes 2
 """
 
 from __future__ import annotations
@@ -125,7 +128,9 @@ def decision_cost(calls: int = 500) -> dict:
     return out
 
 
-def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, viz=False):
+def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, viz=''):
+    """One configuration; viz: '' (no markers), 'node' (the viz node) or 'sim' (the sim's own
+    markers:=true)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
@@ -137,7 +142,8 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, vi
     scenario = 'exp2' if n_agents == 4 else 'random'
     cmds = [[py, '-m', 'sfda_ros.ros.sim_node', '--ros-args',
              *p(map=map_path, n_agents=n_agents, episodes=WARMUP_EPISODES + episodes,
-                action_timeout=1.0, startup_timeout=60.0, record_latency=True)],
+                action_timeout=1.0, startup_timeout=60.0, record_latency=True,
+                markers=viz == 'sim')],
             [py, '-m', 'sfda_ros.ros.manager_node', '--ros-args',
              *p(scenario=scenario, n_agents=n_agents)]]
     policy = p(policy='untrained_sfda7', n_agents=n_agents)
@@ -147,7 +153,7 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, vi
     else:
         cmds += [[py, '-m', 'sfda_ros.ros.policy_node', '--ros-args', '-r',
                   f'__ns:=/agent_{i}', *policy] for i in range(n_agents)]
-    if viz:       # the markers node beside the team: what RViz / Foxglove users add
+    if viz == 'node':    # the markers node beside the team: what RViz / Foxglove users add
         cmds.append([py, '-m', 'sfda_ros.ros.viz_node', '--ros-args', *p(n_agents=n_agents)])
 
     # The reader takes one latched message per episode, so it adds no load while the system
@@ -213,7 +219,14 @@ def main():
                         help='write every configuration with its raw latencies to this file')
     parser.add_argument('--with-16-processes', action='store_true',
                         help='also 16 policy processes (slow to start on 2 cores)')
+    parser.add_argument('--markers-only', action='store_true',
+                        help="only the markers' cost: composed without markers, with the viz "
+                             "node, with the sim's markers")
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='with --markers-only: run the three this many times, interleaved')
     args = parser.parse_args()
+    if args.markers_only:
+        return markers_only(args)
     os.environ.setdefault('AMENT_PREFIX_PATH', os.path.dirname(os.path.dirname(sys.executable)))
     base = 20 + os.getpid() % 60
     results = []
@@ -226,20 +239,18 @@ def main():
           f"{100 * stalls['lost']:.1f} % of the time lost", flush=True)
     with tempfile.TemporaryDirectory() as folder:
         map16 = big_map(folder)
-        configs = [('4 agents, 4 processes', 4, False, args.episodes, 'central_room', False),
-                   ('4 agents, composed', 4, True, args.episodes, 'central_room', False),
-                   ('4 agents, composed + viz', 4, True, args.episodes, 'central_room', True),
-                   ('16 agents, composed', 16, True, args.episodes_16, map16, False)]
+        configs = [('4 agents, 4 processes', 4, False, args.episodes, 'central_room', ''),
+                   ('4 agents, composed', 4, True, args.episodes, 'central_room', ''),
+                   ('4 agents, composed + viz', 4, True, args.episodes, 'central_room', 'node'),
+                   ('4 agents, composed + sim markers', 4, True, args.episodes, 'central_room',
+                    'sim'),
+                   ('16 agents, composed', 16, True, args.episodes_16, map16, '')]
         if args.with_16_processes:
-            configs.append(('16 agents, 16 processes', 16, False, args.episodes_16, map16,
-                            False))
+            configs.append(('16 agents, 16 processes', 16, False, args.episodes_16, map16, ''))
         for k, (label, n, compose, episodes, map_path, viz) in enumerate(configs):
             r = run_config(label, n, compose, episodes, base + k, map_path, folder, viz)
             results.append(r)
-            print(f"{r['label']:<26} {r['steps_per_s']:7.1f} steps/s   decision latency "
-                  f"p50 {r['p50']:6.2f} ms  p95 {r['p95']:6.2f} ms  p99 {r['p99']:6.2f} ms  "
-                  f"max {r['max']:6.1f} ms  "
-                  f"({r['states']} states, {r['late']} late goals)", flush=True)
+            print_result(r)
     if args.json:
         import json
         with open(args.json, 'w') as stream:
@@ -249,10 +260,41 @@ def main():
     print(f"decision_latency_p95_ms: {main4['p95']:.2f}")
     print(f"decision_latency_p99_ms: {main4['p99']:.2f}")
     print(f"lockstep_steps_per_s_4agents: {main4['steps_per_s']:.1f}")
-    plain, with_viz = results[1], results[2]
-    print(f"viz_cost_steps_per_s_4agents_composed: {plain['steps_per_s']:.1f} without, "
-          f"{with_viz['steps_per_s']:.1f} with the viz node; decision latency p95 "
-          f"{plain['p95']:.2f} / {with_viz['p95']:.2f} ms")
+    print_markers_cost([results[1]], [results[2]], [results[3]])
+
+
+def print_result(r: dict) -> None:
+    print(f"{r['label']:<33} {r['steps_per_s']:7.1f} steps/s   decision latency "
+          f"p50 {r['p50']:6.2f} ms  p95 {r['p95']:6.2f} ms  p99 {r['p99']:6.2f} ms  "
+          f"max {r['max']:6.1f} ms  ({r['states']} states, {r['late']} late goals)", flush=True)
+
+
+def print_markers_cost(plain: list, viz_node: list, sim_markers: list) -> None:
+    """The summary line: steps/s (mean and range over repeats) and decision latency p95."""
+    def figure(runs):
+        rates = [r['steps_per_s'] for r in runs]
+        spread = f' [{min(rates):.1f}-{max(rates):.1f}]' if len(rates) > 1 else ''
+        return f'{np.mean(rates):.1f}{spread}', f"{np.mean([r['p95'] for r in runs]):.2f}"
+    (a, pa), (b, pb), (c, pc) = figure(plain), figure(viz_node), figure(sim_markers)
+    print(f'viz_cost_steps_per_s_4agents_composed: {a} without markers, {b} with the viz node, '
+          f"{c} with the sim's markers; decision latency p95 {pa} / {pb} / {pc} ms")
+
+
+def markers_only(args) -> None:
+    base = 20 + os.getpid() % 60
+    runs = {'': [], 'node': [], 'sim': []}
+    labels = {'': '4 agents, composed', 'node': '4 agents, composed + viz',
+              'sim': '4 agents, composed + sim markers'}
+    with tempfile.TemporaryDirectory() as folder:
+        k = 0
+        for _ in range(args.repeats):
+            for viz in runs:
+                r = run_config(labels[viz], 4, True, args.episodes, base + k % 60,
+                               'central_room', folder, viz)
+                k += 1
+                runs[viz].append(r)
+                print_result(r)
+    print_markers_cost(runs[''], runs['node'], runs['sim'])
 
 
 if __name__ == '__main__':

@@ -2,7 +2,7 @@
 
     ros2 launch sfda_ros sfda.launch.py n_agents:=4 scenario:=pattern1 episodes:=3
     ros2 launch sfda_ros sfda.launch.py policy:=checkpoint checkpoint:=/path/sfda7.pt
-    ros2 launch sfda_ros sfda.launch.py rviz:=true      # + the viz node and RViz 2
+    ros2 launch sfda_ros sfda.launch.py rviz:=true      # + the sim's markers and RViz 2
     ros2 launch sfda_ros sfda.launch.py record:=run.mcap episodes:=1   # + a recording
 
 Without `launch` (the PyPI wheels), `bringup` starts the same processes with the same parameters.
@@ -43,8 +43,9 @@ ARGUMENTS = {
                           'covers'),
     'compose': ('false', 'true: the N policy nodes in one process (one batched forward pass)'),
     'params_file': ('', 'ROS parameter file (default: share/sfda_ros/config/ros/sfda.yaml)'),
-    'viz': ('false', 'true: the viz node publishes the team as markers on /sim/markers'),
-    'rviz': ('false', 'true: the viz node and rviz2 with share/sfda_ros/rviz/sfda.rviz'),
+    'viz': ('false', 'true: the sim publishes the team as markers on /sim/markers '
+                     '(its markers:=true)'),
+    'rviz': ('false', "true: the sim's markers and rviz2 with share/sfda_ros/rviz/sfda.rviz"),
     'record': ('', 'an MCAP file: the record node records the run into it (state 0 waits for '
                    'its readers)'),
 }
@@ -82,6 +83,9 @@ def _nodes(context):
     # episodes > 0: the sim exits after the last one and the whole launch ends with it
     sim['exit_when_done'] = sim['episodes'] > 0
     sim['wait_for_recorder'] = bool(value['record'])
+    # The sim builds the markers from the game itself (10 a second): unlike a viz node
+    # beside it, no other process has to take every state (viz is for fleet_bridge).
+    sim['markers'] = _true(value['viz']) or _true(value['rviz'])
     sim_node = Node(package='sfda_ros', executable='sim', name='sim', output='screen',
                     parameters=[params_file, sim])
     manager = Node(package='sfda_ros', executable='manager', name='manager', output='screen',
@@ -115,26 +119,22 @@ def _nodes(context):
         recorder = Node(package='sfda_ros', executable='record', name='record', output='screen',
                         arguments=[value['record'], '--n-agents', str(n_agents)])
         nodes += [recorder, _required(recorder, 'record')]
-    return nodes + _viewers(value, n_agents)
+    return nodes + _viewers(value)
 
 
-def _viewers(value: dict, n_agents: int) -> list:
-    """The viz node (viz:=true or rviz:=true) and rviz2 (rviz:=true), when it is installed."""
-    if not (_true(value['viz']) or _true(value['rviz'])):
+def _viewers(value: dict) -> list:
+    """rviz2 (rviz:=true) when it is installed; the markers come from the sim."""
+    if not _true(value['rviz']):
         return []
-    actions = [Node(package='sfda_ros', executable='viz', name='viz', output='screen',
-                    parameters=[{'n_agents': n_agents}])]
-    if _true(value['rviz']):
-        try:
-            get_package_share_directory('rviz2')
-        except PackageNotFoundError:
-            return actions + [LogInfo(msg='rviz:=true but rviz2 is not installed (apt install '
-                                          'ros-$ROS_DISTRO-rviz2); the markers are on '
-                                          '/sim/markers for any viewer (Foxglove)')]
-        config = os.path.join(get_package_share_directory('sfda_ros'), 'rviz', 'sfda.rviz')
-        actions.append(Node(package='rviz2', executable='rviz2', name='rviz2',
-                            arguments=['-d', config], output='screen'))
-    return actions
+    try:
+        get_package_share_directory('rviz2')
+    except PackageNotFoundError:
+        return [LogInfo(msg='rviz:=true but rviz2 is not installed (apt install '
+                            'ros-$ROS_DISTRO-rviz2); the markers are on /sim/markers for any '
+                            'viewer (Foxglove)')]
+    config = os.path.join(get_package_share_directory('sfda_ros'), 'rviz', 'sfda.rviz')
+    return [Node(package='rviz2', executable='rviz2', name='rviz2', arguments=['-d', config],
+                 output='screen')]
 
 
 def generate_launch_description():

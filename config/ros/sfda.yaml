@@ -30,6 +30,9 @@ sim:
     record_trajectory: false
     record_latency: false    # lockstep: every decision latency (ms) in /sim/episode
     wait_for_recorder: false # state 0 also waits for /record/ready (bringup --record)
+    markers: false           # the team as MarkerArray on /sim/markers from the sim itself
+    markers_rate_hz: 10.0    # with markers: at most this many MarkerArrays per wall second
+    markers_trail_steps: 10  # with markers: collections stay visible for this many states
     exit_when_done: false    # with episodes > 0: exit 1 s after the last episode (the launch file
                              # sets it, so `ros2 launch ... episodes:=3` ends)
 manager:

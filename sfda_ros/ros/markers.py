@@ -18,7 +18,7 @@ import numpy as np
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from sfda_ros.core.scene import AGENT_PALETTE, outline_segments
+from sfda_ros.core.scene import AGENT_PALETTE, collected_cells, CollectionTrail, outline_segments
 
 OBJECT_COLOUR = (0.95, 0.80, 0.10)
 COLLECTED_COLOUR = (1.0, 1.0, 1.0)
@@ -128,3 +128,45 @@ def team_markers(info: MapMetaData, positions: np.ndarray, goals: np.ndarray | N
         else:
             out.markers.append(_delete('collected', 0, frame, stamp))
     return out
+
+
+class StateMarkers:
+    """The markers of a stream of states, for a node that publishes them (the `viz` node, or
+    the sim itself with `markers:=true`): the collections' trail takes every state, while a
+    MarkerArray is built for at most `max_rate_hz` states per wall second (a display needs no
+    more; lockstep runs 100+ states/s, and building one costs about 2 ms).
+    """
+
+    def __init__(self, trail_steps: int = 10, max_rate_hz: float = 10.0):
+        if max_rate_hz < 0:
+            raise ValueError(f'max_rate_hz {max_rate_hz}: expected >= 0')
+        self.trail_steps = int(trail_steps)
+        self.trail = CollectionTrail(trail_steps)
+        self.min_period = 1.0 / max_rate_hz if max_rate_hz > 0 else 0.0
+        self.last_built = None           # monotonic time of the last MarkerArray
+        self.last_objects = None         # (X, Y) bool: the objects of the last state taken
+
+    def clear(self) -> None:
+        """Forget the trail and the objects (a new map)."""
+        self.trail.clear()
+        self.last_objects = None
+
+    def add_state(self, positions: np.ndarray, objects: np.ndarray | None) -> None:
+        """Take one state: (N, 2) int agent cells, (X, Y) bool objects (None: not known)."""
+        if objects is not None and self.last_objects is not None:
+            self.trail.add(collected_cells(self.last_objects, objects, positions))
+        if objects is not None:
+            self.last_objects = objects
+
+    def due(self, now: float) -> bool:
+        """Whether a MarkerArray is due at monotonic time `now` (then it counts as built)."""
+        if self.last_built is not None and now - self.last_built < self.min_period:
+            return False
+        self.last_built = now
+        return True
+
+    def build(self, info: MapMetaData, positions: np.ndarray, goals: np.ndarray | None,
+              dcs, frame: str, stamp) -> MarkerArray:
+        """team_markers of the last state taken (arguments as there)."""
+        return team_markers(info, positions, goals, dcs, self.last_objects, self.trail.cells(),
+                            self.trail_steps, frame, stamp)

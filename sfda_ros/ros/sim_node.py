@@ -1,7 +1,8 @@
 """`sim`: the object collection game (core Game, B = 1) as a ROS 2 node.
 
 Publishes /clock, latched /map, /objects, /agents/poses, /agent_i/odom, /sim/episode (JSON) and
-/sim/summary (sfda_ros/EpisodeSummary, the same episode as fields);
+/sim/summary (sfda_ros/EpisodeSummary, the same episode as fields) and, with markers:=true,
+/sim/markers (the viz node's MarkerArray, built here at markers_rate_hz);
 consumes /agent_i/goal_pose and /agent_i/dc (the DC decides the reward). All game rules live in
 sfda_ros.core.game; this node only moves messages in and out.
 
@@ -23,9 +24,11 @@ import time
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
+import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from sfda_ros.core import game as core_game
 from sfda_ros.core.config import GameConfig
@@ -38,6 +41,7 @@ from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_line
+from sfda_ros.ros.markers import StateMarkers
 from sfda_ros.ros.parameters import check, declare, ParameterError
 from sfda_ros.ros.process import spin_single_node
 
@@ -86,6 +90,12 @@ PARAMETERS = {
                                  'matched the state and goal publishers) and for every state '
                                  'reader to be matched: a recording from the first state '
                                  '(bringup --record sets it)'),
+    'markers': (False, 'publish the team as visualization_msgs/MarkerArray on /sim/markers, as '
+                       'the viz node does but from the game itself (no extra process takes '
+                       'every state)'),
+    'markers_rate_hz': (10.0, 'with markers: at most this many MarkerArrays per wall second '
+                              '(0: every state)'),
+    'markers_trail_steps': (10, 'with markers: collections stay visible for this many states'),
     'exit_when_done': (False, 'with episodes > 0: end the process (exit 0) 1 s after the last '
                               'episode (the launch file then ends the launch)'),
 }
@@ -111,6 +121,9 @@ class SimNode(Node):
         check(p['rate_hz'] > 0, 'rate_hz', p['rate_hz'], '> 0')
         check(p['max_rate_hz'] >= 0, 'max_rate_hz', p['max_rate_hz'], '>= 0')
         check(p['episodes'] >= 0, 'episodes', p['episodes'], '>= 0')
+        check(p['markers_rate_hz'] >= 0, 'markers_rate_hz', p['markers_rate_hz'], '>= 0')
+        check(p['markers_trail_steps'] >= 1, 'markers_trail_steps', p['markers_trail_steps'],
+              '>= 1')
         check(p['episode_dc_timeout'] >= 0, 'episode_dc_timeout', p['episode_dc_timeout'],
               '>= 0')
         self.p = p
@@ -143,6 +156,12 @@ class SimNode(Node):
         self.pub_clock = self.create_publisher(Clock, 'clock', qos.CLOCK)
         self.pub_episode = self.create_publisher(String, 'sim/episode', qos.EPISODE)
         self.pub_summary = self.create_publisher(EpisodeSummary, 'sim/summary', qos.SUMMARY)
+        self.markers = self.pub_markers = None
+        if p['markers']:
+            self.markers = StateMarkers(p['markers_trail_steps'], p['markers_rate_hz'])
+            self.pub_markers = self.create_publisher(MarkerArray, 'sim/markers', qos.STATE)
+            self.marked_stamp = None             # the last state the trail took
+            self.goal_cells = np.full((self.n, 2), -1, dtype=np.int64)
         self.pub_odom = [self.create_publisher(Odometry, f'{agent_ns(i)}/odom', qos.STATE)
                          for i in range(self.n)] if p['publish_odom'] else []
         self.goal_subs = [
@@ -269,8 +288,23 @@ class SimNode(Node):
         for i, pub in enumerate(self.pub_odom):
             pub.publish(cv.odometry_msg(positions[i], self.info, stamp,
                                         f'{agent_ns(i)}/base_link', self.frame))
+        if self.markers is not None:
+            self.publish_markers(stamp_ns, stamp)
         if self.timeout_timer is not None:
             self.timeout_timer.reset()
+
+    def publish_markers(self, stamp_ns: int, stamp) -> None:
+        """markers:=true: the trail takes each new state (not a re-send); a MarkerArray goes
+        out at most markers_rate_hz times a second."""
+        game = self.protocol.game
+        positions = game.positions[0]
+        if stamp_ns != self.marked_stamp:
+            self.marked_stamp = stamp_ns
+            self.markers.add_state(positions, game.objects[0].copy())
+        if self.markers.due(time.monotonic()):
+            self.pub_markers.publish(self.markers.build(
+                self.info, positions, self.goal_cells, list(self.protocol.dcs), self.frame,
+                stamp))
 
     # -- inputs ----------------------------------------------------------------------------
 
@@ -279,6 +313,8 @@ class SimNode(Node):
             cell, error = cv.goal_to_cell(msg, self.info, self.frame), None
         except cv.ConversionError as exc:
             cell, error = None, str(exc)
+        if cell is not None and self.markers is not None:
+            self.goal_cells[i] = cell
         self.call('on_goal', i, cv.stamp_to_ns(msg.header.stamp), cell, error)
 
     def on_adc(self, i: int, msg: OccupancyGrid) -> None:

@@ -20,13 +20,12 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from sfda_ros.core.protocol import agent_ns, Backlog
-from sfda_ros.core.scene import collected_cells, CollectionTrail
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.intake import (accept_dc, convert_or_log, subscribe_any_durability,
                                  take_up_backlog)
 from sfda_ros.ros.logs import log_limited
-from sfda_ros.ros.markers import team_markers
+from sfda_ros.ros.markers import StateMarkers
 from sfda_ros.ros.parameters import check, declare
 from sfda_ros.ros.process import spin_single_node
 
@@ -47,8 +46,6 @@ class VizNode(Node):
         check(p['n_agents'] >= 1, 'n_agents', p['n_agents'], '>= 1')
         check(p['trail_steps'] >= 1, 'trail_steps', p['trail_steps'], '>= 1')
         check(p['max_rate_hz'] >= 0, 'max_rate_hz', p['max_rate_hz'], '>= 0')
-        self.min_period = 1.0 / p['max_rate_hz'] if p['max_rate_hz'] > 0 else 0.0
-        self.last_published = None      # monotonic time of the last MarkerArray
         self.p = p
         self.n = p['n_agents']
         self.counters = collections.Counter()
@@ -58,8 +55,7 @@ class VizNode(Node):
         self.backlog = Backlog()        # DCs that came before /map
         self.goals = np.full((self.n, 2), -1, dtype=np.int64)
         self.objects = {}               # stamp ns -> (X, Y) bool, the last few states
-        self.last_objects = None        # the objects of the last state drawn
-        self.trail = CollectionTrail(p['trail_steps'])
+        self.markers = StateMarkers(p['trail_steps'], p['max_rate_hz'])
         self.pub = self.create_publisher(MarkerArray, 'sim/markers', qos.STATE)
         self.create_subscription(OccupancyGrid, 'map', self.on_map, qos.LATCHED)
         self.create_subscription(OccupancyGrid, 'objects', self.on_objects, qos.STATE)
@@ -76,8 +72,7 @@ class VizNode(Node):
         if self.info is not None and cv.info_shape(msg.info) != cv.info_shape(self.info):
             self.dcs = [None] * self.n       # the old DCs do not fit the new grid
             self.objects.clear()
-            self.last_objects = None
-            self.trail.clear()
+            self.markers.clear()
         first = self.info is None
         self.info = msg.info
         self.frame = msg.header.frame_id or cv.MAP_FRAME
@@ -123,19 +118,11 @@ class VizNode(Node):
         objects = self.objects.pop(cv.stamp_to_ns(msg.header.stamp), None)
         if objects is None and self.objects:
             objects = self.objects[next(reversed(self.objects))]   # the newest there is
-        if objects is not None and self.last_objects is not None:
-            self.trail.add(collected_cells(self.last_objects, objects, positions))
-        if objects is not None:
-            self.last_objects = objects
+        self.markers.add_state(positions, objects)
         self.counters['states'] += 1
-        now = time.monotonic()
-        if self.last_published is not None and now - self.last_published < self.min_period:
-            return                     # a display needs no more (lockstep runs 100+ states/s)
-        self.last_published = now
-        markers = team_markers(self.info, positions, self.goals, self.dcs,
-                               self.last_objects, self.trail.cells(), self.p['trail_steps'],
-                               self.frame, msg.header.stamp)
-        self.pub.publish(markers)
+        if self.markers.due(time.monotonic()):
+            self.pub.publish(self.markers.build(self.info, positions, self.goals, self.dcs,
+                                                self.frame, msg.header.stamp))
 
 
 def main(args=None):

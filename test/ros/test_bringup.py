@@ -169,9 +169,9 @@ def test_launch_file_compiles_and_starts_the_same_nodes():
              and getattr(node.func, 'id', '') == 'Node']
     executables = {kw.value.value for call in calls for kw in call.keywords
                    if kw.arg == 'executable'}
-    assert executables == {'sim', 'manager', 'policy', 'viz', 'record', 'rviz2'}
+    assert executables == {'sim', 'manager', 'policy', 'record', 'rviz2'}
     names = {kw.value.value for call in calls for kw in call.keywords if kw.arg == 'name'}
-    assert names == {'sim', 'manager', 'policy', 'viz', 'record', 'rviz2'}
+    assert names == {'sim', 'manager', 'policy', 'record', 'rviz2'}
     assert 'namespace=agent_ns(i)' in source
     assert 'generate_launch_description' in source
     from sfda_ros.launcher import module_of
@@ -311,7 +311,7 @@ def test_launch_records_when_asked_and_the_sim_waits_for_the_recorder(monkeypatc
     assert sim.kwargs['parameters'][1]['wait_for_recorder'] is True
 
 
-def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
+def test_launch_turns_the_sims_markers_on_and_starts_rviz_when_asked(monkeypatch):
     module = load_launch_file_with_stub_launch(monkeypatch)
     context = {name: default for name, (default, _text) in module.ARGUMENTS.items()}
     context.update(params_file=PARAMS_FILE, n_agents='3')
@@ -320,8 +320,14 @@ def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
         actions = module._nodes({**context, **changes})
         return [a.kwargs.get('executable') or type(a).__name__ for a in actions
                 if type(a).__name__ in ('Node', 'LogInfo')]
-    assert 'viz' not in executables()
-    assert executables(viz='true').count('viz') == 1
+
+    def sim_markers(**changes):
+        sim = next(a for a in module._nodes({**context, **changes})
+                   if a.kwargs.get('executable') == 'sim')
+        return sim.kwargs['parameters'][1]['markers']
+    assert sim_markers() is False and sim_markers(viz='true') is True
+    assert sim_markers(rviz='true') is True
+    assert executables(viz='true') == executables()     # no viz process beside the sim
     from ament_index_python.packages import PackageNotFoundError
     real_share = module.get_package_share_directory
 
@@ -330,15 +336,13 @@ def test_launch_starts_the_viz_node_and_rviz_when_asked(monkeypatch):
             raise PackageNotFoundError(package)
         return real_share(package)
     monkeypatch.setattr(module, 'get_package_share_directory', share)
-    without = executables(rviz='true')            # no rviz2 here: the viz node and a line
-    assert without.count('viz') == 1 and 'LogInfo' in without and 'rviz2' not in without
+    without = executables(rviz='true')            # no rviz2 here: a line
+    assert 'LogInfo' in without and 'rviz2' not in without
     monkeypatch.setattr(module, 'get_package_share_directory',
                         lambda package: '/opt/ros/x/share/' + package)
     actions = module._nodes({**context, 'rviz': 'true'})
     rviz = next(a for a in actions if a.kwargs.get('executable') == 'rviz2')
     assert rviz.kwargs['arguments'] == ['-d', '/opt/ros/x/share/sfda_ros/rviz/sfda.rviz']
-    viz = next(a for a in actions if a.kwargs.get('executable') == 'viz')
-    assert viz.kwargs['parameters'] == [{'n_agents': 3}]
 
 
 def test_sim_with_exit_when_done_ends_cleanly_after_its_episodes(ros):

@@ -141,3 +141,37 @@ def test_viz_node_publishes_at_most_max_rate_hz_while_the_trail_takes_every_stat
     seen = len(poses)
     assert ros.spin_until(lambda: len(poses) >= seen + 30, 60), ros.logs()
     assert len(markers) <= 2, len(markers)
+
+
+def test_the_sims_own_markers_follow_its_states(ros):
+    """markers:=true: the sim publishes the MarkerArray itself (no viz process), each agent's
+    cube on the cell of the /agents/poses of the same stamp, the instructed agents' DCs
+    outlined."""
+    from geometry_msgs.msg import PoseArray
+    got = {'markers': [], 'poses': {}}
+    ros.node.create_subscription(MarkerArray, '/sim/markers',
+                                 lambda m: got['markers'].append(m), qos.STATE)
+    ros.node.create_subscription(
+        PoseArray, '/agents/poses',
+        lambda m: got['poses'].__setitem__(cv.stamp_to_ns(m.header.stamp), m), qos.STATE)
+    sim = ros.start('sim_node', params={'episodes': 0, 'action_timeout': 1.0,
+                                        'max_rate_hz': 20.0, 'markers': True})
+    ros.start('manager_node', params={'scenario': 'exp2'})
+    ros.start('policy_node', extra=['--agents', '0,1,2,3'], params={'policy': 'greedy'})
+
+    def matched():
+        for array in got['markers']:
+            keyed = by_key(array)
+            stamp = cv.stamp_to_ns(array.markers[0].header.stamp)
+            if stamp in got['poses'] and ('goals', 0) in keyed and \
+                    all(keyed.get(('dc', i)) is not None and
+                        keyed[('dc', i)].action == Marker.ADD for i in (1, 2, 3)):
+                return keyed, got['poses'][stamp]
+        return None
+    assert ros.spin_until(lambda: matched() is not None, 60), sim.output()
+    keyed, poses = matched()
+    for i, pose in enumerate(poses.poses):
+        cube = keyed[('agents', i)].pose.position
+        assert (cube.x, cube.y) == (pose.position.x, pose.position.y)
+    assert keyed[('dc', 0)].action == Marker.DELETE      # exp2: agent 0 is uninstructed
+    assert keyed[('objects', 0)].type == Marker.CUBE_LIST

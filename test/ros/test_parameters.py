@@ -37,6 +37,7 @@ def random_bytes_file(tmp_path):
     ('sim_node', 'n_agents:=four', 'n_agents'), ('sim_node', 'origin_x:=nan', 'origin_x'),
     ('sim_node', 'resolution:=-1.0', 'resolution'), ('sim_node', 'seed:=-5', 'seed'),
     ('sim_node', 'n_objects:=-1', 'n_objects'), ('sim_node', 'map:=RANDOM_BYTES', 'map'),
+    ('sim_node', 'markers_rate_hz:=-1.0', 'markers_rate_hz'),
     ('manager_node', 'seed:=x', 'seed'), ('policy_node', 'dc_wait:=soon', 'dc_wait')])
 def test_bad_start_up_value_ends_in_one_line_naming_it(ros, tmp_path, module, raw, name):
     raw = raw.replace('RANDOM_BYTES', random_bytes_file(tmp_path))
