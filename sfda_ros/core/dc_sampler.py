@@ -11,21 +11,23 @@
     * ``cover``  (0.20): k = 1..N-1 agents get distinct parts of a partition (halves or
       quadrants), the others ``entire``: the free agents learn to go to the open parts;
     * ``mixed``  (0.30): every agent its own random shape.
-  A random shape is ``entire`` (0.15), a half (0.20), a quadrant (0.25), an axis-aligned
-  rectangle (0.25) or the union of two rectangles (0.15); a rectangle holds at least
-  ``MIN_OBJECT_CELLS`` cells where objects can appear, so a DC never leaves its agent
-  without reward to find.
+  A random shape is ``entire`` (0.15), a half (0.20), a quadrant (0.20), an axis-aligned
+  rectangle (0.20), a polygon (0.10: 5-8 vertices around a centre, star-shaped, so often not
+  convex; what `dc --polygon` and a fleet's areas in metres give) or the union of two
+  rectangles (0.15); a rectangle or polygon holds at least ``MIN_OBJECT_CELLS`` cells where
+  objects can appear, so a DC never leaves its agent without reward to find.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sfda_ros.core.dc import DCError, named_dc, QUADRANT_DCS, TRAINING_DCS
+from sfda_ros.core.dc import DCError, named_dc, polygon_dc, QUADRANT_DCS, TRAINING_DCS
 
 DC_SAMPLERS = ('uniform', 'rich')
 MIX_WEIGHTS = {'paper': 0.25, 'team': 0.25, 'cover': 0.20, 'mixed': 0.30}
-SHAPE_WEIGHTS = {'entire': 0.15, 'half': 0.20, 'quadrant': 0.25, 'rect': 0.25, 'union': 0.15}
+SHAPE_WEIGHTS = {'entire': 0.15, 'half': 0.20, 'quadrant': 0.20, 'rect': 0.20, 'polygon': 0.10,
+                 'union': 0.15}
 MIN_OBJECT_CELLS = 30
 HALVES = TRAINING_DCS[1:]
 
@@ -98,10 +100,34 @@ class DCSampler:
             return self.halves[rng.integers(0, len(self.halves))].copy()
         if kind == 'quadrant':
             return self.quadrants[rng.integers(0, len(self.quadrants))].copy()
+        if kind == 'polygon':
+            return self.random_polygon(rng)
         dc = self.random_rect(rng)
         if kind == 'union':
             dc |= self.random_rect(rng)
         return dc
+
+    def random_polygon(self, rng: np.random.Generator) -> np.ndarray:
+        """A star-shaped polygon of 5-8 vertices (sorted angles, radii 0.35-1 of a size up to
+        half the map's shorter side) around a centre inside the map, on the grid by the rule
+        of core.dc.polygon_dc; it holds at least MIN_OBJECT_CELLS object cells (else the
+        quadrant around its centre)."""
+        x_size, y_size = self.shape
+        need = min(MIN_OBJECT_CELLS, self.object_area.sum())
+        for _ in range(20):
+            n = int(rng.integers(5, 9))
+            angles = np.sort(rng.uniform(0.0, 2 * np.pi, size=n))
+            size = rng.uniform(0.25, 0.5) * min(x_size, y_size) + 2.0
+            radii = size * rng.uniform(0.35, 1.0, size=n)
+            centre = rng.uniform((0.0, 0.0), (x_size, y_size))
+            vertices = centre + np.stack([radii * np.cos(angles), radii * np.sin(angles)], -1)
+            try:
+                dc = polygon_dc(vertices, self.shape, 1.0, (0.0, 0.0))
+            except DCError:
+                continue              # the polygon missed every cell
+            if (dc & self.object_area).sum() >= need:
+                return dc
+        return self.quadrants[rng.integers(0, len(self.quadrants))].copy()
 
     def random_rect(self, rng: np.random.Generator) -> np.ndarray:
         """An axis-aligned rectangle, 6 .. 3/4 X wide and 4 .. 3/4 Y high, holding at least

@@ -71,3 +71,24 @@ def test_rich_is_seeded_and_works_for_any_team_size():
 def test_unknown_sampler_is_named():
     with pytest.raises(DCError, match='unknown DC sampler'):
         sampler('fancy')
+
+
+@pytest.mark.parametrize('map_name', ['central_room', 'procedural/aisles/100x60/3',
+                                      'procedural/rooms/20x12/4'])
+def test_random_polygons_are_filled_areas_with_objects_and_often_not_rectangles(map_name):
+    world = load_world(map_name)
+    s = DCSampler('rich', TRAINING_DCS, world.object_area, 4)
+    rng = np.random.default_rng(1)
+    polygons = [s.random_polygon(rng) for _ in range(40)]
+    quadrants = [named_dc(q, world.shape) for q in QUADRANT_DCS]
+    need = min(MIN_OBJECT_CELLS, world.object_area.sum())
+    not_boxes = 0
+    for dc in polygons:
+        assert dc.shape == world.shape and (dc & world.object_area).sum() >= need
+        xs, ys = np.nonzero(dc)
+        box = (xs.max() - xs.min() + 1) * (ys.max() - ys.min() + 1)
+        not_boxes += dc.sum() < 0.9 * box           # cut corners: not its bounding box
+    fallbacks = sum(any(np.array_equal(dc, q) for q in quadrants) for dc in polygons)
+    assert fallbacks <= 4, fallbacks
+    assert not_boxes >= 30, not_boxes
+    assert len({dc.tobytes() for dc in polygons}) == len(polygons)
