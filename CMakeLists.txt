@@ -28,6 +28,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EpisodeSummary.msg"
   "msg/RobotStatus.msg"
   "msg/FleetStatus.msg"
+  "msg/DecisionRequest.msg"
   DEPENDENCIES builtin_interfaces
 )
 

@@ -6,6 +6,9 @@ with the same goal, and holds a state until the agent's DC (and its ADC, when th
 one) has arrived or `dc_wait` s have passed since /map, then decides with `entire` (ADC zeros)
 and says so once.
 A pair is used once: the two halves of a re-sent state give one `Resend`, not two.
+A state that a decision request (`on_asked`: fleet_bridge's /fleet/asking) says this agent is
+not asked to answer is skipped; states without a request (the sim's) are answered by every
+agent.
 The policy node (sfda_ros.ros.policy_node) converts messages, calls the event methods with the
 wall time (`now`, monotonic seconds) and carries out the outputs: `Decide` (run the brain,
 publish the goal), `Resend` (publish the last goal again) and `Log` lines. Every case - a
@@ -24,6 +27,8 @@ from sfda_ros.core.protocol import limited, Log
 
 MAX_RUNS = 8
 """Sim runs remembered (their last answered stamp); older ones are forgotten."""
+MAX_REQUESTS = 16
+"""Decision requests remembered (by stamp); a state comes right after its request."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,7 @@ class PolicyProtocol:
         # only advances its own entry.
         self.last_answered = collections.OrderedDict()
         self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions)
+        self.asked = collections.OrderedDict()   # stamp_ns -> agents asked to decide
         self.said = set()
 
     # -- latched inputs --------------------------------------------------------------------
@@ -100,6 +106,13 @@ class PolicyProtocol:
         self.poses = (stamp_ns, positions)
         return self.try_act(now)
 
+    def on_asked(self, stamp_ns: int, agents) -> list:
+        """A decision request: the agents asked to decide on the state stamped `stamp_ns`."""
+        self.asked[int(stamp_ns)] = frozenset(int(a) for a in agents)
+        while len(self.asked) > MAX_REQUESTS:
+            self.asked.popitem(last=False)
+        return []
+
     def try_act(self, now: float) -> list:
         if self.objects is None or self.poses is None or self.shape is None:
             return []
@@ -116,6 +129,10 @@ class PolicyProtocol:
         if stamp == last:
             self.counters['goal_resent'] += 1
             return [Resend(stamp)]
+        asked = self.asked.get(stamp)
+        if asked is not None and self.agent not in asked:
+            self.counters['not_asked'] += 1       # the robot is driving: no decision wanted
+            return []
         out = []
         if not self.last_answered:
             out.append(Log('info', f'first state ({stamp * 1e-9:.3f} s) received'))

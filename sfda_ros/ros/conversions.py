@@ -467,3 +467,22 @@ def _plain(value):
     if isinstance(value, np.floating):
         return float(value)
     return value
+
+
+ASKING_TOPIC = '/fleet/asking'
+"""fleet_bridge's decision requests (sfda_ros/DecisionRequest), one before each state."""
+
+
+def decision_request_msg(stamp_ns: int, agents: Iterable[int]):
+    """sfda_ros/DecisionRequest (/fleet/asking): the agents asked to decide on the state
+    stamped `stamp_ns`."""
+    from sfda_ros.msg import DecisionRequest
+    msg = DecisionRequest()
+    msg.stamp = ns_to_stamp(stamp_ns)
+    msg.agents = sorted(int(a) for a in agents)
+    return msg
+
+
+def msg_to_decision_request(msg) -> tuple[int, frozenset]:
+    """(stamp ns, agents) of a DecisionRequest."""
+    return stamp_to_ns(msg.stamp), frozenset(int(a) for a in msg.agents)

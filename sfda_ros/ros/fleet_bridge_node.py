@@ -14,6 +14,8 @@
   policy (/agent_i/goal_pose: the next cell) to the robot as a geometry_msgs/PoseStamped on
   its goal topic (nav2's `goal_pose`). A robot without a pose for `pose_timeout` is skipped
   until it reports again; the others go on.
+- Before each state, /fleet/asking (sfda_ros/DecisionRequest) names the agents whose robots
+  wait for a decision on it; the other robots' policies skip that state.
 - Tasks: the latest geometry_msgs/PoseArray on `tasks_topic` is the set of open tasks (one
   per cell); a task is done when a robot's pose is in its cell. /objects shows the open ones.
 - /fleet/status (sfda_ros/FleetStatus, every `status_period` s): per robot its cell, state,
@@ -40,7 +42,7 @@ from sfda_ros.core import maps
 from sfda_ros.core.fleet import FleetError, FleetTracker, GoalVerdict, load_fleet, PoseEvent
 from sfda_ros.core.protocol import agent_ns
 from sfda_ros.core.world import load_world, WorldError
-from sfda_ros.msg import FleetStatus, RobotStatus
+from sfda_ros.msg import DecisionRequest, FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
@@ -100,6 +102,8 @@ class FleetBridge(Node):
         self.pub_objects = self.create_publisher(OccupancyGrid, 'objects', qos.STATE)
         self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
         self.pub_status = self.create_publisher(FleetStatus, 'fleet/status', qos.STATE)
+        self.pub_asking = self.create_publisher(DecisionRequest, cv.ASKING_TOPIC.lstrip('/'),
+                                                qos.STATE)
         self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE)
                          for r in self.fleet.robots]
         for robot in self.fleet.robots:
@@ -276,6 +280,9 @@ class FleetBridge(Node):
         stamp_ns = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = stamp_ns
         stamp = cv.ns_to_stamp(stamp_ns)
+        # first the agents asked to decide: the others' policies skip this state, so a state
+        # costs the policies (and this bridge, in answers) the waiting robots only
+        self.pub_asking.publish(cv.decision_request_msg(stamp_ns, self.tracker.waiting(now)))
         self.pub_objects.publish(cv.objects_to_msg(self.tracker.objects, self.info, stamp,
                                                    self.frame))
         self.pub_poses.publish(cv.positions_to_pose_array(self.tracker.positions(), self.info,

@@ -44,8 +44,10 @@ from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.guards import Execution, NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
+from sfda_ros.msg import DecisionRequest
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
+from sfda_ros.ros.conversions import ASKING_TOPIC
 from sfda_ros.ros.intake import (accept_dc, agent_id_from_namespace, convert_or_log,
                                  subscribe_any_durability, take_up_backlog)
 from sfda_ros.ros.logs import log_limited, log_line
@@ -150,6 +152,8 @@ class PolicyNode(Node):
                                  self.on_dc)
         self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
         if subscribe_state:
+            # the request first: an executor takes what is ready in the order of creation
+            self.create_subscription(DecisionRequest, ASKING_TOPIC, self.on_asked, qos.STATE)
             self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
             self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
         self.wait_timer = self.create_timer(0.1, self.on_wait_timer)
@@ -294,26 +298,32 @@ class PolicyNode(Node):
 
     # -- state -----------------------------------------------------------------------------
 
-    def on_objects(self, msg: OccupancyGrid) -> None:
+    def on_objects(self, msg: OccupancyGrid, converted=None) -> None:
+        """A state's objects; `converted`: (objects,) already converted against an info of
+        the same grid (share_state converts once for the composed nodes)."""
         if self.info is None:
             return
-        objects = convert_or_log(self, 'bad_state', '/objects', cv.msg_to_objects, msg,
-                                 self.info)
+        objects = converted[0] if converted is not None else convert_or_log(
+            self, 'bad_state', '/objects', cv.msg_to_objects, msg, self.info)
         if objects is None:
             return
         self.emit(self.protocol.on_objects(cv.stamp_to_ns(msg.header.stamp), objects,
                                            cv.run_of(msg.info), time.monotonic()))
 
-    def on_poses(self, msg: PoseArray) -> None:
-        """A state's poses."""
+    def on_poses(self, msg: PoseArray, converted=None) -> None:
+        """A state's poses; `converted` as in on_objects."""
         if self.info is None:
             return
-        positions = convert_or_log(self, 'bad_state', '/agents/poses',
-                                   cv.pose_array_to_positions, msg, self.info)
+        positions = converted[0] if converted is not None else convert_or_log(
+            self, 'bad_state', '/agents/poses', cv.pose_array_to_positions, msg, self.info)
         if positions is None:
             return
         self.emit(self.protocol.on_poses(cv.stamp_to_ns(msg.header.stamp), positions,
                                          time.monotonic()))
+
+    def on_asked(self, msg) -> None:
+        """fleet_bridge's decision request: which agents the next state asks."""
+        self.emit(self.protocol.on_asked(*cv.msg_to_decision_request(msg)))
 
     def on_wait_timer(self) -> None:
         now = time.monotonic()
@@ -352,21 +362,50 @@ class PolicyNode(Node):
 
 # ------------------------------------------------------------------------------ mains
 
+def grid_key(info):
+    """What a state's conversion depends on: the grid's size, resolution and origin."""
+    return (info.width, info.height, info.resolution, info.origin.position.x,
+            info.origin.position.y)
+
+
 def share_state(nodes) -> None:
-    """One /objects and one /agents/poses subscription (on the first node) feeding every
-    composed node: each state is taken and deserialised once per process instead of once per
-    node (with 16 agents that was most of a state's CPU: rclpy takes and builds every Pose)."""
+    """One /objects, /agents/poses and /fleet/asking subscription (on the first node) feeding
+    every composed node: each state is taken and deserialised once per process instead of once
+    per node (with 16 agents that was most of a state's CPU: rclpy takes and builds every
+    Pose), and converted to arrays once for the nodes that share a grid (with 64 robots the
+    per-node conversion of the poses was the next cost). Once every node has taken a state,
+    the team batch decides at once: the nodes not asked, or still waiting for their DC, are
+    not waited for."""
     host = nodes[0]
 
-    def on_objects(msg):
+    def deliver(msg, handler, convert, what):
+        converted = {}
         for node in nodes:
-            node.on_objects(msg)
+            if node.info is None:
+                continue
+            key = grid_key(node.info)
+            if key not in converted:
+                value = convert_or_log(node, 'bad_state', what, convert, msg, node.info)
+                converted[key] = (value,) if value is not None else None
+            if converted[key] is not None:
+                handler(node)(msg, converted[key])
+        if host.batch is not None:
+            host.batch.decide()
 
-    def on_poses(msg):
+    def on_asked(msg):
         for node in nodes:
-            node.on_poses(msg)
-    host.create_subscription(OccupancyGrid, '/objects', on_objects, qos.STATE)
-    host.create_subscription(PoseArray, '/agents/poses', on_poses, qos.STATE)
+            node.on_asked(msg)
+    # the request first: an executor takes what is ready in the order of creation
+    host.create_subscription(DecisionRequest, ASKING_TOPIC, on_asked, qos.STATE)
+    host.create_subscription(
+        OccupancyGrid, '/objects',
+        lambda msg: deliver(msg, lambda n: n.on_objects, cv.msg_to_objects, '/objects'),
+        qos.STATE)
+    host.create_subscription(
+        PoseArray, '/agents/poses',
+        lambda msg: deliver(msg, lambda n: n.on_poses, cv.pose_array_to_positions,
+                            '/agents/poses'),
+        qos.STATE)
 
 
 def main(args=None):

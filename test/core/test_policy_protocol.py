@@ -136,3 +136,17 @@ def test_an_agent_outside_the_team_is_reported_rate_limited_and_never_decides():
         lines += [text for text in logs(out) if 'not in the team' in text]
     assert policy.counters['unknown_agent'] == 120 and len(lines) == 6
     assert 'agents 0..1' in lines[0]
+
+
+def test_a_state_the_request_does_not_ask_this_agent_for_is_skipped():
+    """fleet_bridge's /fleet/asking: agent 1 is asked about state 100, agent 0 is not; a
+    state without a request (the sim's) is decided by every agent."""
+    zero, one = ready(agent=0), ready(agent=1)
+    for policy in (zero, one):
+        assert policy.on_asked(100, [1]) == []
+    assert decisions(state(zero, 100)) == []
+    assert zero.counters['not_asked'] == 1
+    assert decisions(state(one, 100)) == [100]
+    assert decisions(state(zero, 200)) == [200]             # no request for 200
+    zero.on_asked(300, [0, 1])
+    assert decisions(state(zero, 300)) == [300]

@@ -340,3 +340,10 @@ def test_one_sample_has_one_key_on_every_rclpy_and_is_handled_once():
     assert seen.first(intake.sample_key(later))
     seen.first((1, 1))                                        # the oldest key ages out
     assert seen.first(intake.sample_key(KILTED_INFO))
+
+
+def test_a_decision_request_round_trips_its_stamp_and_agents():
+    msg = cv.decision_request_msg(1_500_000_123, [3, 0, 2])
+    assert list(msg.agents) == [0, 2, 3]
+    assert cv.msg_to_decision_request(msg) == (1_500_000_123, frozenset({0, 2, 3}))
+    assert cv.msg_to_decision_request(cv.decision_request_msg(7, [])) == (7, frozenset())

@@ -65,6 +65,11 @@ class Status:
     def store(self, msg):
         self.last = msg
 
+    def counter(self, name):
+        if self.last is None or name not in self.last.counter_names:
+            return 0
+        return self.last.counter_values[list(self.last.counter_names).index(name)]
+
     def robot(self, name):
         if self.last is None:
             return None
@@ -108,6 +113,16 @@ def test_policy_groups_in_separate_processes_drive_one_fleet(ros, tmp_path):
     for name in ('r0', 'r1'):
         robot = status.robot(name)
         assert robot['tasks_done'] == robot['tasks_done_in_dc'], robot
+    # /fleet/asking: the policies of driving robots skip a state, so answers the bridge must
+    # ignore are rare once the requests' readers are matched (each state asks about one robot
+    # of three: without the requests the other two answer it, twice as many ignored answers
+    # as forwarded goals)
+    forwarded, ignored = status.counter('goal_forward'), status.counter('goal_not_waiting')
+    assert ros.spin_until(lambda: status.counter('goal_forward') >= forwarded + 12, 90), \
+        (status.last, ros.logs())
+    more_forwarded = status.counter('goal_forward') - forwarded
+    more_ignored = status.counter('goal_not_waiting') - ignored
+    assert more_ignored <= more_forwarded / 3, (more_forwarded, more_ignored, status.last)
 
 
 def test_standin_robots_collect_in_their_dcs_follow_a_dc_change_and_survive_a_dead_robot(

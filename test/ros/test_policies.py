@@ -149,7 +149,8 @@ def test_policy_inputs_equal_the_core_observation(tmp_path):
         brain = checkpoint_brain(path, i, SHAPE, 0, 'cpu')
         dc_in = cv.msg_to_dc(cv.dc_to_msg(game.dcs[0, i], info), info)
         adc_in = cv.msg_to_adc(cv.adc_to_msg(game.adcs[0, i], info), info)
-        view, position, dc, adc, _ = brain.inputs(i, walls, objects, positions, dc_in, adc_in)
+        view, position, dc, adc, _memory, _walls = brain.inputs(i, walls, objects, positions,
+                                                                dc_in, adc_in)
         np.testing.assert_array_equal(view[0, 0], obs.local_view[0, i])
         np.testing.assert_array_equal(position[0, 0], obs.positions[0, i])
         np.testing.assert_array_equal(dc[0, 0], obs.dc[0, i])
