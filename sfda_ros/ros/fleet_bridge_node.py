@@ -104,17 +104,23 @@ class FleetBridge(Node):
         self.pub_status = self.create_publisher(FleetStatus, 'fleet/status', qos.STATE)
         self.pub_asking = self.create_publisher(DecisionRequest, cv.ASKING_TOPIC.lstrip('/'),
                                                 qos.STATE)
-        self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE)
-                         for r in self.fleet.robots]
-        for robot in self.fleet.robots:
+        # QoS warnings on the first robot's endpoints only (qos.endpoint_events: each handler
+        # costs every wake-up of the executor)
+        self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE,
+                                               event_callbacks=qos.endpoint_events('pub', k == 0))
+                         for k, r in enumerate(self.fleet.robots)]
+        for k, robot in enumerate(self.fleet.robots):
             i = robot.agent
             msg_type = Odometry if robot.pose_type == 'odometry' else PoseWithCovarianceStamped
+            events = qos.endpoint_events('sub', k == 0)
             self.create_subscription(msg_type, robot.pose_topic,
-                                     lambda msg, i=i: self.on_pose(i, msg), qos.STATE)
+                                     lambda msg, i=i: self.on_pose(i, msg), qos.STATE,
+                                     event_callbacks=events)
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
-                                     lambda msg, i=i: self.on_goal(i, msg), qos.STATE)
+                                     lambda msg, i=i: self.on_goal(i, msg), qos.STATE,
+                                     event_callbacks=events)
             subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
-                                     lambda msg, i=i: self.on_dc(i, msg))
+                                     lambda msg, i=i: self.on_dc(i, msg), warn=k == 0)
         subscribe_any_durability(self, PoseArray, self.fleet.tasks_topic,
                                  self.on_tasks)
         if p['map']:

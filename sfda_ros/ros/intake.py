@@ -80,7 +80,7 @@ def sample_key(info) -> tuple | None:
 
 def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 256,
                              raw: bool = False, with_info: bool = False,
-                             latched_qos=None, live_qos=None):
+                             latched_qos=None, live_qos=None, warn: bool = True):
     """Subscribe `callback(msg)` to `topic` for latched *and* volatile publishers, each message
     once.
 
@@ -89,7 +89,8 @@ def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 2
     new samples reach both: the second delivery of a sample (the same `sample_key`, among the
     last `keep`) is dropped, whichever reader had it first. raw: the serialized bytes instead
     of the message; with_info: `callback(msg, info)` with the message info; the readers'
-    profiles default to qos.LATCHED_READER and qos.LIVE.
+    profiles default to qos.LATCHED_READER and qos.LIVE; warn False: no QoS event handlers
+    (qos.endpoint_events).
     """
     from sfda_ros.core.protocol import RecentKeys
     topic = node.resolve_topic_name(topic)
@@ -106,7 +107,9 @@ def subscribe_any_durability(node, msg_type, topic: str, callback, keep: int = 2
     from rclpy.event_handler import SubscriptionEventCallbacks
     # A volatile writer is "incompatible" with the latched reader by design (the live reader
     # takes it): no warning for that.
-    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None) if warn \
+        else qos.endpoint_events('sub', warn=False)
     return (node.create_subscription(msg_type, topic, once, latched_qos or qos.LATCHED_READER,
                                      event_callbacks=quiet, raw=raw),
-            node.create_subscription(msg_type, topic, once, live_qos or qos.LIVE, raw=raw))
+            node.create_subscription(msg_type, topic, once, live_qos or qos.LIVE, raw=raw,
+                                     event_callbacks=qos.endpoint_events('sub', warn)))

@@ -98,9 +98,11 @@ class PolicyNode(Node):
     """One agent's policy: a thin adapter around core.policy_protocol.PolicyProtocol and a
     core.brains brain; answers every state with a goal stamped like the state."""
 
-    def __init__(self, subscribe_state: bool = True, **kwargs):
+    def __init__(self, subscribe_state: bool = True, warn_events: bool = True, **kwargs):
         """subscribe_state False: /objects and /agents/poses come from share_state() (nodes
-        composed in one process take each state message once, not once per node)."""
+        composed in one process take each state message once, not once per node).
+        warn_events False: no QoS event handlers on this node's topics (qos.endpoint_events:
+        composed nodes after the first)."""
         super().__init__('policy', **kwargs)
         p = declare(self, PARAMETERS, live=GUARD_PARAMETERS)
         agent = p['agent_id']
@@ -145,12 +147,17 @@ class PolicyNode(Node):
         self.last_goal = None      # (stamp_ns, PoseStamped) of the last answer
         self.batch = None          # TeamBatch when composed with --batch
 
-        self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE)
+        self.pub_goal = self.create_publisher(PoseStamped, f'/{self.ns}/goal_pose', qos.STATE,
+                                              event_callbacks=qos.endpoint_events(
+                                                  'pub', warn_events))
         self.pub_saliency = {}     # stream -> publisher, made at the first decision
-        self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED)
-        subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc',
-                                 self.on_dc)
-        self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED)
+        events = qos.endpoint_events('sub', warn_events)
+        self.create_subscription(OccupancyGrid, '/map', self.on_map, qos.LATCHED,
+                                 event_callbacks=events)
+        subscribe_any_durability(self, OccupancyGrid, f'/{self.ns}/dc', self.on_dc,
+                                 warn=warn_events)
+        self.create_subscription(OccupancyGrid, f'/{self.ns}/adc', self.on_adc, qos.LATCHED,
+                                 event_callbacks=events)
         if subscribe_state:
             # the request first: an executor takes what is ready in the order of creation
             self.create_subscription(DecisionRequest, ASKING_TOPIC, self.on_asked, qos.STATE)
@@ -427,8 +434,9 @@ def main(args=None):
         if not ours.agents:
             nodes.append(PolicyNode())
             return
-        for agent in [int(a) for a in ours.agents.split(',') if a.strip()]:
-            nodes.append(PolicyNode(subscribe_state=False, namespace=agent_ns(agent),
+        for k, agent in enumerate(int(a) for a in ours.agents.split(',') if a.strip()):
+            nodes.append(PolicyNode(subscribe_state=False, warn_events=k == 0,
+                                    namespace=agent_ns(agent),
                                     parameter_overrides=[Parameter('agent_id', value=agent)]))
         share_state(nodes)
         if len(nodes) > 1 and not ours.no_batch and nodes[0].p['policy'] in MODEL_POLICIES:

@@ -76,3 +76,20 @@ CLOCK = QoSProfile(
 # /agent_i/dc from a publisher that does not latch (a plain `ros2 topic pub`, volatile by
 # default, cannot match a transient-local reader): the same profile as STATE.
 LIVE = STATE
+
+
+def endpoint_events(kind: str, warn: bool = True):
+    """`event_callbacks` of a publisher (kind 'pub') or subscription ('sub'): rclpy's default
+    handlers (a warning on an incompatible QoS or type) when `warn`, none otherwise.
+
+    Each handler is one more entity in every wait set a Python executor builds, and it builds
+    one per wake-up: with 64 robots the two handlers of each per-robot endpoint were 70 % of
+    fleet_bridge's wait set (about 930 entities) and most of its CPU. Per-agent endpoints keep
+    the warnings for the first agent of a process only (robots and composed policies share
+    their QoS settings, so a mismatch shows there).
+    """
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    kinds = {'pub': PublisherEventCallbacks, 'sub': SubscriptionEventCallbacks}
+    if kind not in kinds:
+        raise ValueError(f"endpoint kind {kind!r}: expected 'pub' or 'sub'")
+    return kinds[kind](use_default_callbacks=warn)

@@ -335,3 +335,40 @@ def test_the_walkthrough_runs_as_written(ros):
     assert ros.spin_until(lambda: in_hall() and done('robot_c', 'tasks_done_in_dc') > before,
                           150), ([status.robot(r) for r in ROBOTS], ros.logs())
     assert all(proc.popen.poll() is None for proc in procs.values()), ros.logs()
+
+
+def test_only_the_first_robots_topics_carry_qos_event_handlers(ros, tmp_path):
+    """Every QoS event handler is one more entity in each wait set the executor builds: the
+    bridge keeps rclpy's warnings (incompatible QoS or type) on robot 0's topics only, and a
+    composed policy process on its first node's (qos.endpoint_events)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sfda_ros.ros.fleet_bridge_node import FleetBridge
+    from sfda_ros.ros.policy_node import PolicyNode
+    names = ('r0', 'r1', 'r2', 'r3')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros.domain)
+    try:
+        bridge = FleetBridge(context=context, parameter_overrides=[
+            Parameter('fleet', value=fleet_file(tmp_path, names)),
+            Parameter('map', value=facility(tmp_path)), Parameter('cell_size', value=CELL)])
+        handlers = {}
+        for endpoint in list(bridge.subscriptions) + list(bridge.publishers):
+            topic = endpoint.topic_name
+            handlers[topic] = handlers.get(topic, 0) + len(endpoint.event_handlers)
+        robot_topics = {n: [t for t in handlers if t.startswith(f'/{n}/') or
+                            t.startswith(f'/agent_{k}/')] for k, n in enumerate(names)}
+        assert all(robot_topics[n] for n in names), handlers
+        assert all(handlers[t] > 0 for t in robot_topics['r0']), handlers
+        assert all(handlers[t] == 0 for n in names[1:] for t in robot_topics[n]), handlers
+        first, second = (PolicyNode(subscribe_state=False, warn_events=k == 0, context=context,
+                                    namespace=f'/agent_{k}',
+                                    parameter_overrides=[Parameter('policy', value='greedy')])
+                         for k in range(2))
+        assert all(len(s.event_handlers) > 0 for s in first.subscriptions)
+        assert all(len(s.event_handlers) == 0 for s in second.subscriptions)
+        assert len(second.pub_goal.event_handlers) == 0 < len(first.pub_goal.event_handlers)
+        for node in (bridge, first, second):
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
