@@ -16,6 +16,8 @@ resident memory (from /proc). It ends with `fleet_goal_latency_p95_ms_N: <x>` an
 `fleet_decisions_per_s_N: <x>` for every N of `--robots` (default 4 16).
 
     .venv/bin/python benchmarks/bench_fleet.py [--robots 4 16 64] [--seconds 20] [--drive 0.2]
+    .venv/bin/python benchmarks/bench_fleet.py --robots 64 --map procedural/aisles/100x60/3 \
+        --checkpoint models/sfda7_anymap.pt
 """
 
 from __future__ import annotations
@@ -37,13 +39,14 @@ from bench_ros import env_for  # noqa: E402, I100, I202 - the same per-domain en
 CELL = 0.5
 
 
-def write_map(folder: str) -> str:
-    """The game's central_room as a map_server map (one 0.5 m pixel per cell) in `folder`, so
-    a policy trained on it fits the bridge's grid (49 x 25 cells of 0.5 m)."""
+def write_map(folder: str, map_name: str = 'central_room') -> str:
+    """A game map (default the paper's central_room) as a map_server map (one 0.5 m pixel per
+    cell) in `folder`, so a policy trained on it fits the bridge's grid (central_room: 49 x 25
+    cells of 0.5 m)."""
     from PIL import Image
     import yaml
     from sfda_ros.core.world import load_world
-    walls = load_world('central_room').walls                    # (X, Y), y up
+    walls = load_world(map_name).walls                          # (X, Y), y up
     pixels = np.where(walls, 0, 254).astype(np.uint8)[:, ::-1].T  # rows top first
     Image.fromarray(pixels).save(os.path.join(folder, 'hall.pgm'))
     path = os.path.join(folder, 'hall.yaml')
@@ -80,11 +83,12 @@ def start(module: str, env: dict, log, *args) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def start_cells(n: int) -> list[tuple[int, int]]:
-    """n free cells of central_room, every other cell, nearest the centre first (16: the two
-    middle rows of 8)."""
+def start_cells(n: int, map_name: str = 'central_room') -> list[tuple[int, int]]:
+    """n free cells of the map's largest connected free region, every other row, nearest the
+    centre first (central_room, 16: the two middle rows of 8)."""
+    from sfda_ros.core.procedural import largest_region
     from sfda_ros.core.world import load_world
-    walls = load_world('central_room').walls
+    walls = ~largest_region(load_world(map_name).walls)
     free = [(x, y) for x in range(1, walls.shape[0] - 1)
             for y in range(1, walls.shape[1] - 1, 2) if not walls[x, y]]
     centre = np.array(walls.shape) / 2
@@ -105,7 +109,7 @@ def process_figures(pid: int) -> tuple[float, float]:
 
 
 def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
-            policy: list[str]) -> dict:
+            policy: list[str], map_name: str = 'central_room') -> dict:
     """Run one configuration; returns {'latency_ms': [...], 'goals': int, 'seconds': float}."""
     import rclpy
     import rclpy.executors
@@ -117,7 +121,7 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
     log = open(os.path.join(folder, f'bench_fleet_{n}.log'), 'w')
     procs = [
         start('fleet_bridge', env, log, '--ros-args', '-p', f'fleet:={write_fleet(folder, n)}',
-              '-p', f'map:={write_map(folder)}', '-p', f'cell_size:={CELL}'),
+              '-p', f'map:={write_map(folder, map_name)}', '-p', f'cell_size:={CELL}'),
         start('manager', env, log, '--ros-args', '-p',
               f'scenario:={write_scenario(folder, n)}', '-p', f'n_agents:={n}'),
         start('policy', env, log, '--agents', ','.join(map(str, range(n))), '--ros-args',
@@ -130,7 +134,7 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
     node = rclpy.create_node('bench_fleet_robots', context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    cells = start_cells(n)
+    cells = start_cells(n, map_name)
     position = [((x + 0.5) * CELL, (y + 0.5) * CELL) for x, y in cells]
     pubs = [node.create_publisher(Odometry, f'/robot_{k}/odom', qos.STATE) for k in range(n)]
     arrive_at = [None] * n          # when to publish the pose at the goal
@@ -220,6 +224,10 @@ def main() -> int:
                              'missing: sfDA7 with untrained weights, the same compute)')
     parser.add_argument('--robots', type=int, nargs='+', default=[4, 16],
                         help='fleet sizes to measure (default 4 16)')
+    parser.add_argument('--map', default='central_room',
+                        help='the facility: any game map name (e.g. procedural/aisles/100x60/3, '
+                             'with --checkpoint models/sfda7_anymap.pt), written as a '
+                             'map_server image of 0.5 m cells')
     args = parser.parse_args()
     if os.path.isfile(args.checkpoint):
         policy = ['-p', 'policy:=checkpoint', '-p', f'checkpoint:={args.checkpoint}']
@@ -230,7 +238,7 @@ def main() -> int:
     results = {}
     with tempfile.TemporaryDirectory() as folder:
         for k, n in enumerate(args.robots):
-            r = measure(n, args.seconds, args.drive, folder, args.domain + k, policy)
+            r = measure(n, args.seconds, args.drive, folder, args.domain + k, policy, args.map)
             lat = np.asarray(r['latency_ms'])
             if lat.size == 0:
                 with open(os.path.join(folder, f'bench_fleet_{n}.log')) as log:
