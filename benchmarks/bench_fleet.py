@@ -34,7 +34,7 @@ import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-from bench_ros import env_for  # noqa: E402, I100, I202 - the same per-domain environment
+from bench_ros import env_for, process_figures  # noqa: E402, I100, I202 - shared with bench_ros
 
 CELL = 0.5
 
@@ -96,16 +96,6 @@ def start_cells(n: int, map_name: str = 'central_room') -> list[tuple[int, int]]
     if len(free) < n:
         raise SystemExit(f'{n} robots do not fit on the map ({len(free)} start cells)')
     return free[:n]
-
-
-def process_figures(pid: int) -> tuple[float, float]:
-    """(CPU seconds used so far, resident MiB) of a process, from /proc."""
-    with open(f'/proc/{pid}/stat') as stream:
-        fields = stream.read().rsplit(')', 1)[1].split()
-    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-    with open(f'/proc/{pid}/status') as stream:
-        rss = next(int(line.split()[1]) for line in stream if line.startswith('VmRSS:'))
-    return cpu, rss / 1024
 
 
 def measure(n: int, seconds: float, drive: float, folder: str, domain: int,

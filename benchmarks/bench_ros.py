@@ -4,6 +4,7 @@ Configurations (sfDA7 networks with untrained weights, `policy:=untrained_sfda7`
   4 agents, 4 policy processes   | 4 agents, composed in one process (one batched forward pass)
   4 agents, composed + the viz node | 4 agents, composed + the sim's own markers (markers:=true)
   16 agents, composed            | 16 agents, 16 processes (--with-16-processes)
+  64 agents, composed (--with-64)
 Each runs sim + manager (+ policies) on its own ROS_DOMAIN_ID, one warm-up episode and then the
 measured ones. The sim times every decision itself (`record_latency:=true`): decision latency =
 goal k received by the sim - state k published by the sim, per agent and state; steps/s = steps
@@ -39,18 +40,35 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 
-def big_map(folder: str) -> str:
-    """central_room with 16 start cells (the shipped map has 8): a map YAML in `folder`."""
+def big_map(folder: str, n_agents: int = 16) -> str:
+    """central_room with 16 (or 64) start cells (the shipped map has 8): a map YAML in
+    `folder`."""
     import yaml
     from sfda_ros.core.data_files import resolve_data_path
+    from sfda_ros.core.world import load_world
     with open(resolve_data_path('central_room', 'maps')) as stream:
         data = yaml.safe_load(stream)
-    data['name'] = 'central_room_16'
-    data['start_cells'] = [[x, y] for y in (13, 11) for x in range(21, 29)]
-    path = os.path.join(folder, 'central_room_16.yaml')
+    data['name'] = f'central_room_{n_agents}'
+    if n_agents == 16:
+        data['start_cells'] = [[x, y] for y in (13, 11) for x in range(21, 29)]
+    else:        # every other row around the centre, free cells only
+        walls = load_world('central_room').walls
+        data['start_cells'] = [[x, y] for y in range(5, 20, 2) for x in range(17, 33)
+                               if not walls[x, y]][:n_agents]
+    path = os.path.join(folder, f'central_room_{n_agents}.yaml')
     with open(path, 'w') as stream:
         yaml.safe_dump(data, stream)
     return path
+
+
+def process_figures(pid: int) -> tuple[float, float]:
+    """(CPU seconds used so far, resident MiB) of a process, from /proc."""
+    with open(f'/proc/{pid}/stat') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    with open(f'/proc/{pid}/status') as stream:
+        rss = next(int(line.split()[1]) for line in stream if line.startswith('VmRSS:'))
+    return cpu, rss / 1024
 
 
 def env_for(domain: int) -> dict:
@@ -108,7 +126,8 @@ def decision_cost(calls: int = 500) -> dict:
     dc, adc = game.dcs[0, 0], game.adcs[0, 0]
 
     def plain():
-        view, position, dc_in, adc_in, _ = brain.inputs(0, walls, objects, positions, dc, adc)
+        view, position, dc_in, adc_in, _memory, _walls = brain.inputs(0, walls, objects,
+                                                                      positions, dc, adc)
         with torch.inference_mode():
             quantiles = brain.net(torch.from_numpy(view), torch.from_numpy(position.copy()),
                                   torch.from_numpy(dc_in.astype(np.float32)),
@@ -177,14 +196,18 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, vi
                                       start_new_session=True))
         log.close()
     started = time.monotonic()
+    cpu_at_warmup = None          # CPU s of every process when the warm-up episode ended
     try:
         while len(summaries) < WARMUP_EPISODES + episodes:
             executor.spin_once(timeout_sec=0.2)
+            if cpu_at_warmup is None and len(summaries) >= WARMUP_EPISODES:
+                cpu_at_warmup = sum(process_figures(proc.pid)[0] for proc in procs)
             if time.monotonic() - started > 600:
                 raise RuntimeError(f'{label}: only {len(summaries)} episodes in 600 s; see '
                                    f'{log_dir}')
             if any(proc.poll() is not None for proc in procs):
                 raise RuntimeError(f'{label}: a node ended early; see {log_dir}')
+        cpu_s = sum(process_figures(proc.pid)[0] for proc in procs) - cpu_at_warmup
     finally:
         for sig in (signal.SIGINT, signal.SIGKILL):
             for proc in procs:
@@ -206,7 +229,7 @@ def run_config(label, n_agents, compose, episodes, domain, map_path, log_dir, vi
     late = sum(sum(s['late']) for s in measured)
     return {'label': label, 'steps_per_s': steps_per_s, 'p50': float(np.percentile(lat, 50)),
             'p95': float(np.percentile(lat, 95)), 'p99': float(np.percentile(lat, 99)),
-            'max': float(lat.max()), 'late': late,
+            'max': float(lat.max()), 'late': late, 'cpu_ms_per_step': 1e3 * cpu_s / steps,
             'states': steps, 'latency_ms': [s['latency_ms'] for s in measured]}
 
 
@@ -219,6 +242,8 @@ def main():
                         help='write every configuration with its raw latencies to this file')
     parser.add_argument('--with-16-processes', action='store_true',
                         help='also 16 policy processes (slow to start on 2 cores)')
+    parser.add_argument('--with-64', action='store_true',
+                        help='also 64 agents composed in one process (1 measured episode)')
     parser.add_argument('--markers-only', action='store_true',
                         help="only the markers' cost: composed without markers, with the viz "
                              "node, with the sim's markers")
@@ -247,6 +272,8 @@ def main():
                    ('16 agents, composed', 16, True, args.episodes_16, map16, '')]
         if args.with_16_processes:
             configs.append(('16 agents, 16 processes', 16, False, args.episodes_16, map16, ''))
+        if args.with_64:
+            configs.append(('64 agents, composed', 64, True, 1, big_map(folder, 64), ''))
         for k, (label, n, compose, episodes, map_path, viz) in enumerate(configs):
             r = run_config(label, n, compose, episodes, base + k, map_path, folder, viz)
             results.append(r)
@@ -266,18 +293,28 @@ def main():
 def print_result(r: dict) -> None:
     print(f"{r['label']:<33} {r['steps_per_s']:7.1f} steps/s   decision latency "
           f"p50 {r['p50']:6.2f} ms  p95 {r['p95']:6.2f} ms  p99 {r['p99']:6.2f} ms  "
-          f"max {r['max']:6.1f} ms  ({r['states']} states, {r['late']} late goals)", flush=True)
+          f"max {r['max']:6.1f} ms  ({r['states']} states, {r['late']} late goals; "
+          f"{r['cpu_ms_per_step']:.2f} CPU ms per step, all processes)", flush=True)
 
 
 def print_markers_cost(plain: list, viz_node: list, sim_markers: list) -> None:
-    """The summary line: steps/s (mean and range over repeats) and decision latency p95."""
+    """The summary lines: steps/s and CPU ms per step of all processes (mean and range over
+    repeats; the CPU time does not depend on what else the machine runs, the rate does) and
+    decision latency p95."""
+    def spread(values, digits):
+        extra = f' [{min(values):.{digits}f}-{max(values):.{digits}f}]' if len(values) > 1 \
+            else ''
+        return f'{np.mean(values):.{digits}f}{extra}'
+
     def figure(runs):
-        rates = [r['steps_per_s'] for r in runs]
-        spread = f' [{min(rates):.1f}-{max(rates):.1f}]' if len(rates) > 1 else ''
-        return f'{np.mean(rates):.1f}{spread}', f"{np.mean([r['p95'] for r in runs]):.2f}"
-    (a, pa), (b, pb), (c, pc) = figure(plain), figure(viz_node), figure(sim_markers)
+        return (spread([r['steps_per_s'] for r in runs], 1),
+                spread([r['cpu_ms_per_step'] for r in runs], 2),
+                f"{np.mean([r['p95'] for r in runs]):.2f}")
+    (a, ca, pa), (b, cb, pb), (c, cc, pc) = figure(plain), figure(viz_node), figure(sim_markers)
     print(f'viz_cost_steps_per_s_4agents_composed: {a} without markers, {b} with the viz node, '
           f"{c} with the sim's markers; decision latency p95 {pa} / {pb} / {pc} ms")
+    print(f'viz_cost_cpu_ms_per_step_4agents_composed: {ca} without markers, {cb} with the viz '
+          f"node, {cc} with the sim's markers")
 
 
 def markers_only(args) -> None:
