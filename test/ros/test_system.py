@@ -92,7 +92,7 @@ def test_external_dc_redirects_agent_and_updates_every_adc_within_one_step(ros):
     assert ros.spin_until(lambda: len(poses) >= mark + 80, 60), ros.logs()
     ys = [cv.pose_array_to_positions(p, INFO)[2, 1] for p in poses[mark + 50:mark + 80]]
     assert np.mean(np.array(ys) >= SHAPE[1] // 2) >= 0.8, ys
-    assert 're-directed by an external DC' in ros.procs[1].output()
+    assert ros.procs[1].wait_for_output('re-directed by an external DC', 30), ros.logs()
 
 
 def test_volatile_dc_publisher_works_like_ros2_topic_pub(ros):
@@ -115,6 +115,9 @@ def test_volatile_dc_publisher_works_like_ros2_topic_pub(ros):
     late.watch('/agent_1/dc', OccupancyGrid, qos.LATCHED)
     assert ros.spin_until(lambda: late.grid('/agent_1/dc') is not None and np.array_equal(
         late.grid('/agent_1/dc'), np.where(named_dc('upper', SHAPE), 100, 0)), 10)
+    # the manager logs after it has published the new ADCs: on a loaded machine the line may
+    # reach its log after the ADCs reach this test
+    assert ros.procs[1].wait_for_output('re-directed by an external DC', 30), ros.logs()
     assert ros.procs[1].output().count('re-directed by an external DC') == 1
     # No node warns that the volatile writer is incompatible with its latched reader: the
     # live reader takes its messages, so the mismatch is by design.
