@@ -153,6 +153,11 @@ class RecordNode(Node):
                                          raw=True)]
 
     def stop_subscriptions(self) -> None:
+        # the readiness check reads the per-step readers: a recording that stops before it is
+        # ready (a disk full while the state's publishers are still being matched) must not
+        # leave it polling destroyed subscriptions (InvalidHandle, the recorder exited 1)
+        self.ready_timer.cancel()
+        self.per_step = []
         for sub in self.subscriptions_made:
             self.destroy_subscription(sub)
         self.subscriptions_made = []
