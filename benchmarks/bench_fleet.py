@@ -86,7 +86,7 @@ def start(module: str, env: dict, log, *args) -> subprocess.Popen:
 def start_cells(n: int, map_name: str = 'central_room') -> list[tuple[int, int]]:
     """n free cells of the map's largest connected free region, every other row, nearest the
     centre first (central_room, 16: the two middle rows of 8)."""
-    from sfda_ros.core.procedural import largest_region
+    from sfda_ros.core.maps import largest_region
     from sfda_ros.core.world import load_world
     walls = ~largest_region(load_world(map_name).walls)
     free = [(x, y) for x in range(1, walls.shape[0] - 1)

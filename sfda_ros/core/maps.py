@@ -129,12 +129,9 @@ def grid_walls(occupancy: np.ndarray, resolution: float, cell_size: float,
     return walls
 
 
-def spread_start_cells(walls: np.ndarray, count: int = N_START_CELLS) -> np.ndarray:
-    """(S, 2) [x, y] free cells spread over the largest connected free region.
-
-    Deterministic: the free cell nearest the region's centroid first, then farthest-point
-    sampling (each next cell is the one farthest from those already chosen).
-    """
+def largest_region(walls: np.ndarray) -> np.ndarray:
+    """(X, Y) bool: the largest 4-connected free region (the first of equal ones; all False
+    when no cell is free)."""
     free = ~walls
     labels = np.zeros(walls.shape, dtype=np.int64)
     sizes = [0]
@@ -154,8 +151,19 @@ def spread_start_cells(walls: np.ndarray, count: int = N_START_CELLS) -> np.ndar
                     stack.append((nx_, ny_))
         sizes.append(size)
     if len(sizes) == 1:
+        return np.zeros(walls.shape, dtype=bool)
+    return labels == int(np.argmax(sizes))
+
+
+def spread_start_cells(walls: np.ndarray, count: int = N_START_CELLS) -> np.ndarray:
+    """(S, 2) [x, y] free cells spread over the largest connected free region.
+
+    Deterministic: the free cell nearest the region's centroid first, then farthest-point
+    sampling (each next cell is the one farthest from those already chosen).
+    """
+    cells = np.argwhere(largest_region(walls))                         # (F, 2)
+    if len(cells) == 0:
         raise MapError('the map has no free cell at this cell size')
-    cells = np.argwhere(labels == int(np.argmax(sizes)))              # (F, 2)
     centre = cells.mean(axis=0)
     chosen = [int(np.argmin(((cells - centre) ** 2).sum(axis=1)))]
     distance = ((cells - cells[chosen[0]]) ** 2).sum(axis=1)

@@ -81,30 +81,6 @@ def generate(kind: str, size: tuple[int, int], seed: int) -> np.ndarray:
     return walls
 
 
-def largest_region(walls: np.ndarray) -> np.ndarray:
-    """(X, Y) bool: the largest 4-connected free region."""
-    free = ~walls
-    labels = np.zeros(walls.shape, dtype=np.int64)
-    best, best_size, label = 0, 0, 0
-    for start in zip(*np.nonzero(free)):
-        if labels[start]:
-            continue
-        label += 1
-        labels[start] = label
-        stack, size = [start], 0
-        while stack:
-            x, y = stack.pop()
-            size += 1
-            for nx, ny in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
-                if 0 <= nx < walls.shape[0] and 0 <= ny < walls.shape[1] and free[nx, ny] \
-                        and not labels[nx, ny]:
-                    labels[nx, ny] = label
-                    stack.append((nx, ny))
-        if size > best_size:
-            best, best_size = label, size
-    return labels == best
-
-
 # ---------------------------------------------------------------------------- the kinds
 
 def _hall(walls: np.ndarray, rng: np.random.Generator) -> None:

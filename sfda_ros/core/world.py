@@ -145,7 +145,7 @@ def procedural_world(spec: str) -> World:
     except procedural.ProceduralMapError as exc:
         raise WorldError(str(exc)) from exc
     walls = procedural.generate(kind, size, seed)
-    region = procedural.largest_region(walls)
+    region = maps.largest_region(walls)
     starts = maps.spread_start_cells(walls)
     chars = np.where(walls, WALL, np.where(region, OBJECT_CELL, FREE_CELL))
     rows = [''.join(chars[:, y]) for y in range(walls.shape[1] - 1, -1, -1)]

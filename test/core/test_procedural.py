@@ -4,7 +4,7 @@ like any map."""
 import numpy as np
 import pytest
 
-from sfda_ros.core import procedural
+from sfda_ros.core import maps, procedural
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import Game
 from sfda_ros.core.world import load_world, WorldError
@@ -16,7 +16,7 @@ def test_every_kind_at_every_size_is_closed_and_mostly_free(kind, size):
     walls = procedural.generate(kind, size, seed=3)
     assert walls.shape == size
     assert walls[0].all() and walls[-1].all() and walls[:, 0].all() and walls[:, -1].all()
-    region = procedural.largest_region(walls)
+    region = maps.largest_region(walls)
     inner = (size[0] - 2) * (size[1] - 2)
     assert region.sum() > 0.5 * inner, (kind, size, region.sum(), inner)
     assert not (region & walls).any()
@@ -37,7 +37,7 @@ def test_a_spec_gives_the_same_map_every_time_and_seeds_differ():
 
 def test_objects_appear_only_where_every_agent_can_reach():
     world = load_world('procedural/rooms/60x36/5')
-    assert np.array_equal(world.object_area, procedural.largest_region(world.walls))
+    assert np.array_equal(world.object_area, maps.largest_region(world.walls))
     assert all(world.object_area[x, y] for x, y in world.start_cells)
     game = Game(world, GameConfig(n_agents=6, object_density=0.08), n_envs=2, seed=0)
     assert game.n_objects == round(0.08 * world.object_area.sum())
