@@ -18,6 +18,15 @@ The networks' information (`LocalScriptedPolicy`; the fair reference for a learn
   the cells where its ADC is lowest (no other DC covers them, when there are such cells), as
   adc_greedy does; instructed agents act as in local_greedy.
 They keep one waypoint and the time each cell was last in view: a memory the networks lack.
+- local_scout / local_adc_scout: the same information and areas, a better explorer. Seeing no
+  object of its area, the agent heads for the cell whose view promises the most new objects
+  per step of travel: a cell's value is the chance an object appeared there since it was last
+  in view, 1 - exp(-age / refill_steps) (objects respawn uniformly, so a cell refills at a
+  steady rate; 1 if never seen), a candidate's gain is the sum of those values over the view
+  it would have there (its area, outside the current view), and its score is
+  gain / (path length + 1). It re-plans every step, so its choice depends only on what it saw
+  when, which the networks' seen memory also holds (1 - value is that memory, with
+  decay = exp(-1 / refill_steps)).
 
 Every policy is batched over B x N; `act(walls, objects, positions, dcs, adcs)` takes the
 full arrays and the local scripts read from them only what their view holds.
@@ -30,9 +39,13 @@ import numpy as np
 from sfda_ros.core.game import ACTION_DELTAS
 
 FULL_STATE_POLICIES = ('random', 'greedy', 'adc_greedy')
-LOCAL_POLICIES = ('local_greedy', 'local_adc_greedy')
+ADC_POLICIES = ('adc_greedy', 'local_adc_greedy', 'local_adc_scout')
+"""The scripts that read the ADC."""
+LOCAL_POLICIES = ('local_greedy', 'local_adc_greedy', 'local_scout', 'local_adc_scout')
 SCRIPTED_POLICIES = FULL_STATE_POLICIES + LOCAL_POLICIES
 _UNREACHED = np.iinfo(np.int32).max
+SCOUT_REFILL_STEPS = 100.0
+"""local_*_scout's time scale of a cell's refill (chosen on seeds 201-202, paper_biased)."""
 
 
 def distance_to_targets(passable: np.ndarray, targets: np.ndarray,
@@ -158,20 +171,43 @@ def _lowest_adc_targets(targets: np.ndarray, dcs: np.ndarray, adcs: np.ndarray,
     return np.where(entire[..., None, None], preferred, targets)
 
 
+def window_sums(values: np.ndarray, radius: int) -> np.ndarray:
+    """Sum of `values` over the (2 radius + 1)^2 window around every cell (zero off the map).
+
+    Args:
+        values: (M, X, Y) float.
+    Returns:
+        (M, X, Y) float64.
+    """
+    m, x, y = values.shape
+    width = 2 * radius + 1
+    padded = np.zeros((m, x + width, y + width))
+    padded[:, radius + 1:radius + 1 + x, radius + 1:radius + 1 + y] = values
+    padded = padded.cumsum(axis=1).cumsum(axis=2)
+    return (padded[:, width:, width:] - padded[:, :-width, width:]
+            - padded[:, width:, :-width] + padded[:, :-width, :-width])
+
+
 class LocalScriptedPolicy:
-    """local_greedy / local_adc_greedy (module docstring): the networks' information plus a
-    memory of what each agent saw when, and one waypoint per agent.
+    """local_greedy / local_adc_greedy / local_scout / local_adc_scout (module docstring): the
+    networks' information plus a memory of what each agent saw when, and one waypoint per agent.
 
     The memory is per (environment, agent) and is started afresh by `reset()`, by a change of
     the batch shape, or for one agent when its position is not its last one or a neighbour of
     it (a new episode, a restarted sim).
     """
 
-    def __init__(self, name: str, seed: int = 0, view_size: int = 7):
+    def __init__(self, name: str, seed: int = 0, view_size: int = 7,
+                 refill_steps: float = SCOUT_REFILL_STEPS):
         if name not in LOCAL_POLICIES:
             raise ValueError(f'unknown local scripted policy {name!r}; expected one of '
                              f'{list(LOCAL_POLICIES)}')
+        if not refill_steps > 0:
+            raise ValueError(f'refill_steps = {refill_steps!r}: expected > 0')
         self.name = name
+        self.uses_adc = name.startswith('local_adc_')
+        self.scouts = name.endswith('_scout')
+        self.refill_steps = float(refill_steps)
         self.rng = np.random.default_rng(seed)
         self.radius = view_size // 2
         self.reset()
@@ -207,9 +243,9 @@ class LocalScriptedPolicy:
         """(B, N, X, Y) bool: where each agent looks for objects (module docstring)."""
         free = ~walls
         areas = dcs & free
-        if self.name == 'local_adc_greedy':
+        if self.uses_adc:
             if adcs is None:
-                raise ValueError('local_adc_greedy needs the ADCs')
+                raise ValueError(f'{self.name} needs the ADCs')
             adcs = np.asarray(adcs, dtype=np.float64)
             entire = (dcs | walls).all(axis=(-2, -1))                          # (B, N)
             lowest = np.where(free, adcs, np.inf).min(axis=(-2, -1), keepdims=True)
@@ -274,14 +310,15 @@ class LocalScriptedPolicy:
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or
-        outside the agent's work area; (-1, -1) where the area is unreachable."""
+        outside the agent's work area (a scout re-picks every step); (-1, -1) where the area is
+        unreachable."""
         wp = self.waypoint
         b_all, n_all = np.indices(wp.shape[:2])
         has = wp[..., 0] >= 0
         safe = np.where(has[..., None], wp, 0)
         in_view = window[b_all, n_all, safe[..., 0], safe[..., 1]]
         in_area = areas[b_all, n_all, safe[..., 0], safe[..., 1]]
-        repick = wanted & (~has | in_view | ~in_area)
+        repick = wanted if self.scouts else wanted & (~has | in_view | ~in_area)
         if repick.any():
             b, n = np.nonzero(repick)
             shape = walls.shape
@@ -290,15 +327,28 @@ class LocalScriptedPolicy:
             passable = np.broadcast_to(~walls, start.shape)
             dist = distance_to_targets(passable, start).astype(np.float64)     # (M, X, Y)
             candidates = areas[b, n] & ~window[b, n] & (dist < _UNREACHED)
-            oldest = np.where(candidates, self.last_seen[b, n], np.iinfo(np.int64).max)
-            oldest_time = oldest.min(axis=(-2, -1), keepdims=True)
-            score = np.where(candidates & (oldest == oldest_time), dist, np.inf)
+            if self.scouts:
+                score = -self._scout_scores(b, n, areas, window, dist, candidates)
+            else:
+                oldest = np.where(candidates, self.last_seen[b, n], np.iinfo(np.int64).max)
+                oldest_time = oldest.min(axis=(-2, -1), keepdims=True)
+                score = np.where(candidates & (oldest == oldest_time), dist, np.inf)
             flat = score.reshape(len(b), -1)
             choice = flat.argmin(axis=1)
             found = np.isfinite(flat[np.arange(len(b)), choice])
             cells = np.stack(np.unravel_index(choice, shape), axis=-1)
             wp[b, n] = np.where(found[:, None], cells, -1)
         return wp
+
+    def _scout_scores(self, b, n, areas, window, dist, candidates) -> np.ndarray:
+        """(M, X, Y) gain / (path length + 1) of each candidate waypoint, -inf elsewhere
+        (module docstring), for the M agents (b, n)."""
+        last_seen = self.last_seen[b, n]
+        age = np.where(last_seen < 0, np.inf, self.t - last_seen)
+        value = -np.expm1(-age / self.refill_steps)            # 1 - exp(-age / refill)
+        value = np.where(areas[b, n] & ~window[b, n], value, 0.0)
+        gain = window_sums(value, self.radius)
+        return np.where(candidates, gain / (dist + 1.0), -np.inf)
 
 
 def make_scripted_policy(name: str, seed: int = 0, view_size: int = 7):

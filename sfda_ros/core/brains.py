@@ -21,7 +21,7 @@ import os
 
 import numpy as np
 
-from sfda_ros.core.baselines import make_scripted_policy
+from sfda_ros.core.baselines import ADC_POLICIES, make_scripted_policy
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.guards import PAPER_EXECUTION
@@ -40,7 +40,7 @@ class ScriptedBrain:
 
     def __init__(self, name: str, seed: int):
         self.policy = make_scripted_policy(name, seed)
-        self.needs_adc = name in ('adc_greedy', 'local_adc_greedy')
+        self.needs_adc = name in ADC_POLICIES
         self.name = name
         self.n_agents = None
 

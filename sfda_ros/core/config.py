@@ -185,7 +185,8 @@ class TrainConfig:
     """Write the replay buffer next to each checkpoint (replay.pt) so a resume is exact."""
 
 
-TEACHERS = ('greedy', 'adc_greedy', 'hybrid_greedy', 'hybrid_adc_greedy')
+TEACHERS = ('greedy', 'adc_greedy', 'hybrid_greedy', 'hybrid_adc_greedy', 'hybrid_scout',
+            'hybrid_adc_scout', 'local_scout', 'local_adc_scout')
 """imitation.teacher's choices (core/imitation.py says what each labels)."""
 
 
@@ -195,8 +196,9 @@ class ImitationConfig:
     from a full-state scripted teacher. Ignored by `train` and by the faithful configs."""
 
     teacher: str = 'adc_greedy'
-    """What labels every state the student visits (TEACHERS): a full-state script, or a
-    hybrid_* one that explores as the local script where no object of the area is in view."""
+    """What labels every state the student visits (TEACHERS): a full-state script, a hybrid_*
+    one that explores as a local script where no object of the area is in view, or a local
+    script (the student's own information and memory)."""
     rounds: int = 200
     """DAgger rounds; each plays train.n_envs episodes, then trains on the aggregate."""
     beta_start: float = 1.0

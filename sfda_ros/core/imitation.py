@@ -15,7 +15,10 @@ student cannot see: it can only learn their average over what it might be, and i
 `hybrid_greedy` / `hybrid_adc_greedy` keep the full-state moves where an object of the area is
 in view and otherwise label the exploration of local_greedy / local_adc_greedy (toward the
 cell of the area seen least recently, a waypoint kept until reached): a walk the student can
-follow from its own seen memory.
+follow from its own seen memory. `hybrid_scout` / `hybrid_adc_scout` explore as local_scout /
+local_adc_scout instead (core/baselines.py), which re-plan every step from what was seen when,
+so their labels are a function of the student's own inputs. `local_scout` / `local_adc_scout`
+label every state with that script alone (the student's information only).
 """
 
 from __future__ import annotations
@@ -38,14 +41,20 @@ class HybridTeacher:
     the visited states: `reset()` at every episode start, one `first_step_costs` per step.
     """
 
+    PARTS = {'hybrid_greedy': ('greedy', 'local_greedy'),
+             'hybrid_adc_greedy': ('adc_greedy', 'local_adc_greedy'),
+             'hybrid_scout': ('greedy', 'local_scout'),
+             'hybrid_adc_scout': ('adc_greedy', 'local_adc_scout')}
+    """name: (the full-state script, the local script that explores)."""
+
     def __init__(self, name: str, seed: int = 0, view_size: int = 7):
-        base = name[len('hybrid_'):]
-        if not name.startswith('hybrid_') or base not in ('greedy', 'adc_greedy'):
-            raise ValueError(f'unknown hybrid teacher {name!r}; expected hybrid_greedy or '
-                             'hybrid_adc_greedy')
+        if name not in self.PARTS:
+            raise ValueError(f'unknown hybrid teacher {name!r}; expected one of '
+                             f'{list(self.PARTS)}')
+        full, local = self.PARTS[name]
         self.name = name
-        self.full = ScriptedPolicy(base, seed)
-        self.local = LocalScriptedPolicy('local_' + base, seed + 1, view_size)
+        self.full = ScriptedPolicy(full, seed)
+        self.local = LocalScriptedPolicy(local, seed + 1, view_size)
         self.rng = self.full.rng
 
     def reset(self) -> None:
@@ -58,17 +67,37 @@ class HybridTeacher:
         return np.where(sees_object[..., None], full, local)
 
 
+class LocalTeacher:
+    """A local script (local_scout, local_adc_scout) as the teacher: its plan's step costs.
+    `reset()` at every episode start, one `first_step_costs` per step (it keeps a memory)."""
+
+    def __init__(self, name: str, seed: int = 0, view_size: int = 7):
+        self.name = name
+        self.local = LocalScriptedPolicy(name, seed, view_size)
+        self.rng = self.local.rng
+
+    def reset(self) -> None:
+        self.local.reset()
+
+    def first_step_costs(self, walls, objects, positions, dcs, adcs=None) -> np.ndarray:
+        """(B, N, A) step costs; arguments as ScriptedPolicy.act."""
+        return self.local.plan(walls, objects, positions, dcs, adcs)[0]
+
+
 def make_teacher(name: str, seed: int = 0, view_size: int = 7):
     """A teacher by name (TEACHERS); `reset()` it at every episode start."""
     if name.startswith('hybrid_'):
         return HybridTeacher(name, seed, view_size)
+    if name in ('local_scout', 'local_adc_scout'):
+        return LocalTeacher(name, seed, view_size)
     if name not in TEACHERS:
         raise ValueError(f'unknown teacher {name!r}; expected one of {list(TEACHERS)}')
     return ScriptedPolicy(name, seed)
 
 
-def teacher_labels(teacher: ScriptedPolicy | HybridTeacher, walls: np.ndarray, objects: np.ndarray,
-                   positions: np.ndarray, dcs: np.ndarray, adcs: np.ndarray) -> np.ndarray:
+def teacher_labels(teacher: ScriptedPolicy | HybridTeacher | LocalTeacher, walls: np.ndarray,
+                   objects: np.ndarray, positions: np.ndarray, dcs: np.ndarray,
+                   adcs: np.ndarray) -> np.ndarray:
     """The teacher's best first moves.
 
     Args: as ScriptedPolicy.act (walls (X, Y), objects (B, X, Y), positions (B, N, 2), dcs and

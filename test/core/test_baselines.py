@@ -1,7 +1,7 @@
 """Scripted policies behave as documented."""
 import numpy as np
 
-from sfda_ros.core.baselines import distance_to_targets, make_scripted_policy
+from sfda_ros.core.baselines import distance_to_targets, make_scripted_policy, window_sums
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.dc import aggregate_adc, load_scenario, named_dc
 from sfda_ros.core.game import Game
@@ -73,7 +73,7 @@ def test_local_scripts_go_for_an_object_in_view_and_ignore_one_out_of_it():
     world = load_world('central_room')
     game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
     place(game, [(10, 12)], objects=[(12, 12)])          # in view, two cells right
-    for name in ('local_greedy', 'local_adc_greedy'):
+    for name in ('local_greedy', 'local_adc_greedy', 'local_scout', 'local_adc_scout'):
         assert _one_step(name, game)[0, 0] == 3
     place(game, [(10, 12)], objects=[(20, 12)])          # out of view: greedy sees it ...
     assert _one_step('greedy', game)[0, 0] == 3
@@ -106,12 +106,61 @@ def test_local_script_explores_its_dc_and_keeps_its_waypoint():
         policy.last_seen[0, 0][tuple(waypoint)] == policy.t   # kept, or reached its view
 
 
+def test_window_sums_add_each_cells_view():
+    values = np.random.default_rng(0).random((2, 9, 6))
+    sums = window_sums(values, 2)
+    for m, x, y in [(0, 0, 0), (1, 4, 3), (0, 8, 5), (1, 2, 5)]:
+        want = values[m, max(x - 2, 0):x + 3, max(y - 2, 0):y + 3].sum()
+        assert np.isclose(sums[m, x, y], want)
+
+
+def test_a_scout_weighs_what_a_view_may_hold_against_the_walk():
+    """Nothing in view: a scout heads for the unseen side (it walked in from the other) and,
+    between two equally stale regions, for the nearer; re-planned every step."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
+    place(game, [(24, 12)])
+    policy = make_scripted_policy('local_scout', seed=0)
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    policy.last_seen[0, 0, :24] = policy.t       # the left half was just seen
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert policy.waypoint[0, 0, 0] > 24
+    place(game, [(15, 12)])
+    policy.reset()
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    policy.last_seen[0, 0] = policy.t - 500      # everything equally stale ...
+    first = policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert first[0, 0] == 2 and policy.waypoint[0, 0, 0] < 15   # ... so the nearer (left) wall
+    # ... and a scout forgets nothing it must keep: every step it re-picks from the memory
+    policy.last_seen[0, 0, :20] = policy.t
+    policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    assert policy.waypoint[0, 0, 0] >= 20
+
+
+def test_scouts_outcollect_the_oldest_cell_explorers():
+    """The better explorer earns more with the same information (seeded: 4 episodes of one
+    biased case; the documented figures are in docs/BASELINES.md)."""
+    world = load_world('central_room')
+    case = load_scenario('paper_biased', world.shape, 4).cases[3]
+    reward = {}
+    for name in ('local_adc_greedy', 'local_adc_scout'):
+        game = Game(world, GameConfig(), n_envs=4, seed=3)
+        game.reset(case.dcs)
+        policy = make_scripted_policy(name, seed=0)
+        total = 0.0
+        while not game.done:
+            total += game.step(policy.act(game.walls, game.objects, game.positions, game.dcs,
+                                          game.adcs)).rewards.sum()
+        reward[name] = total / 4
+    assert reward['local_adc_scout'] > reward['local_adc_greedy'], reward
+
+
 def test_local_adc_greedy_sends_the_free_agent_to_the_open_area():
     world = load_world('central_room')
     case = load_scenario('pattern1', world.shape, 4).cases[0]   # 1-3 lower, agent 0 entire
     upper = named_dc('upper', world.shape)
     shares = {}
-    for name in ('local_greedy', 'local_adc_greedy'):
+    for name in ('local_greedy', 'local_adc_greedy', 'local_adc_scout'):
         game = Game(world, GameConfig(), n_envs=4, seed=1)
         game.reset(case.dcs)
         policy = make_scripted_policy(name, seed=0)
@@ -123,7 +172,8 @@ def test_local_adc_greedy_sends_the_free_agent_to_the_open_area():
             total += got.sum()
             in_upper += upper[result.positions[got, 0, 0], result.positions[got, 0, 1]].sum()
         shares[name] = in_upper / total
-    assert shares['local_adc_greedy'] > 0.95 and shares['local_greedy'] < 0.8, shares
+    assert shares['local_adc_greedy'] > 0.95 and shares['local_adc_scout'] > 0.95 and \
+        shares['local_greedy'] < 0.8, shares
 
 
 def test_local_scripts_forget_on_reset_and_on_a_jump():
@@ -141,7 +191,7 @@ def test_local_scripts_forget_on_reset_and_on_a_jump():
 def test_local_scripts_collect_far_more_than_random_and_stay_in_their_dc():
     world = load_world('central_room')
     case = load_scenario('exp2', world.shape, 4).cases[0]
-    for name in ('local_greedy', 'local_adc_greedy'):
+    for name in ('local_greedy', 'local_adc_greedy', 'local_scout', 'local_adc_scout'):
         game = Game(world, GameConfig(), n_envs=4, seed=0)
         game.reset(case.dcs)
         policy = make_scripted_policy(name, seed=0)

@@ -67,6 +67,31 @@ def test_hybrid_teacher_uses_full_state_moves_in_view_and_explores_elsewhere():
         make_teacher('oracle')
 
 
+def test_scout_teachers_label_the_scouts_plan():
+    """hybrid_adc_scout explores as local_adc_scout (and keeps the full-state moves in view);
+    local_adc_scout labels every state with the script alone."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=1, n_objects=0), n_envs=1, seed=0)
+    game.set_dcs(named_dc('upper', world.shape)[None])
+    place(game, [(10, 14)], objects=[(10, 22)])             # only an object out of view
+    script = make_scripted_policy('local_adc_scout', seed=0)
+    cost, sees = script.plan(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+    want = (cost == cost.min(axis=-1, keepdims=True))[0, 0].tolist()
+    assert not sees.any() and any(want)
+    for name in ('hybrid_adc_scout', 'local_adc_scout'):
+        teacher = make_teacher(name)
+        got = teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
+                             game.adcs)[0, 0].tolist()
+        assert got == want, name
+    full = make_teacher('adc_greedy')
+    place(game, [(10, 14)], objects=[(12, 14)])              # in view: the full-state move
+    hybrid = make_teacher('hybrid_adc_scout')
+    assert teacher_labels(hybrid, game.walls, game.objects, game.positions, game.dcs,
+                          game.adcs)[0, 0].tolist() == \
+        teacher_labels(full, game.walls, game.objects, game.positions, game.dcs,
+                       game.adcs)[0, 0].tolist() == [False, False, False, True]
+
+
 def test_label_masks_round_trip():
     best = np.array([[True, False, False, True], [False, False, False, False],
                      [False, True, True, True]])

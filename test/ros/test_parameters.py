@@ -69,12 +69,14 @@ def typed_value(value):
     return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value + 'x')
 
 
-def call(ros, node, service, request):
+def call(ros, node, service, request, proc):
+    """One parameter service call; the limits are generous (the CI runs two suites side by
+    side on two cores, where a node's start-up alone has taken 20 s)."""
     name = {SetParameters: 'set_parameters', GetParameters: 'get_parameters'}[service]
     client = ros.node.create_client(service, f'/{node}/{name}')
-    assert client.wait_for_service(timeout_sec=20)
+    assert client.wait_for_service(timeout_sec=60), proc.output()
     future = client.call_async(request)
-    assert ros.spin_until(future.done, 10)
+    assert ros.spin_until(future.done, 60), proc.output()
     return future.result()
 
 
@@ -84,17 +86,17 @@ def call(ros, node, service, request):
     ('policy_node', 'agent_0/policy', policy_node.PARAMETERS, policy_node.GUARD_PARAMETERS)])
 def test_every_start_up_parameter_is_read_only(ros, module, node, spec, live):
     ns = '/agent_0' if module == 'policy_node' else None
-    ros.start(module, ns=ns, bare=True)
+    proc = ros.start(module, ns=ns, bare=True)
     names = [n for n in spec if n not in live]
     request = SetParameters.Request()
     request.parameters = [ParameterMsg(name=n, value=typed_value(spec[n][0])) for n in names]
-    results = call(ros, node, SetParameters, request).results
+    results = call(ros, node, SetParameters, request, proc).results
     refused = {n: r.reason for n, r in zip(names, results) if not r.successful}
     assert set(refused) == set(names), refused
     assert all('read-only' in reason for reason in refused.values()), refused
     get = GetParameters.Request()
     get.names = names
-    values = call(ros, node, GetParameters, get).values
+    values = call(ros, node, GetParameters, get, proc).values
     for n, value in zip(names, values):            # unchanged: still the defaults
         default = spec[n][0]
         field = {bool: 'bool_value', int: 'integer_value', float: 'double_value',

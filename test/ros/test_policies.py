@@ -297,7 +297,7 @@ def set_guards(ros, node, **values):
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     client = ros.node.create_client(SetParameters, f'/{node}/set_parameters')
-    assert client.wait_for_service(timeout_sec=20)
+    assert client.wait_for_service(timeout_sec=60)
     request = SetParameters.Request()
     request.parameters = [
         ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
@@ -306,7 +306,7 @@ def set_guards(ros, node, **values):
             type=ParameterType.PARAMETER_INTEGER, integer_value=value))
         for name, value in values.items()]
     future = client.call_async(request)
-    assert ros.spin_until(future.done, 20)
+    assert ros.spin_until(future.done, 60)
     return future.result().results
 
 

@@ -346,14 +346,14 @@ def test_bad_checkpoint_exits_non_zero_naming_the_file(ros, tmp_path, kind):
 
 def set_parameter(ros, node_name, name, value):
     client = ros.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-    assert client.wait_for_service(timeout_sec=10)
+    assert client.wait_for_service(timeout_sec=60)
     request = SetParameters.Request()
     typed = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value) \
         if isinstance(value, int) else \
         ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
     request.parameters = [ParameterMsg(name=name, value=typed)]
     future = client.call_async(request)
-    assert ros.spin_until(future.done, 10)
+    assert ros.spin_until(future.done, 60)
     return future.result().results[0]
 
 
