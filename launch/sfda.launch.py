@@ -29,7 +29,8 @@ ARGUMENTS = {
     'scenario': (TEAM.scenario, 'DC scenario in config/scenarios/'),
     'case': (TEAM.case, 'case of the scenario (index or name)'),
     'policy': ('checkpoint', 'checkpoint | greedy | adc_greedy | local_greedy | '
-                             'local_adc_greedy | random | untrained_sfda7'),
+                             'local_adc_greedy | local_scout | local_adc_scout | random | '
+                             'untrained_sfda7'),
     'checkpoint': ('', "checkpoint file for policy:=checkpoint; '': the shipped policy "
                        '(models/sfda7_teacher.pt, else sfda7_rich.pt, sfda7_iqn.pt; on '
                        'another map the map-independent models/sfda7_anymap.pt)'),

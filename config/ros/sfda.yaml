@@ -50,7 +50,8 @@ manager:
   ros__parameters:
     agent_id: -1             # -1: from the namespace agent_<i>
     policy: checkpoint       # checkpoint | greedy | adc_greedy | local_greedy | local_adc_greedy
-                             # | random | untrained_sfda7 | untrained_sfda6
+                             # | local_scout | local_adc_scout | random | untrained_sfda7
+                             # | untrained_sfda6
     checkpoint: ''           # for policy: checkpoint; '': the shipped models/sfda7_teacher.pt
                              # (else models/sfda7_rich.pt, models/sfda7_iqn.pt); on another map
                              # than the paper's: the map-independent models/sfda7_anymap.pt

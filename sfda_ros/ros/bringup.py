@@ -54,8 +54,8 @@ def parse_args(argv):
     parser.add_argument('--seed', type=int, default=TEAM.seed)
     parser.add_argument('--policy', default='auto',
                         help='auto (shipped checkpoint, else greedy), checkpoint, greedy, '
-                             'adc_greedy, local_greedy, local_adc_greedy, random, '
-                             'untrained_sfda7, untrained_sfda6')
+                             'adc_greedy, local_greedy, local_adc_greedy, local_scout, '
+                             'local_adc_scout, random, untrained_sfda7, untrained_sfda6')
     parser.add_argument('--checkpoint', default='', help='checkpoint for --policy checkpoint')
     parser.add_argument('--dc-guard', action=argparse.BooleanOptionalAction, default=None,
                         help="model policies keep instructed agents in their DC (the node's "

@@ -61,6 +61,22 @@ def _instructed_compliance(stats: RolloutStats, scenario: str) -> float:
     return float(stats.agent_in_dc[instructed].sum() / total) if total else float('nan')
 
 
+POLICIES_EXPLAINED = """\
+What each script sees and does (`sfda_ros/core/baselines.py`):
+- `random`: a uniformly random move.
+- `greedy`, `adc_greedy` (full state: every object): a shortest path to the nearest object of the
+  agent's DC; `adc_greedy` sends an uninstructed agent (DC = the whole map) to the objects where
+  its ADC is lowest. `adc_greedy` is the teacher of the imitation-trained policies.
+- `local_greedy`, `local_adc_greedy` (the networks' information: the 7 x 7 view, the map, the
+  agent's position, its DC, and the ADC for the `adc` one): the nearest object of its area in
+  view, else a waypoint, the cell of its area seen least recently (nearest first), kept until
+  reached.
+- `local_scout`, `local_adc_scout` (the same information): the nearest object of its area in
+  view, else the cell whose view promises the most new objects per step of travel (a cell
+  refills with chance 1 - exp(-age / 100) since it was last seen), re-planned every step.
+"""
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description='Scripted baselines on the paper scenarios.')
     parser.add_argument('--episodes', type=int, default=20, help='episodes per case')
@@ -77,7 +93,7 @@ def main(argv=None) -> int:
                 'map, N = 4, H = 200, 80 objects. paper_biased pools its 16 cases.\n'
                 'Regenerate with `make baselines` (runs `baselines --episodes '
                 f'{args.episodes} --seed {args.seed} --out docs/BASELINES.md`).\n\n'
-                f'{body}\n')
+                f'{body}\n\n{POLICIES_EXPLAINED}')
     return 0
 
 

@@ -12,6 +12,7 @@ rollout per player; each player's figures are the mean +- standard error over th
   gap_guard's default;
 - `network alone`: the loop guard only, no area guard (what the network itself does);
 - `local_adc_greedy`: the script with the network's information (core.baselines);
+- `local_adc_scout`: the same information, the better explorer (core.baselines);
 - `adc_greedy`: the full-state script (the teacher).
 Every scenario plays ceil(episodes_per_seed / cases) episodes per case and seed, so each seed
 weighs alike. Printed: reward per episode, instructed agents' compliance (share of their
@@ -42,7 +43,8 @@ FAMILIES = ('paper_biased', 'pattern1', 'pattern2', 'exp2', 'quadrants', 'three_
 HELD_OUT_SEEDS = (101, 102, 103, 104)
 NETWORK_ALONE = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
 OTHER_GAP = f"default, gap guard {'off' if NODE_EXECUTION.gap_guard else 'on'}"
-PLAYERS = ('default', OTHER_GAP, 'network alone', 'local_adc_greedy', 'adc_greedy')
+PLAYERS = ('default', OTHER_GAP, 'network alone', 'local_adc_greedy', 'local_adc_scout',
+           'adc_greedy')
 
 
 def network_player(net, config, execution: Execution, seed: int):

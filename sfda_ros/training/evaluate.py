@@ -1,6 +1,7 @@
 """Evaluate a checkpoint (greedy) or a scripted policy on DC scenarios; plot learning curves.
 
-    evaluate --checkpoint PATH | --policy random|greedy|adc_greedy|local_greedy|local_adc_greedy
+    evaluate --checkpoint PATH | --policy random|greedy|adc_greedy|local_greedy|local_adc_greedy|
+                                          local_scout|local_adc_scout
              --scenario paper_biased|pattern1|pattern2|exp2|FILE.yaml [--scenario ...]
              [--episodes N] [--seed S] [--json PATH] [--heatmaps DIR] [--map NAME]
              [--epsilon E] [--zero-adc]
