@@ -296,3 +296,25 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
     assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
     data = load_checkpoint(str(tmp_path / 'facility' / 'last.pt'))
     assert data['config_object'].imitation.maps == ('config/examples/facility.yaml',)
+
+
+def test_the_training_doc_scout_command_runs(tmp_path):
+    """docs/TRAINING.md, "Teachers": the shipped policy's fine-tuning command as written
+    (from the shipped weights, with the scout's hybrid), one short round."""
+    import os
+    import shlex
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with open(os.path.join(root, 'docs', 'TRAINING.md'), encoding='utf-8') as stream:
+        text = stream.read().replace('\\\n', ' ')
+    line = next(li.strip() for li in text.splitlines()
+                if li.strip().startswith('imitate ') and 'hybrid_adc_scout' in li)
+    args = shlex.split(line)[1:]
+    args[args.index('--run-dir') + 1] = str(tmp_path / 'scout')
+    init = args.index('train.init_from=models/sfda7_teacher.pt')
+    args[init] = 'train.init_from=' + os.path.join(root, 'models', 'sfda7_teacher.pt')
+    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
+             'imitation.batch_size=16', 'game.episode_steps=40']
+    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
+    data = load_checkpoint(str(tmp_path / 'scout' / 'last.pt'))
+    assert data['config_object'].imitation.teacher == 'hybrid_adc_scout'
+    assert data['config_object'].train.init_from.endswith('sfda7_teacher.pt')
