@@ -24,9 +24,8 @@ They keep one waypoint and the time each cell was last in view: a memory the net
   in view, 1 - exp(-age / refill_steps) (objects respawn uniformly, so a cell refills at a
   steady rate; 1 if never seen), a candidate's gain is the sum of those values over the view
   it would have there (its area, outside the current view), and its score is
-  gain / (path length + 1). It re-plans every step, so its choice depends only on what it saw
-  when, which the networks' seen memory also holds (1 - value is that memory, with
-  decay = exp(-1 / refill_steps)).
+  gain / (path length + 1). It re-plans every step, so its choice depends only on when it saw
+  each cell: the ages the networks' seen memory holds too (as decay ** age).
 
 Every policy is batched over B x N; `act(walls, objects, positions, dcs, adcs)` takes the
 full arrays and the local scripts read from them only what their view holds.

@@ -299,8 +299,8 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
-    """docs/TRAINING.md, "Teachers": the shipped policy's fine-tuning command as written
-    (from the shipped weights, with the scout's hybrid), one short round."""
+    """docs/TRAINING.md, "Teachers": the scout fine-tuning command as written (from the
+    shipped weights, with the scout's hybrid teacher), one short round."""
     import os
     import shlex
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -70,8 +70,8 @@ def typed_value(value):
 
 
 def call(ros, node, service, request, proc):
-    """One parameter service call; the limits are generous (the CI runs two suites side by
-    side on two cores, where a node's start-up alone has taken 20 s)."""
+    """One parameter service call; the limits are generous: the CI runs two suites side by
+    side on two cores, and under that load a Jazzy run once failed here with 20 s / 10 s."""
     name = {SetParameters: 'set_parameters', GetParameters: 'get_parameters'}[service]
     client = ros.node.create_client(service, f'/{node}/{name}')
     assert client.wait_for_service(timeout_sec=60), proc.output()
