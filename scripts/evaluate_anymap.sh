@@ -12,27 +12,24 @@ PY=${PY:-.venv/bin/python}
 model=${1:-models/sfda7_anymap.pt}
 out=models/eval/sfda7_anymap
 mkdir -p "$out"
-common=(--checkpoint "$model" --players default 'network alone' local_adc_greedy
-        --scenario paper_biased --scenario three_quadrants --seeds 101 102 103 104)
-"$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1004 --map procedural/1002 \
-  --json "$out/compare_a.json" --out "$out/compare_a.md" &
-"$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1007 --map procedural/1009 \
-  --json "$out/compare_b.json" --out "$out/compare_b.md"
-wait
-"$PY" -m sfda_ros.training.compare "${common[@]}" --map config/examples/facility.yaml \
-  --cell-size 0.5 --json "$out/compare_c.json" --out "$out/compare_c.md"
-cat "$out/compare_a.md" "$out/compare_b.md" "$out/compare_c.md" > "$out/compare.md"
-rm "$out/compare_a.md" "$out/compare_b.md" "$out/compare_c.md"
+# on_every_map NAME PLAYER ...: the players on the five maps, two processes, into
+# $out/NAME.md (and NAME_{a,b,c}.json).
+on_every_map() {
+  local name=$1
+  shift
+  local common=(--checkpoint "$model" --players "$@" --scenario paper_biased
+                --scenario three_quadrants --seeds 101 102 103 104)
+  "$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1004 \
+    --map procedural/1002 --json "$out/${name}_a.json" --out "$out/${name}_a.md" &
+  "$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1007 \
+    --map procedural/1009 --json "$out/${name}_b.json" --out "$out/${name}_b.md"
+  wait
+  "$PY" -m sfda_ros.training.compare "${common[@]}" --map config/examples/facility.yaml \
+    --cell-size 0.5 --json "$out/${name}_c.json" --out "$out/${name}_c.md"
+  cat "$out/${name}_a.md" "$out/${name}_b.md" "$out/${name}_c.md" > "$out/${name}.md"
+  rm "$out/${name}_a.md" "$out/${name}_b.md" "$out/${name}_c.md"
+}
+on_every_map compare default 'network alone' local_adc_greedy
 # The better explorer with the same information (core.baselines local_adc_scout), same cases.
-scouts=(--checkpoint "$model" --players local_adc_scout --scenario paper_biased
-        --scenario three_quadrants --seeds 101 102 103 104)
-"$PY" -m sfda_ros.training.compare "${scouts[@]}" --map procedural/1004 --map procedural/1002 \
-  --json "$out/scouts_a.json" --out "$out/scouts_a.md" &
-"$PY" -m sfda_ros.training.compare "${scouts[@]}" --map procedural/1007 --map procedural/1009 \
-  --json "$out/scouts_b.json" --out "$out/scouts_b.md"
-wait
-"$PY" -m sfda_ros.training.compare "${scouts[@]}" --map config/examples/facility.yaml \
-  --cell-size 0.5 --json "$out/scouts_c.json" --out "$out/scouts_c.md"
-cat "$out/scouts_a.md" "$out/scouts_b.md" "$out/scouts_c.md" > "$out/scouts.md"
-rm "$out/scouts_a.md" "$out/scouts_b.md" "$out/scouts_c.md"
+on_every_map scouts local_adc_scout
 "$PY" benchmarks/bench_anymap.py --checkpoint "$model" | tee "$out/bench_anymap.txt"

@@ -312,12 +312,15 @@ class LocalScriptedPolicy:
         outside the agent's work area (a scout re-picks every step); (-1, -1) where the area is
         unreachable."""
         wp = self.waypoint
-        b_all, n_all = np.indices(wp.shape[:2])
-        has = wp[..., 0] >= 0
-        safe = np.where(has[..., None], wp, 0)
-        in_view = window[b_all, n_all, safe[..., 0], safe[..., 1]]
-        in_area = areas[b_all, n_all, safe[..., 0], safe[..., 1]]
-        repick = wanted if self.scouts else wanted & (~has | in_view | ~in_area)
+        if self.scouts:
+            repick = wanted
+        else:
+            b_all, n_all = np.indices(wp.shape[:2])
+            has = wp[..., 0] >= 0
+            safe = np.where(has[..., None], wp, 0)
+            in_view = window[b_all, n_all, safe[..., 0], safe[..., 1]]
+            in_area = areas[b_all, n_all, safe[..., 0], safe[..., 1]]
+            repick = wanted & (~has | in_view | ~in_area)
         if repick.any():
             b, n = np.nonzero(repick)
             shape = walls.shape

@@ -47,19 +47,22 @@ def test_adc_greedy_sends_entire_agent_where_nobody_was_sent():
     assert total > 20 and in_upper / total > 0.9
 
 
+def _mean_team_reward(name, world, dcs, game_seed):
+    """Team reward per episode of a scripted policy (seed 0) over 4 seeded episodes."""
+    game = Game(world, GameConfig(), n_envs=4, seed=game_seed)
+    game.reset(dcs)
+    policy = make_scripted_policy(name, seed=0)
+    total = 0.0
+    while not game.done:
+        total += game.step(policy.act(game.walls, game.objects, game.positions, game.dcs,
+                                      game.adcs)).rewards.sum()
+    return total / 4
+
+
 def test_greedy_beats_random_and_respects_dcs():
     world = load_world('central_room')
     case = load_scenario('exp2', world.shape, 4).cases[0]
-    scores = {}
-    for name in ('random', 'greedy'):
-        game = Game(world, GameConfig(), n_envs=4, seed=0)
-        game.reset(case.dcs)
-        policy = make_scripted_policy(name, seed=0)
-        reward = np.zeros(4)
-        while not game.done:
-            reward += game.step(policy.act(game.walls, game.objects, game.positions,
-                                           game.dcs)).rewards.sum(axis=1)
-        scores[name] = reward.mean()
+    scores = {name: _mean_team_reward(name, world, case.dcs, 0) for name in ('random', 'greedy')}
     assert scores['greedy'] > scores['random'] + 150
 
 
@@ -142,16 +145,8 @@ def test_scouts_outcollect_the_oldest_cell_explorers():
     biased case; the documented figures are in docs/BASELINES.md)."""
     world = load_world('central_room')
     case = load_scenario('paper_biased', world.shape, 4).cases[3]
-    reward = {}
-    for name in ('local_adc_greedy', 'local_adc_scout'):
-        game = Game(world, GameConfig(), n_envs=4, seed=3)
-        game.reset(case.dcs)
-        policy = make_scripted_policy(name, seed=0)
-        total = 0.0
-        while not game.done:
-            total += game.step(policy.act(game.walls, game.objects, game.positions, game.dcs,
-                                          game.adcs)).rewards.sum()
-        reward[name] = total / 4
+    reward = {name: _mean_team_reward(name, world, case.dcs, 3)
+              for name in ('local_adc_greedy', 'local_adc_scout')}
     assert reward['local_adc_scout'] > reward['local_adc_greedy'], reward
 
 
