@@ -255,12 +255,17 @@ class LocalScriptedPolicy:
     def act(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
             dcs: np.ndarray, adcs: np.ndarray | None = None) -> np.ndarray:
         """(B, N) actions; arguments as ScriptedPolicy.act (only the view of them is read)."""
-        cost, _ = self.plan(walls, objects, positions, dcs, adcs)
-        cost = cost.reshape(-1, len(ACTION_DELTAS))
-        cost += self.rng.random(cost.shape) * 0.5                            # random ties
+        return self.choose(self.plan(walls, objects, positions, dcs, adcs)[0])
+
+    def choose(self, cost: np.ndarray) -> np.ndarray:
+        """(B, N, A) step costs of `plan` -> (B, N) int64 moves: the cheapest, ties at random,
+        a random move where nothing is reachable."""
+        lead = cost.shape[:2]
+        cost = cost.reshape(-1, len(ACTION_DELTAS)) + self.rng.random(
+            (lead[0] * lead[1], len(ACTION_DELTAS))) * 0.5                   # random ties
         fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
         stuck = cost.min(axis=1) >= _UNREACHED
-        return np.where(stuck, fallback, cost.argmin(axis=1)).reshape(positions.shape[:2])
+        return np.where(stuck, fallback, cost.argmin(axis=1)).reshape(lead)
 
     def plan(self, walls: np.ndarray, objects: np.ndarray, positions: np.ndarray,
              dcs: np.ndarray, adcs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

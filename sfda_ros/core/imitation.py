@@ -226,7 +226,11 @@ class LabelledStates:
                 picks.append(anchor)
                 picks.extend(rng.choice(same, group - 1))
             idx = np.asarray(picks[:batch_size])
+        return self.gather(idx, memory_decay, device)
 
+    def gather(self, idx: np.ndarray, memory_decay: float = 0.98, device='cpu') -> dict:
+        """The samples idx (b,) as a batch for one shared network (G = 1, b, ...), as sample
+        returns it."""
         def take(array, dtype):
             return torch.as_tensor(array[idx]).to(device=device, dtype=dtype).unsqueeze(0)
         batch = {'local_view': take(self.local_view, torch.float32),

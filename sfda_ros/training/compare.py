@@ -14,6 +14,11 @@ rollout per player; each player's figures are the mean +- standard error over th
 - `local_adc_greedy`: the script with the network's information (core.baselines);
 - `local_adc_scout`: the same information, the better explorer (core.baselines);
 - `adc_greedy`: the full-state script (the teacher).
+Two diagnostic players, played only when named in --players, split a gap between the network
+and `local_adc_scout` into where it lies: `scout in view, network exploring` takes the scout's
+move where an object of the agent's area is in its view and the network's (alone) elsewhere;
+`network in view, scout exploring` the other way round. Both run every step (each keeps its
+memory); the network's loop guard sees the moves the network chose.
 Every scenario plays ceil(episodes_per_seed / cases) episodes per case and seed, so each seed
 weighs alike. Printed: reward per episode, instructed agents' compliance (share of their
 collections inside their DC) and the uninstructed agents' share in the open area.
@@ -45,6 +50,9 @@ NETWORK_ALONE = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=Fa
 OTHER_GAP = f"default, gap guard {'off' if NODE_EXECUTION.gap_guard else 'on'}"
 PLAYERS = ('default', OTHER_GAP, 'network alone', 'local_adc_greedy', 'local_adc_scout',
            'adc_greedy')
+SPLIT_PLAYERS = {'scout in view, network exploring': True,
+                 'network in view, scout exploring': False}
+"""Diagnostic player -> whether the scout moves where an object of the area is in view."""
 
 
 def network_player(net, config, execution: Execution, seed: int):
@@ -53,8 +61,29 @@ def network_player(net, config, execution: Execution, seed: int):
                           gap_guard=execution.gap_guard)
 
 
+def split_player(scout_in_view: bool, net, config, seed: int):
+    """A SPLIT_PLAYERS act function: the network alone and local_adc_scout both decide every
+    step; the scout's move is taken where it sees an object of the agent's area if
+    scout_in_view, and where it does not otherwise."""
+    from sfda_ros.core.baselines import LocalScriptedPolicy
+    network = network_player(net, config, NETWORK_ALONE, seed)
+    scout = LocalScriptedPolicy('local_adc_scout', seed, config.game.view_size)
+
+    def act_fn(game):
+        if game.t == 0:
+            scout.reset()
+        mine = network(game)
+        cost, sees_object = scout.plan(game.walls, game.objects, game.positions, game.dcs,
+                                       game.adcs)
+        scouts = scout.choose(cost)
+        return np.where(sees_object == scout_in_view, scouts, mine)
+    return act_fn
+
+
 def act_fn(player: str, net, config, seed: int):
     """The rollout act function of one player (module docstring)."""
+    if player in SPLIT_PLAYERS:
+        return split_player(SPLIT_PLAYERS[player], net, config, seed)
     if player == 'default':
         return network_player(net, config, NODE_EXECUTION, seed)
     if player == OTHER_GAP:
@@ -131,7 +160,8 @@ def main(argv=None) -> int:
     parser.add_argument('--scenario', action='append', default=None,
                         help=f'repeatable (default: {", ".join(FAMILIES)})')
     parser.add_argument('--seeds', type=int, nargs='+', default=list(HELD_OUT_SEEDS))
-    parser.add_argument('--players', nargs='+', default=list(PLAYERS), choices=PLAYERS)
+    parser.add_argument('--players', nargs='+', default=list(PLAYERS),
+                        choices=PLAYERS + tuple(SPLIT_PLAYERS))
     parser.add_argument('--episodes-per-seed', type=int, default=16)
     parser.add_argument('--n-envs', type=int, default=16)
     parser.add_argument('--map', action='append', default=None,

@@ -40,3 +40,40 @@ def test_the_default_player_keeps_even_an_untrained_network_in_its_dc(tmp_path, 
 def test_a_missing_checkpoint_exits_2(tmp_path, capsys):
     assert main(['--checkpoint', str(tmp_path / 'none.pt')]) == 2
     assert 'none.pt' in capsys.readouterr().err
+
+
+def test_split_players_take_the_scouts_move_in_one_situation_and_the_networks_in_the_other():
+    """Each split player moves as the scout where it sees an object of the area (or where it
+    does not) and as the network alone elsewhere; twins of both, seeded alike, check it."""
+    import numpy as np
+    from sfda_ros.core.baselines import LocalScriptedPolicy
+    from sfda_ros.core.dc import load_scenario
+    from sfda_ros.core.game import Game
+    from sfda_ros.core.world import load_world
+    from sfda_ros.training.compare import act_fn, network_player, NETWORK_ALONE
+    torch.manual_seed(0)
+    config = Config.from_dict({'game': {'agent_channels': 'self_others'},
+                               'learner': {'shared_params': True}})
+    net = build_model(config, (49, 25), 4).eval()
+    world = load_world('central_room')
+    dcs = load_scenario('three_quadrants', world.shape, 4).cases[0].dcs
+    for player, scout_in_view in (('scout in view, network exploring', True),
+                                  ('network in view, scout exploring', False)):
+        game = Game(world, config.game, n_envs=2, seed=5)
+        game.reset(np.broadcast_to(dcs, (2,) + dcs.shape).copy())
+        split = act_fn(player, net, config, seed=7)
+        network = network_player(net, config, NETWORK_ALONE, seed=7)
+        scout = LocalScriptedPolicy('local_adc_scout', 7, config.game.view_size)
+        took = {True: 0, False: 0}
+        for _ in range(60):
+            actions = split(game)
+            mine = network(game)
+            cost, sees = scout.plan(game.walls, game.objects, game.positions, game.dcs,
+                                    game.adcs)
+            scouts = scout.choose(cost)
+            want = np.where(sees == scout_in_view, scouts, mine)
+            assert np.array_equal(actions, want)
+            took[True] += int((sees == scout_in_view).sum())
+            took[False] += int((sees != scout_in_view).sum())
+            game.step(actions)
+        assert took[True] > 0 and took[False] > 0, took     # both situations came up

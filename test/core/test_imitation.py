@@ -318,3 +318,28 @@ def test_the_training_doc_scout_command_runs(tmp_path):
     data = load_checkpoint(str(tmp_path / 'scout' / 'last.pt'))
     assert data['config_object'].imitation.teacher == 'hybrid_adc_scout'
     assert data['config_object'].train.init_from.endswith('sfda7_teacher.pt')
+
+
+def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path, capsys):
+    """scripts/offline_fit.py on a short run with a seen memory: it refits the student and
+    prints both agreements before and after."""
+    import importlib.util
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    extra = QUICK + ['model.memory=seen', 'model.local_planes=true']
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path)] +
+                sum((['--set', o] for o in extra), [])) == 0
+    spec = importlib.util.spec_from_file_location(
+        'offline_fit', os.path.join(root, 'scripts', 'offline_fit.py'))
+    offline_fit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(offline_fit)
+    capsys.readouterr()
+    assert offline_fit.main([str(tmp_path), '--updates', '3']) == 0
+    import re
+    lines = capsys.readouterr().out.splitlines()
+    pattern = (r'held-out agreement ([\d.]+|nan) \(no object in view ([\d.]+|nan)\); on training '
+               r'states ([\d.]+|nan) \(([\d.]+|nan)\)')
+    assert lines[1].startswith('before: ') and lines[-1].startswith('update 3 ('), lines
+    for line in (lines[1], lines[-1]):
+        held, _, trained, _ = (float(v) for v in re.search(pattern, line).groups())
+        assert 0 <= held <= 1 and 0 <= trained <= 1, line
