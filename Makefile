@@ -58,8 +58,9 @@ test: build
 test-core: venv
 	$(PY) -m pytest test/core -q -p no:cacheprovider
 
+# every test that touches ROS or the install tree (the core's tests are ROS-free)
 test-ros: build
-	$(ENV) && $(PY) -m pytest test/ros test/install -q -p no:cacheprovider
+	$(ENV) && $(PY) -m pytest test/ros test/install test/test_launcher.py -q -p no:cacheprovider
 
 demo: build
 	$(ENV) && $(INSTALL)/sfda_ros/lib/sfda_ros/bringup $(DEMO_ARGS)
