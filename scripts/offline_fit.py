@@ -6,14 +6,13 @@ on what it did not?
 
 Loads RUN_DIR/last.pt (an `imitate` run on one map) and its aggregate RUN_DIR/dataset.pt,
 holds out the newest --val-rounds rounds' worth of labelled states (the newest student's own
-states),
-and trains the student on, from last.pt, for --updates Adam steps of imitation.batch_size on
-the rest, as `imitate` does. Prints the agreement (the student's move is one of the teacher's
-best) on the held-out states and on as many training states, overall and on the states with
-no object in the 7 x 7 view (where the student explores), before and every 500 updates, with
-the mean training loss: a student that agrees on its training states far more than on the
-held-out ones over-fits its aggregate; one that agrees little on both is short of capacity
-or of information.
+states) and trains the student further, from last.pt, for --updates Adam steps of
+imitation.batch_size on the rest, as `imitate` does. Prints the agreement (the student's move
+is one of the teacher's best) on the held-out states and on as many training states, overall
+and on the states with no object in the 7 x 7 view (where the student explores), before and
+every 500 updates, with the mean training loss. A student that agrees on its training states
+far more than on the held-out ones over-fits its aggregate; one that agrees little on both is
+short of capacity or of information.
 """
 
 import argparse
@@ -34,7 +33,7 @@ from sfda_ros.core.observation import n_local_channels  # noqa: E402
 from sfda_ros.core.replay import PlaneTable  # noqa: E402
 from sfda_ros.core.world import load_world  # noqa: E402
 
-OBJECT_CHANNEL = -1          # self_others view: self, others, walls, objects
+OBJECT_CHANNEL = -1          # the local view's last channel holds the objects (any layout)
 EVAL_BATCH = 1024
 
 
@@ -87,10 +86,7 @@ def main(argv=None) -> int:
     dataset = LabelledStates(int(aggregate['dataset']['size']), net.n_local_channels,
                              g.view_size, world.shape if net.has_memory else None)
     dataset.load_state_dict(aggregate['dataset'])
-    if dataset.cursor:              # a full ring: put the oldest sample first
-        for name in dataset._stores():
-            setattr(dataset, name, np.roll(getattr(dataset, name), -dataset.cursor, axis=0))
-        dataset.cursor = 0
+    dataset.oldest_first()
     per_round = g.n_agents * config.train.n_envs * g.episode_steps
     size = len(dataset)
     val_index = np.arange(max(0, size - args.val_rounds * per_round), size)

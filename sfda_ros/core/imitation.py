@@ -242,6 +242,14 @@ class LabelledStates:
             batch['memory'] = torch.from_numpy(planes).to(device).unsqueeze(0)
         return batch
 
+    def oldest_first(self) -> None:
+        """Reorder a full ring so that index 0 is the oldest sample and size - 1 the newest (as
+        a ring that has not wrapped already is)."""
+        if self.cursor and self.size == self.capacity:
+            for name in self._stores():
+                setattr(self, name, np.roll(getattr(self, name), -self.cursor, axis=0))
+            self.cursor = 0
+
     def used_plane_ids(self) -> tuple[np.ndarray, np.ndarray]:
         """The DC and ADC ids the kept samples reference."""
         return self.dc_id[:self.size], self.adc_id[:self.size]

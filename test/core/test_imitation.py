@@ -131,6 +131,9 @@ def test_dataset_skips_unlabelled_states_wraps_and_saves_with_the_memory():
     assert copy.cursor == data.cursor and (copy.labels == data.labels).all()
     with pytest.raises(ValueError, match='seen memory'):
         LabelledStates(5, 2, 3).load_state_dict(data.state_dict())
+    data.oldest_first()                    # the ring unrolled: oldest first, newest last
+    assert data.dc_id.tolist() == [2, 3, 10, 12, 13] and data.cursor == 0
+    assert (data.labels == copy.labels[[1, 2, 3, 4, 0]]).all()
 
 
 def test_grouped_batches_share_planes_and_cover_the_aggregate():
