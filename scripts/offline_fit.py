@@ -28,10 +28,11 @@ sys.path.insert(0, ROOT)
 
 from sfda_ros.core.checkpoint import load_checkpoint  # noqa: E402
 from sfda_ros.core.imitation import imitation_loss, LabelledStates, unpack_labels  # noqa: E402
-from sfda_ros.core.model import build_model, N_ACTIONS, Planes  # noqa: E402
+from sfda_ros.core.model import build_model, N_ACTIONS  # noqa: E402
 from sfda_ros.core.observation import n_local_channels  # noqa: E402
 from sfda_ros.core.replay import PlaneTable  # noqa: E402
 from sfda_ros.core.world import load_world  # noqa: E402
+from sfda_ros.training.imitate import GRAD_CLIP, map_teams, student_quantiles  # noqa: E402
 
 OBJECT_CHANNEL = -1          # the local view's last channel holds the objects (any layout)
 EVAL_BATCH = 1024
@@ -48,9 +49,7 @@ def agreement(net, dataset: LabelledStates, index: np.ndarray, dc_table, adc_tab
             idx = index[start:start + EVAL_BATCH]
             batch = dataset.gather(idx, decay)
             taus = torch.rand(1, len(idx), n_quantiles, generator=generator)
-            quantiles = net(batch['local_view'], batch['positions'],
-                            Planes(dc_table, batch['dc_id']), Planes(adc_table, batch['adc_id']),
-                            taus, memory=batch['memory'])
+            quantiles = student_quantiles(net, batch, dc_table, adc_table, taus)
             chosen = quantiles[0].mean(dim=1).argmax(-1)
             best = unpack_labels(batch['labels'], N_ACTIONS)
             hits.append(best.gather(1, chosen[:, None])[:, 0].numpy())
@@ -87,7 +86,8 @@ def main(argv=None) -> int:
                              g.view_size, world.shape if net.has_memory else None)
     dataset.load_state_dict(aggregate['dataset'])
     dataset.oldest_first()
-    per_round = g.n_agents * config.train.n_envs * g.episode_steps
+    sizes, per_size = map_teams(config, 1, 0)
+    per_round = per_size * sum(sizes) * g.episode_steps          # agent-states a round adds
     size = len(dataset)
     val_index = np.arange(max(0, size - args.val_rounds * per_round), size)
     dataset.size = int(val_index[0])          # batches are drawn below the held-out rounds
@@ -114,15 +114,13 @@ def main(argv=None) -> int:
     for step in range(args.updates):
         batch = dataset.sample(im.batch_size, rng, 'cpu', im.batch_group, per_round, decay)
         taus = torch.rand(1, im.batch_size, config.learner.n_quantiles, generator=generator)
-        quantiles = net(batch['local_view'], batch['positions'],
-                        Planes(dcs, batch['dc_id']), Planes(adcs, batch['adc_id']), taus,
-                        memory=batch['memory'])
+        quantiles = student_quantiles(net, batch, dcs, adcs, taus)
         loss = imitation_loss(quantiles[0].mean(dim=1),
                               unpack_labels(batch['labels'], N_ACTIONS), im.loss,
                               im.margin).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+        torch.nn.utils.clip_grad_norm_(net.parameters(), GRAD_CLIP)
         optimizer.step()
         losses.append(float(loss.detach()))
         if (step + 1) % 500 == 0 or step + 1 == args.updates:

@@ -76,6 +76,25 @@ class MapSlot:
     round_samples: int                # agent-states one round adds (LabelledStates window)
 
 
+def map_teams(config: Config, n_maps: int, m: int) -> tuple[tuple[int, ...], int]:
+    """The team sizes map m of n_maps plays each round and the environments per size: one map
+    plays every size of imitation.team_sizes (or game.n_agents); with several, map m plays
+    team_sizes[m % len] and the environments are shared out among the maps."""
+    sizes = tuple(config.imitation.team_sizes) or (config.game.n_agents,)
+    if n_maps > 1:
+        sizes = (sizes[m % len(sizes)],)
+    return sizes, max(1, config.train.n_envs // (n_maps * len(sizes)))
+
+
+def student_quantiles(net, batch: dict, dc_table: torch.Tensor, adc_table: torch.Tensor,
+                      taus: torch.Tensor, walls=None) -> torch.Tensor:
+    """The student's quantiles (1, b, T, A) on a LabelledStates batch, whose DC / ADC ids
+    point into dc_table / adc_table (U, X, Y); taus (1, b, T); walls: Planes of the map's
+    walls for a network with a map stream."""
+    return net(batch['local_view'], batch['positions'], Planes(dc_table, batch['dc_id']),
+               Planes(adc_table, batch['adc_id']), taus, memory=batch['memory'], walls=walls)
+
+
 def training_maps(config: Config) -> list[str]:
     """The maps a run plays: imitation.maps, then procedural/0 ... (imitation.procedural_maps),
     or game.map alone when neither is set."""
@@ -112,7 +131,6 @@ class ImitationTrainer:
         self.rng = np.random.default_rng([t.seed, 2])
         worlds = [load_world(name, g.cell_size) for name in training_maps(config)]
         self.world = worlds[0]
-        self.team_sizes = tuple(im.team_sizes) or (g.n_agents,)
         self.n_channels = n_local_channels(g.n_agents, g.agent_channels)
         self.net = build_model(config, self.world.shape, self.n_channels).to(self.device)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learner.lr,
@@ -120,13 +138,9 @@ class ImitationTrainer:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(t.seed + 1)
         self.teacher = make_teacher(im.teacher, t.seed + 2, g.view_size)
-        # One map plays every team size; with several, map k plays team_sizes[k % len] and
-        # the environments are shared out among the maps.
         self.slots = []
         for m, world in enumerate(worlds):
-            sizes = self.team_sizes if len(worlds) == 1 else \
-                (self.team_sizes[m % len(self.team_sizes)],)
-            per_size = max(1, t.n_envs // (len(worlds) * len(sizes)))
+            sizes, per_size = map_teams(config, len(worlds), m)
             games = []
             for k, n in enumerate(sizes):
                 game_config = dataclasses.replace(g, n_agents=n)
@@ -232,10 +246,8 @@ class ImitationTrainer:
             wall_planes = Planes(walls, torch.zeros(1, im.batch_size, dtype=torch.int64,
                                                     device=self.device)) \
                 if self.net.has_map else None
-            quantiles = self.net(batch['local_view'], batch['positions'],
-                                 Planes(dc_table, batch['dc_id']),
-                                 Planes(adc_table, batch['adc_id']), taus,
-                                 memory=batch['memory'], walls=wall_planes)  # (1, b, T, A)
+            quantiles = student_quantiles(self.net, batch, dc_table, adc_table, taus,
+                                          wall_planes)                     # (1, b, T, A)
             best = unpack_labels(batch['labels'], N_ACTIONS)
             loss = imitation_loss(quantiles[0].mean(dim=1), best, im.loss, im.margin).mean()
             self.optimizer.zero_grad(set_to_none=True)

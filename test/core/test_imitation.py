@@ -328,6 +328,7 @@ def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path,
     prints both agreements before and after."""
     import importlib.util
     import os
+    import re
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     extra = QUICK + ['model.memory=seen', 'model.local_planes=true']
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path)] +
@@ -338,7 +339,6 @@ def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path,
     spec.loader.exec_module(offline_fit)
     capsys.readouterr()
     assert offline_fit.main([str(tmp_path), '--updates', '3']) == 0
-    import re
     lines = capsys.readouterr().out.splitlines()
     pattern = (r'held-out agreement ([\d.]+|nan) \(no object in view ([\d.]+|nan)\); on training '
                r'states ([\d.]+|nan) \(([\d.]+|nan)\)')
