@@ -9,6 +9,10 @@ area a manager draws may be a hard constraint, so the guard makes it one:
   distance over free cells), so it goes there by a shortest path, its network choosing which;
 - an agent whose DC is `entire`, or that cannot reach its DC, is not constrained.
 
+"Its DC" is the DC's free cells joined by shortest paths where walls split it into pieces
+(`connected_area`: a quadrant across rooms and corridors), so that an agent can pass from one
+piece to the next instead of working the first it reaches all episode.
+
 The gap guard (`guard_areas(gap_guard=True)`) holds an uninstructed agent (DC `entire`) the
 same way to the open area: the free cells no other agent's DC covers (its ADC is 0 there), when
 that area is at least `min_gap_share` of the free cells. It makes "fill what the others leave
@@ -75,6 +79,70 @@ def distance_to_dc(walls: np.ndarray, dc: np.ndarray) -> np.ndarray:
     return dist
 
 
+def _components(cells: np.ndarray) -> tuple[np.ndarray, int]:
+    """(X, Y) int32 labels of the 4-connected components of `cells` (0: not a cell), and how
+    many there are."""
+    labels = np.zeros(cells.shape, dtype=np.int32)
+    count = 0
+    width, height = cells.shape
+    for start in map(tuple, np.argwhere(cells)):
+        if labels[start]:
+            continue
+        count += 1
+        labels[start] = count
+        queue = deque([start])
+        while queue:
+            x, y = queue.popleft()
+            for dx, dy in ACTION_DELTAS:
+                nx, ny = x + dx, y + dy
+                if 0 <= nx < width and 0 <= ny < height and cells[nx, ny] and \
+                        not labels[nx, ny]:
+                    labels[nx, ny] = count
+                    queue.append((nx, ny))
+    return labels, count
+
+
+def connected_area(area: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """(X, Y) bool: the free cells of `area` joined by shortest paths over free cells.
+
+    A DC drawn on a map with walls may fall apart into pieces that connect only outside it (a
+    quadrant across rooms and corridors). Held to the DC itself, an agent would work the first
+    piece it reaches all episode. From the piece holding the first free cell, this adds, one
+    piece at a time, the nearest other piece and a shortest path to it (its cells are passage
+    only: they hold no object of the agent's own). Pieces no path reaches stay out.
+    """
+    free = np.asarray(area, dtype=bool) & ~walls
+    labels, count = _components(free)
+    if count <= 1:
+        return free
+    joined = labels == 1
+    width, height = walls.shape
+    while True:
+        parent = {}
+        queue = deque(map(tuple, np.argwhere(joined)))
+        seen = joined.copy()
+        reached = None
+        while queue and reached is None:
+            x, y = queue.popleft()
+            for dx, dy in ACTION_DELTAS:
+                nx, ny = x + dx, y + dy
+                if 0 <= nx < width and 0 <= ny < height and not walls[nx, ny] and \
+                        not seen[nx, ny]:
+                    seen[nx, ny] = True
+                    parent[(nx, ny)] = (x, y)
+                    if labels[nx, ny]:
+                        reached = (nx, ny)
+                        break
+                    queue.append((nx, ny))
+        if reached is None:
+            return joined
+        joined |= labels == labels[reached]
+        cell = parent[reached]
+        while not joined[cell]:
+            joined[cell] = True
+            cell = parent[cell]
+
+
 class DCGuard:
     """Moves an instructed agent may not take (module docstring).
 
@@ -93,7 +161,8 @@ class DCGuard:
         if key in self.cache:
             self.cache.move_to_end(key)
             return self.cache[key]
-        field = None if (dc | self.walls).all() else distance_to_dc(self.walls, dc)
+        field = None if (dc | self.walls).all() else \
+            distance_to_dc(self.walls, connected_area(dc, self.walls))
         self.cache[key] = field
         if len(self.cache) > CACHE_SIZE:
             self.cache.popitem(last=False)

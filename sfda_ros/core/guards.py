@@ -4,15 +4,23 @@ Beyond the paper (its agents act purely greedy). `Execution` names the options; 
 node's parameters of the same names take their defaults from NODE_EXECUTION and
 `evaluate --node-defaults` plays it. `Guards` holds the guards' state for B x N agents and
 returns, per decision, the moves the network may not take, layered in priority order
-(core.loops.layered_avoid): no repeated blocked move and no step back in a 2-cycle; then (DC
-guard) no step onto an object outside the agent's own DC; then the DC / gap guard
-(core.dc_guard); then no move onto the last `loop_memory` cells. A rule that would leave an
-agent no move is dropped for that decision.
+(core.loops.layered_avoid): with an area guard on, no move into a wall or off the map; then
+no repeated blocked move and no step back in a 2-cycle; then (DC guard) no step onto an object
+outside the agent's own DC; then the DC / gap guard (core.dc_guard); then no move onto the
+last `loop_memory` cells. A rule that would leave an agent no move is dropped for that
+decision.
 
 The object rule exists because an instructed agent on its way into its DC would otherwise pick
 up the objects on its path: they earn it nothing and are taken from the agents whose area they
 lie in (rects with an untrained network: 2-8 % of the guarded collections). It comes before
-the area rule so that such an object is walked around, one sideways step, rather than taken.
+the area rule so that such an object is walked around, one sideways step, rather than taken;
+it applies only where there is room for that step (a free, object-free cell at right angles).
+
+The wall rule comes first and is never dropped (a move into a wall is always a wasted step and
+a collision). It used to be part of the area rule only, so where the object rule dropped the
+area rule, the agent could push walls: in a one-cell corridor whose only way on held a foreign
+object, an agent pushed the corridor's walls for the rest of the episode (procedural/1004,
+three_quadrants: -142 reward in one episode; docs/NOTES.md 2026-12-21).
 """
 
 from __future__ import annotations
@@ -47,6 +55,29 @@ gap_guard on: with models/sfda7_teacher.pt it earned as much or more on every sc
 of `compare` on the tuning seed 201 (pattern2 +7 %, pattern1 +3 %; docs/REPRODUCTION.md §10)."""
 PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap_guard=False)
 """The paper's pure greedy."""
+
+
+def wall_moves(positions: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """(..., A) bool: the moves from positions (..., 2) into a wall or off the map."""
+    from sfda_ros.core.game import ACTION_DELTAS
+    shape = walls.shape
+    targets = positions[..., None, :] + ACTION_DELTAS                        # (..., A, 2)
+    inside = ((targets >= 0) & (targets < shape)).all(-1)
+    x = np.clip(targets[..., 0], 0, shape[0] - 1)
+    y = np.clip(targets[..., 1], 0, shape[1] - 1)
+    return ~inside | walls[x, y]
+
+
+PERPENDICULAR = np.array([[2, 3], [2, 3], [0, 1], [0, 1]])
+"""Per action (up, down, left, right), the two moves at right angles to it."""
+
+
+def with_room_beside(foreign: np.ndarray, into_walls: np.ndarray) -> np.ndarray:
+    """(..., A) bool: the foreign-object moves `foreign` that can be walked around, those with
+    a free, object-free cell at right angles (a move neither into a wall nor foreign). In a
+    corridor there is none: the object is taken rather than the agent turned back."""
+    open_moves = ~into_walls & ~foreign                                     # (..., A)
+    return foreign & open_moves[..., PERPENDICULAR].any(-1)
 
 
 def foreign_object_moves(positions: np.ndarray, dcs: np.ndarray, objects: np.ndarray,
@@ -98,18 +129,20 @@ class Guards:
         (B, X, Y) bool (the DC guard's no-foreign-object rule; skipped when None). Call once
         per decision, then `record` the actions taken.
         """
-        hard = recent = in_area = foreign = None
+        hard = recent = in_area = foreign = into_walls = None
         positions = np.asarray(positions)
         if self.loops is not None:
             hard, recent = self.loops.avoid_parts(positions)
         if self.areas is not None:
+            into_walls = wall_moves(positions, self.walls)
             area = guard_areas(dcs, adcs, self.walls, dc_guard=self.execution.dc_guard,
                                gap_guard=self.execution.gap_guard)
             in_area = self.areas.avoid(positions, area)
         if self.execution.dc_guard and objects is not None:
-            foreign = foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
-                                           np.asarray(objects, dtype=bool), self.walls)
-        return layered_avoid(hard, foreign, in_area, recent)
+            foreign = with_room_beside(
+                foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
+                                     np.asarray(objects, dtype=bool), self.walls), into_walls)
+        return layered_avoid(into_walls, hard, foreign, in_area, recent)
 
     def record(self, actions: np.ndarray) -> None:
         """The (B, N) actions taken after the last `avoid`."""

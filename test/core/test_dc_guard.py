@@ -5,11 +5,12 @@ import torch
 
 from sfda_ros.core.config import load_config
 from sfda_ros.core.dc import aggregate_adc, named_dc, rect_dc
-from sfda_ros.core.dc_guard import DCGuard, distance_to_dc, guard_areas, UNREACHABLE
+from sfda_ros.core.dc_guard import (connected_area, DCGuard, distance_to_dc, guard_areas,
+                                    UNREACHABLE)
 from sfda_ros.core.game import ACTION_DELTAS, Game
 from sfda_ros.core.loops import layered_avoid
 from sfda_ros.core.model import build_model
-from sfda_ros.core.world import load_world
+from sfda_ros.core.world import load_world, World
 from sfda_ros.training.evaluate import network_policy
 
 from core_helpers import open_world  # noqa: I100 - test helper beside this file
@@ -54,6 +55,40 @@ def test_distance_fields_are_cached_per_dc():
     dc = rect_dc(TINY.shape, 1, 1, 2, 5)
     guard.avoid(np.array([[6, 2], [6, 3]]), np.stack([dc, dc.copy()]))
     assert len(guard.cache) == 1
+
+
+# Two rooms joined by a door in the middle of the wall at x = 4; a DC drawn as the bottom row
+# of both rooms (y = 1) falls apart into two pieces that connect only through the door.
+TWO_ROOMS = World.from_ascii(['#########',
+                              '#...#...#',
+                              '#.......#',
+                              '#...#...#',
+                              '#########'], [(1, 1), (7, 1)], name='two_rooms')
+
+
+def test_connected_area_joins_the_pieces_of_a_dc_by_a_shortest_path():
+    bottom_row = rect_dc(TWO_ROOMS.shape, 1, 1, 7, 1)        # (4, 1) is the wall below the door
+    joined = connected_area(bottom_row, TWO_ROOMS.walls)
+    added = {tuple(c) for c in np.argwhere(joined & ~bottom_row)}
+    assert len(added) == 3                                    # up, through the door, down
+    assert (4, 2) in added
+    assert (joined & bottom_row).sum() == 6                   # every free DC cell kept
+    one_piece = rect_dc(TWO_ROOMS.shape, 1, 1, 3, 3)
+    assert (connected_area(one_piece, TWO_ROOMS.walls) == one_piece).all()
+
+
+def test_the_guard_lets_an_agent_pass_between_the_pieces_of_its_dc():
+    """Held to the DC itself an agent in the left piece could never reach the right one."""
+    guard = DCGuard(TWO_ROOMS.walls)
+    bottom_row = rect_dc(TWO_ROOMS.shape, 1, 1, 7, 1)
+    avoid = guard.avoid(np.array([[3, 1]]), bottom_row[None])[0]
+    allowed = [tuple(d) for d, a in zip(ACTION_DELTAS.tolist(), avoid) if not a]
+    assert (0, 1) in allowed                                  # up, towards the door
+    for cell in ((3, 2), (4, 2), (5, 2)):                     # the connecting path: inside
+        avoid = guard.avoid(np.array([cell]), bottom_row[None])[0]
+        assert not all(avoid), cell
+    avoid = guard.avoid(np.array([[3, 2]]), bottom_row[None])[0]
+    assert avoid[ACTION_DELTAS.tolist().index([-1, 0])]       # but not off the path: (2, 2)
 
 
 def test_layered_avoid_drops_a_rule_that_would_leave_no_move():

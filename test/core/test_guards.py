@@ -1,7 +1,10 @@
 """core.guards: the execution options composed once (loop guard, DC / gap guard, objects)."""
 import numpy as np
 
-from sfda_ros.core.guards import Execution, foreign_object_moves, Guards, PAPER_EXECUTION
+from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.core.guards import (Execution, foreign_object_moves, Guards, PAPER_EXECUTION,
+                                  wall_moves)
+from sfda_ros.core.world import World
 
 from core_helpers import open_world  # noqa: I100
 
@@ -36,6 +39,52 @@ def test_the_object_rule_walks_around_rather_than_through():
     assert avoid[0, 0].tolist() == [False, False, False, True]     # up, down, left allowed
     avoid = guards.avoid(positions, dcs, dcs * 0.0, objects * False)
     assert avoid[0, 0].tolist() == [True, True, True, False]       # only closer: right
+
+
+# A one-cell corridor (y = 2) from the left room to the DC on the right.
+CORRIDOR = World.from_ascii(['#########',
+                             '#..####.#',
+                             '#.......#',
+                             '#..####.#',
+                             '#########'], [(1, 1)], name='corridor').walls
+CORRIDOR_DC = np.zeros(CORRIDOR.shape, dtype=bool)
+CORRIDOR_DC[7, 1:4] = True
+
+
+def test_wall_moves_are_the_moves_into_walls_or_off_the_map():
+    walls = np.zeros((3, 3), dtype=bool)
+    walls[1, 2] = True
+    into = wall_moves(np.array([[1, 1], [0, 0]]), walls)
+    assert into.tolist() == [[True, False, False, False], [False, True, True, False]]
+
+
+def test_in_a_corridor_the_object_on_the_only_way_is_taken_and_no_wall_is_pushed():
+    """The object rule used to drop the area rule here, and with it the ban on wall pushes:
+    the agent pushed the corridor's walls up and down for the rest of the episode. With no
+    room beside the object, the rule does not apply, and walls are never an allowed move."""
+    guards = Guards(Execution(loop_guard=True, loop_memory=8, dc_guard=True), 1, 1, CORRIDOR)
+    right = ACTION_DELTAS.tolist().index([1, 0])
+    dcs = CORRIDOR_DC[None, None]
+    objects = np.zeros((1,) + CORRIDOR.shape, dtype=bool)
+    objects[0, 5, 2] = True                                   # in the corridor, not in the DC
+    path = [(3, 2), (4, 2)]
+    for cell in path:                                         # walking in from the left
+        avoid = guards.avoid(np.array([[cell]]), dcs, dcs * 0.0, objects)
+        allowed = np.flatnonzero(~avoid[0, 0]).tolist()
+        assert allowed == [right], (cell, allowed)
+        guards.record(np.array([[right]]))
+
+
+def test_the_wall_rule_holds_when_every_other_rule_is_dropped():
+    guards = Guards(Execution(loop_guard=True, loop_memory=8, dc_guard=True), 1, 1, CORRIDOR)
+    dcs = CORRIDOR_DC[None, None]
+    for step in range(6):                                     # back and forth in the corridor
+        cell = (4 + step % 2, 2)
+        avoid = guards.avoid(np.array([[cell]]), dcs, dcs * 0.0)
+        into = wall_moves(np.array([cell]), CORRIDOR)[0]
+        assert (avoid[0, 0] | ~into).all() and avoid[0, 0][into].all()
+        move = [-1, 0] if step % 2 else [1, 0]
+        guards.record(np.array([[ACTION_DELTAS.tolist().index(move)]]))
 
 
 def test_paper_execution_guards_nothing():
