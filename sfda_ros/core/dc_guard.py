@@ -102,45 +102,60 @@ def _components(cells: np.ndarray) -> tuple[np.ndarray, int]:
     return labels, count
 
 
+def _nearest_piece(joined: np.ndarray, labels: np.ndarray, walls: np.ndarray):
+    """A shortest path over free cells from `joined` (X, Y) bool to the nearest cell of
+    another piece (labels > 0 outside `joined`): (that cell, the path's cells between), or
+    (None, []) when no other piece is reachable."""
+    parent = {}
+    queue = deque(map(tuple, np.argwhere(joined)))
+    seen = joined.copy()
+    width, height = walls.shape
+    while queue:
+        x, y = queue.popleft()
+        for dx, dy in ACTION_DELTAS:
+            nx, ny = x + dx, y + dy
+            if 0 <= nx < width and 0 <= ny < height and not walls[nx, ny] and \
+                    not seen[nx, ny]:
+                seen[nx, ny] = True
+                parent[(nx, ny)] = (x, y)
+                if labels[nx, ny]:
+                    path, cell = [], (x, y)
+                    while not joined[cell]:
+                        path.append(cell)
+                        cell = parent[cell]
+                    return (nx, ny), path
+                queue.append((nx, ny))
+    return None, []
+
+
 def connected_area(area: np.ndarray, walls: np.ndarray) -> np.ndarray:
     """(X, Y) bool: the free cells of `area` joined by shortest paths over free cells.
 
     A DC drawn on a map with walls may fall apart into pieces that connect only outside it (a
     quadrant across rooms and corridors). Held to the DC itself, an agent would work the first
-    piece it reaches all episode. From the piece holding the first free cell, this adds, one
-    piece at a time, the nearest other piece and a shortest path to it (its cells are passage
-    only: they hold no object of the agent's own). Pieces no path reaches stay out.
+    piece it reaches all episode. From a piece, this adds, one at a time, the nearest other
+    piece and a shortest path to it (the path's cells are passage only: they hold no object of
+    the agent's own); pieces in a part of the map that no path reaches are joined among
+    themselves the same way.
     """
     free = np.asarray(area, dtype=bool) & ~walls
     labels, count = _components(free)
     if count <= 1:
         return free
-    joined = labels == 1
-    width, height = walls.shape
-    while True:
-        parent = {}
-        queue = deque(map(tuple, np.argwhere(joined)))
-        seen = joined.copy()
-        reached = None
-        while queue and reached is None:
-            x, y = queue.popleft()
-            for dx, dy in ACTION_DELTAS:
-                nx, ny = x + dx, y + dy
-                if 0 <= nx < width and 0 <= ny < height and not walls[nx, ny] and \
-                        not seen[nx, ny]:
-                    seen[nx, ny] = True
-                    parent[(nx, ny)] = (x, y)
-                    if labels[nx, ny]:
-                        reached = (nx, ny)
-                        break
-                    queue.append((nx, ny))
-        if reached is None:
-            return joined
-        joined |= labels == labels[reached]
-        cell = parent[reached]
-        while not joined[cell]:
-            joined[cell] = True
-            cell = parent[cell]
+    out = np.zeros_like(free)
+    for piece in range(1, count + 1):
+        if out[labels == piece].any():
+            continue                       # already joined from an earlier piece
+        joined = labels == piece
+        while True:
+            reached, path = _nearest_piece(joined, labels, walls)
+            if reached is None:
+                break
+            joined |= labels == labels[reached]
+            for cell in path:
+                joined[cell] = True
+        out |= joined
+    return out
 
 
 class DCGuard:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sfda_ros.core.dc_guard import DCGuard, guard_areas
+from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.loops import layered_avoid, LoopGuard
 
 
@@ -57,14 +58,18 @@ PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap
 """The paper's pure greedy."""
 
 
-def wall_moves(positions: np.ndarray, walls: np.ndarray) -> np.ndarray:
-    """(..., A) bool: the moves from positions (..., 2) into a wall or off the map."""
-    from sfda_ros.core.game import ACTION_DELTAS
-    shape = walls.shape
+def _move_targets(positions: np.ndarray, shape: tuple[int, int]):
+    """The cells each move from positions (..., 2) leads to: x, y (..., A) clipped to the
+    map, and inside (..., A) bool (False: off the map)."""
     targets = positions[..., None, :] + ACTION_DELTAS                        # (..., A, 2)
     inside = ((targets >= 0) & (targets < shape)).all(-1)
-    x = np.clip(targets[..., 0], 0, shape[0] - 1)
-    y = np.clip(targets[..., 1], 0, shape[1] - 1)
+    return (np.clip(targets[..., 0], 0, shape[0] - 1),
+            np.clip(targets[..., 1], 0, shape[1] - 1), inside)
+
+
+def wall_moves(positions: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """(..., A) bool: the moves from positions (..., 2) into a wall or off the map."""
+    x, y, inside = _move_targets(positions, walls.shape)
     return ~inside | walls[x, y]
 
 
@@ -85,12 +90,7 @@ def foreign_object_moves(positions: np.ndarray, dcs: np.ndarray, objects: np.nda
     """(B, N, A) bool: for instructed agents (a DC other than entire), the moves onto a cell
     holding an object outside their own DC. positions (B, N, 2), dcs (B, N, X, Y), objects
     (B, X, Y)."""
-    from sfda_ros.core.game import ACTION_DELTAS
-    shape = walls.shape
-    targets = positions[..., None, :] + ACTION_DELTAS                        # (B, N, A, 2)
-    inside = ((targets >= 0) & (targets < shape)).all(-1)
-    x = np.clip(targets[..., 0], 0, shape[0] - 1)
-    y = np.clip(targets[..., 1], 0, shape[1] - 1)
+    x, y, inside = _move_targets(positions, walls.shape)
     env = np.arange(len(positions))[:, None, None]
     agent = np.arange(positions.shape[1])[None, :, None]
     instructed = ~(dcs | walls).all(axis=(-2, -1))                           # (B, N)

@@ -77,6 +77,20 @@ def test_connected_area_joins_the_pieces_of_a_dc_by_a_shortest_path():
     assert (connected_area(one_piece, TWO_ROOMS.walls) == one_piece).all()
 
 
+def test_connected_area_keeps_pieces_in_parts_of_the_map_no_path_joins():
+    sealed = World.from_ascii(['#########',
+                               '#...#...#',
+                               '#...#...#',
+                               '#...#...#',
+                               '#########'], [(1, 1), (7, 1)], name='sealed').walls
+    dc = rect_dc(sealed.shape, 1, 1, 7, 1) | rect_dc(sealed.shape, 1, 3, 3, 3)
+    joined = connected_area(dc, sealed)
+    assert (joined & dc & ~sealed).sum() == (dc & ~sealed).sum()   # all three pieces kept
+    added = joined & ~dc
+    assert added.sum() == 1 and added[1:4, 2].any()   # the left room's two rows: one step
+    assert not added[5:8].any()                       # the right room's row stands alone
+
+
 def test_the_guard_lets_an_agent_pass_between_the_pieces_of_its_dc():
     """Held to the DC itself an agent in the left piece could never reach the right one."""
     guard = DCGuard(TWO_ROOMS.walls)
