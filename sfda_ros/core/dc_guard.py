@@ -32,6 +32,7 @@ from collections import deque, OrderedDict
 import numpy as np
 
 from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.core.maps import region_labels
 
 UNREACHABLE = np.iinfo(np.int32).max
 CACHE_SIZE = 256
@@ -79,29 +80,6 @@ def distance_to_dc(walls: np.ndarray, dc: np.ndarray) -> np.ndarray:
     return dist
 
 
-def _components(cells: np.ndarray) -> tuple[np.ndarray, int]:
-    """(X, Y) int32 labels of the 4-connected components of `cells` (0: not a cell), and how
-    many there are."""
-    labels = np.zeros(cells.shape, dtype=np.int32)
-    count = 0
-    width, height = cells.shape
-    for start in map(tuple, np.argwhere(cells)):
-        if labels[start]:
-            continue
-        count += 1
-        labels[start] = count
-        queue = deque([start])
-        while queue:
-            x, y = queue.popleft()
-            for dx, dy in ACTION_DELTAS:
-                nx, ny = x + dx, y + dy
-                if 0 <= nx < width and 0 <= ny < height and cells[nx, ny] and \
-                        not labels[nx, ny]:
-                    labels[nx, ny] = count
-                    queue.append((nx, ny))
-    return labels, count
-
-
 def _nearest_piece(joined: np.ndarray, labels: np.ndarray, walls: np.ndarray):
     """A shortest path over free cells from `joined` (X, Y) bool to the nearest cell of
     another piece (labels > 0 outside `joined`): (that cell, the path's cells between), or
@@ -139,7 +117,7 @@ def connected_area(area: np.ndarray, walls: np.ndarray) -> np.ndarray:
     themselves the same way.
     """
     free = np.asarray(area, dtype=bool) & ~walls
-    labels, count = _components(free)
+    labels, count = region_labels(free)
     if count <= 1:
         return free
     out = np.zeros_like(free)

@@ -129,30 +129,36 @@ def grid_walls(occupancy: np.ndarray, resolution: float, cell_size: float,
     return walls
 
 
+def region_labels(cells: np.ndarray) -> tuple[np.ndarray, int]:
+    """(X, Y) int32 labels of the 4-connected regions of the True `cells` (0: not a cell),
+    numbered in the order of their first cell (row-major), and how many there are."""
+    labels = np.zeros(cells.shape, dtype=np.int32)
+    count = 0
+    width, height = cells.shape
+    for start in zip(*np.nonzero(cells)):
+        if labels[start]:
+            continue
+        count += 1
+        labels[start] = count
+        stack = [start]
+        while stack:
+            x, y = stack.pop()
+            for nx_, ny_ in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+                if 0 <= nx_ < width and 0 <= ny_ < height and cells[nx_, ny_] and \
+                        not labels[nx_, ny_]:
+                    labels[nx_, ny_] = count
+                    stack.append((nx_, ny_))
+    return labels, count
+
+
 def largest_region(walls: np.ndarray) -> np.ndarray:
     """(X, Y) bool: the largest 4-connected free region (the first of equal ones; all False
     when no cell is free)."""
-    free = ~walls
-    labels = np.zeros(walls.shape, dtype=np.int64)
-    sizes = [0]
-    for start in zip(*np.nonzero(free)):
-        if labels[start]:
-            continue
-        label = len(sizes)
-        labels[start] = label
-        stack, size = [start], 0
-        while stack:
-            x, y = stack.pop()
-            size += 1
-            for nx_, ny_ in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
-                if 0 <= nx_ < walls.shape[0] and 0 <= ny_ < walls.shape[1] and \
-                        free[nx_, ny_] and not labels[nx_, ny_]:
-                    labels[nx_, ny_] = label
-                    stack.append((nx_, ny_))
-        sizes.append(size)
-    if len(sizes) == 1:
+    labels, count = region_labels(~walls)
+    if count == 0:
         return np.zeros(walls.shape, dtype=bool)
-    return labels == int(np.argmax(sizes))
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
+    return labels == int(np.argmax(sizes)) + 1
 
 
 def spread_start_cells(walls: np.ndarray, count: int = N_START_CELLS) -> np.ndarray:
