@@ -41,7 +41,8 @@ def test_config_launch_and_index_are_installed(install_base):
     assert (share / 'sfda_ros' / 'package.xml').exists()
     assert (share / 'sfda_ros' / 'launch' / 'sfda.launch.py').exists()
     for relative in ('maps/central_room.yaml', 'scenarios/paper_biased.yaml',
-                     'scenarios/exp2.yaml', 'train/sfda7_iqn.yaml'):
+                     'scenarios/exp2.yaml', 'train/sfda7_iqn.yaml',
+                     'dds/fastdds_many_addresses.xml'):
         assert (share / 'sfda_ros' / 'config' / relative).exists(), relative
 
 

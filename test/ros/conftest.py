@@ -156,7 +156,10 @@ class RosHarness:
         self._context = None
 
     # -- processes ---------------------------------------------------------------------
-    def start(self, module, name=None, ns=None, params=None, extra=(), bare=False):
+    def start(self, module, name=None, ns=None, params=None, extra=(), bare=False, env=None,
+              prefix=()):
+        """A node process; `env` replaces the run's environment, `prefix` goes before the
+        command (`ip netns exec <ns>`)."""
         if module == 'policy_node' and not bare and 'policy' not in (params or {}) and \
                 not any('policy:=' in str(a) or a == '--params-file' for a in extra):
             # The protocol tests drive the team with the scripted greedy policy (replayable
@@ -165,10 +168,10 @@ class RosHarness:
             params = {'policy': 'greedy', **(params or {})}
         label = f'{ns or ""}_{name or module}'.strip('_').replace('/', '_')
         log_path = os.path.join(self.tmp, f'{label}_{len(self.procs)}.log')
-        cmd = [sys.executable, '-m', 'sfda_ros.launcher', module, *extra,
+        cmd = [*prefix, sys.executable, '-m', 'sfda_ros.launcher', module, *extra,
                *ros_args(name, ns, params)]
         with open(log_path, 'w') as log:
-            popen = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=log,
+            popen = subprocess.Popen(cmd, cwd=REPO, env=env or self.env, stdout=log,
                                      stderr=subprocess.STDOUT, start_new_session=True)
         proc = Proc(popen, log_path, label)
         self.procs.append(proc)
