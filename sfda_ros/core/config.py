@@ -167,6 +167,9 @@ class TrainConfig:
     """How DCs are drawn per episode: 'uniform' (the paper: each agent one of dc_set) or
     'rich' (beyond the paper: halves, quadrants, rectangles, unions, and team patterns where
     some agents share or split an area and the others are free; core/dc_sampler.py)."""
+    dc_open_share: float = 0.0
+    """With dc_sampler 'rich': the share of episodes in which every agent's DC is 'entire'
+    (nobody instructed; the mixture alone draws it in 0.04 % of 4-agent episodes)."""
     init_from: str = ''
     """Warm start: a checkpoint whose online weights initialise the online and target
     networks (same model and team size); '' trains from scratch. Ignored on --resume."""
@@ -297,6 +300,8 @@ class Config:
             (len(t.dc_set) >= 1, 'train.dc_set', t.dc_set, 'a non-empty list of DC names'),
             (t.dc_sampler in ('uniform', 'rich'), 'train.dc_sampler', t.dc_sampler,
              "'uniform' or 'rich'"),
+            (0.0 <= t.dc_open_share <= 1.0, 'train.dc_open_share', t.dc_open_share,
+             'a share in [0, 1]'),
             (t.checkpoint_every >= 1, 'train.checkpoint_every', t.checkpoint_every, '>= 1'),
             (t.matmul_precision in ('float32', 'bfloat16'), 'train.matmul_precision',
              t.matmul_precision, "'float32' or 'bfloat16'"),

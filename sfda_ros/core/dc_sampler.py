@@ -10,7 +10,11 @@
       R a half);
     * ``cover``  (0.20): k = 1..N-1 agents get distinct parts of a partition (halves or
       quadrants), the others ``entire``: the free agents learn to go to the open parts;
-    * ``mixed``  (0.30): every agent its own random shape.
+    * ``mixed``  (0.30): every agent its own random shape;
+  and, before that mixture, with probability ``open_share`` (``train.dc_open_share``, default
+  0) every agent gets ``entire``: the team nobody instructed, which the mixture draws in 0.27 %
+  of 3-agent, 0.04 % of 4-agent and 0.005 % of 6-agent episodes (every ADC is then the whole
+  map, an input seen nowhere else).
   A random shape is ``entire`` (0.15), a half (0.20), a quadrant (0.20), an axis-aligned
   rectangle (0.20), a polygon (0.10: 5-8 vertices around a centre, star-shaped, so often not
   convex; what `dc --polygon` and a fleet's areas in metres give) or the union of two
@@ -40,11 +44,16 @@ class DCSampler:
         dc_set: the DC names of the uniform draw (and of the ``paper`` part of ``rich``).
         object_area: (X, Y) bool, where objects can appear (rectangles must hold some).
         n_agents: N.
+        open_share: with ``rich``, the share of episodes in which every agent gets ``entire``.
     """
 
-    def __init__(self, kind: str, dc_set, object_area: np.ndarray, n_agents: int):
+    def __init__(self, kind: str, dc_set, object_area: np.ndarray, n_agents: int,
+                 open_share: float = 0.0):
         if kind not in DC_SAMPLERS:
             raise DCError(f'unknown DC sampler {kind!r}; expected one of {list(DC_SAMPLERS)}')
+        if not 0.0 <= open_share <= 1.0:
+            raise DCError(f'open_share = {open_share}: expected a share in [0, 1]')
+        self.open_share = float(open_share)
         self.kind = kind
         self.object_area = np.asarray(object_area, dtype=bool)
         self.shape = self.object_area.shape
@@ -65,6 +74,10 @@ class DCSampler:
             return self.library[rng.integers(0, len(self.library), size=(n_envs, n))]
         out = np.empty((n_envs, n) + self.shape, dtype=bool)
         for env in range(n_envs):
+            # Drawn only when asked for, so that runs with open_share 0 draw as before.
+            if self.open_share > 0.0 and rng.random() < self.open_share:
+                out[env] = self.entire
+                continue
             mode = self._modes[rng.choice(len(self._modes), p=self._mode_p)]
             out[env] = self._draw_team(rng, mode)
         return out

@@ -146,7 +146,8 @@ class ImitationTrainer:
                 game_config = dataclasses.replace(g, n_agents=n)
                 seed = t.seed * 1000 + m * len(sizes) + k
                 games.append((Game(world, game_config, n_envs=per_size, seed=seed),
-                              DCSampler(t.dc_sampler, t.dc_set, world.object_area, n)))
+                              DCSampler(t.dc_sampler, t.dc_set, world.object_area, n,
+                                        t.dc_open_share)))
             dataset = LabelledStates(im.dataset_capacity // len(worlds), self.n_channels,
                                      g.view_size, world.shape if self.net.has_memory else None)
             self.slots.append(MapSlot(

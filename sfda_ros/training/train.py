@@ -121,7 +121,7 @@ class Trainer:
         self.dc_table = PlaneTable(self.world.shape)
         self.adc_table = PlaneTable(self.world.shape)
         self.dc_sampler = DCSampler(t.dc_sampler, t.dc_set, self.world.object_area,
-                                    g.n_agents)
+                                    g.n_agents, t.dc_open_share)
         self.dc_table.ids(self.dc_sampler.library)   # ids 0.. are dc_set, in its order
         self.rounds_total = math.ceil(t.episodes / t.n_envs)
         self.state = TrainState(epsilon=config.learner.eps_start)

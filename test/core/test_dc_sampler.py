@@ -68,6 +68,20 @@ def test_rich_is_seeded_and_works_for_any_team_size():
     assert sampler('rich', 1).draw(np.random.default_rng(7), 5).shape[1] == 1
 
 
+def test_open_share_gives_whole_teams_entire_and_zero_keeps_the_old_draw():
+    area = sampler('rich', 4).object_area
+    draw = DCSampler('rich', TRAINING_DCS, area, 4, open_share=0.3).draw(
+        np.random.default_rng(3), 2000)
+    open_teams = draw.reshape(2000, -1).all(axis=1).mean()
+    assert 0.25 < open_teams < 0.35                     # 0.3 + the mixture's 0.04 %
+    before = sampler('rich', 4).draw(np.random.default_rng(5), 50)
+    with_zero = DCSampler('rich', TRAINING_DCS, area, 4, open_share=0.0).draw(
+        np.random.default_rng(5), 50)
+    assert np.array_equal(before, with_zero)
+    with pytest.raises(DCError, match='open_share'):
+        DCSampler('rich', TRAINING_DCS, area, 4, open_share=1.5)
+
+
 def test_unknown_sampler_is_named():
     with pytest.raises(DCError, match='unknown DC sampler'):
         sampler('fancy')
