@@ -12,6 +12,7 @@
 #                    checkpoint's own: held-out procedural maps it never trained on
 #   min_vs_local_adc_greedy: the network alone (loop guard, no area guard) earns at least this
 #                    share of the reward of local_adc_greedy, the script with its information
+#   min_uninstructed_vs_local_adc_greedy: the same with every DC `entire` (nobody instructed)
 sfda7_iqn.pt:
   kind: sfda7
   min_compliance: 0.9
@@ -43,9 +44,11 @@ sfda7_teacher.pt:
   min_vs_random: 5.0
   team_sizes: [2, 6]
   min_vs_local_adc_greedy: 0.95     # it has 1.04 on the check (184.6 vs 177.9)
+  min_uninstructed_vs_local_adc_greedy: 0.85   # it has 0.92 (195.0 vs 211.5)
 sfda7_anymap.pt:
   kind: sfda7
   maps: [procedural/1001, procedural/rooms/60x36/1002, procedural/aisles/36x20/1003]
-  min_compliance: 0.85              # the shipped round 24 has 0.889 on aisles/36x20/1003
+  min_compliance: 0.85              # the shipped round 24 had 0.889 on aisles/36x20/1003
+  min_uninstructed_vs_local_adc_greedy: 0.9   # 1.02-1.63 on these maps (round 24: 0.64-1.21)
   min_vs_random: 5.0
   team_sizes: [3, 6]

@@ -3,8 +3,9 @@
 # models/sfda7_anymap.pt on maps it never trained on, one of each procedural kind (held-out
 # seeds: hall 1004, corridors 1002, rooms 1007, aisles 1009) and the example facility of
 # docs/FLEET.md at 0.5 m cells, as the policy node plays it and alone, beside the script that
-# sees what it sees (and the better-exploring local_adc_scout: scouts.md); evaluation seeds
-# 101-104. Two processes, about 35 minutes on this CPU.
+# sees what it sees (and the better-exploring local_adc_scout: scouts.md); paper_biased,
+# three_quadrants and uninstructed (nobody instructed); evaluation seeds 101-104. Two
+# processes, about 50 minutes on this CPU.
 #   scripts/evaluate_anymap.sh [MODEL]            (default models/sfda7_anymap.pt)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,7 +19,7 @@ on_every_map() {
   local name=$1
   shift
   local common=(--checkpoint "$model" --players "$@" --scenario paper_biased
-                --scenario three_quadrants --seeds 101 102 103 104)
+                --scenario three_quadrants --scenario uninstructed --seeds 101 102 103 104)
   "$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1004 \
     --map procedural/1002 --json "$out/${name}_a.json" --out "$out/${name}_a.md" &
   "$PY" -m sfda_ros.training.compare "${common[@]}" --map procedural/1007 \

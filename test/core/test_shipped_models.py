@@ -132,3 +132,29 @@ def test_policy_stays_above_the_script_that_sees_what_it_sees(name, map_name):
     script, _, _ = play(world, config.game, scripted_policy('local_adc_greedy', SEED))
     bar = promise['min_vs_local_adc_greedy'] * script.team_reward.mean()
     assert ours.team_reward.mean() >= bar, (ours.team_reward.mean(), script.team_reward.mean())
+
+
+UNINSTRUCTED_BAR = sorted(name for name, promise in MANIFEST.items()
+                          if promise.get('min_uninstructed_vs_local_adc_greedy'))
+
+
+@pytest.mark.parametrize('name, map_name', checked(UNINSTRUCTED_BAR))
+def test_the_uninstructed_team_stays_near_the_script(name, map_name):
+    """min_uninstructed_vs_local_adc_greedy: with every DC `entire` (nobody instructed; the
+    `uninstructed` scenario) the network alone earns at least this share of local_adc_greedy's
+    reward on the same seeded episodes (models/manifest.yaml)."""
+    from sfda_ros.core.guards import NODE_EXECUTION
+    torch.set_num_threads(1)
+    promise = MANIFEST[name]
+    data = load_checkpoint(os.path.join(MODELS, name))
+    config = data['config_object']
+    net = build_net(data, name)
+    world = load_world(map_name or config.game.map)
+    dcs = load_scenario('uninstructed', world.shape, config.game.n_agents).cases[0].dcs
+    ours = run_episodes(world, config.game, dcs, network_policy(
+        net, config, SEED, loop_guard=True, loop_memory=NODE_EXECUTION.loop_memory),
+        EPISODES, seed=SEED)
+    script = run_episodes(world, config.game, dcs, scripted_policy('local_adc_greedy', SEED),
+                          EPISODES, seed=SEED)
+    bar = promise['min_uninstructed_vs_local_adc_greedy'] * script.team_reward.mean()
+    assert ours.team_reward.mean() >= bar, (ours.team_reward.mean(), script.team_reward.mean())
