@@ -6,7 +6,7 @@
   Load this profile on every host of the system to keep up to 32:
     export FASTDDS_DEFAULT_PROFILES_FILE=<share>/sfda_ros/config/dds/fastdds_many_addresses.xml
     export FASTRTPS_DEFAULT_PROFILES_FILE=$FASTDDS_DEFAULT_PROFILES_FILE   # Fast DDS 2 (Jazzy)
-  docs/FLEET.md, "Policy groups on other hosts".
+  docs/FLEET.md, "Scale-out: policy groups in several processes or hosts".
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>

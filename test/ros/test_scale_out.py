@@ -2,10 +2,11 @@
 the manager here; two policy groups, each in a network namespace of its own joined to this one
 by a veth link, as on other hosts. Every process of this test uses the SUBNET discovery range
 instead of LOCALHOST, with the other side of its links as static peers (ROS_STATIC_PEERS), and
-loads config/dds/fastdds_many_addresses.xml: Fast DDS keeps 4 unicast addresses of each remote
-participant by default, and while other test runs hold veth links here this namespace has more
-than 4, so a group in a namespace kept addresses it could not reach (without the profile the
-test failed in 20 of 20 runs four at a time, and alone with 3 more addresses here)."""
+loads config/dds/fastdds_many_addresses.xml. Fast DDS keeps 4 unicast addresses of each remote
+participant by default; a host with more (here: three spare addressed links, as Docker bridges
+or other test runs beside this one give) announces addresses the groups cannot reach first,
+and without the profile the groups never got /map (20 of 20 runs four at a time failed before
+the profile; with it and the spare links, 12 of 12)."""
 
 import os
 import shutil
