@@ -299,6 +299,7 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
     assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
     data = load_checkpoint(str(tmp_path / 'facility' / 'last.pt'))
     assert data['config_object'].imitation.maps == ('config/examples/facility.yaml',)
+    assert data['config_object'].train.dc_open_share == 0.15
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
