@@ -111,6 +111,19 @@ def test_the_check_rejects_an_untrained_network():
     assert stats.team_objects.mean() < 5.0 * baseline.team_objects.mean()
 
 
+def network_alone_on(name, map_name):
+    """(config, world, act_fn): a shipped file's network as the node plays it without area
+    guards (its loop guard only), on `map_name` or the checkpoint's own map."""
+    from sfda_ros.core.guards import NODE_EXECUTION
+    torch.set_num_threads(1)
+    data = load_checkpoint(os.path.join(MODELS, name))
+    config = data['config_object']
+    world = load_world(map_name or config.game.map)
+    act_fn = network_policy(build_net(data, name), config, SEED, loop_guard=True,
+                            loop_memory=NODE_EXECUTION.loop_memory)
+    return config, world, act_fn
+
+
 SCRIPTED_BAR = sorted(name for name, promise in MANIFEST.items()
                       if promise.get('min_vs_local_adc_greedy'))
 
@@ -120,15 +133,9 @@ def test_policy_stays_above_the_script_that_sees_what_it_sees(name, map_name):
     """min_vs_local_adc_greedy: the network alone (the node's loop guard, no area guard) earns
     at least this share of local_adc_greedy's reward on the checked cases, and its
     instructed agents stay in their DC at min_compliance (models/manifest.yaml)."""
-    from sfda_ros.core.guards import NODE_EXECUTION
-    torch.set_num_threads(1)
     promise = MANIFEST[name]
-    data = load_checkpoint(os.path.join(MODELS, name))
-    config = data['config_object']
-    net = build_net(data, name)
-    world = load_world(map_name or config.game.map)
-    ours, _, _ = play(world, config.game, network_policy(
-        net, config, SEED, loop_guard=True, loop_memory=NODE_EXECUTION.loop_memory))
+    config, world, network_alone = network_alone_on(name, map_name)
+    ours, _, _ = play(world, config.game, network_alone)
     script, _, _ = play(world, config.game, scripted_policy('local_adc_greedy', SEED))
     bar = promise['min_vs_local_adc_greedy'] * script.team_reward.mean()
     assert ours.team_reward.mean() >= bar, (ours.team_reward.mean(), script.team_reward.mean())
@@ -143,17 +150,10 @@ def test_the_uninstructed_team_stays_near_the_script(name, map_name):
     """min_uninstructed_vs_local_adc_greedy: with every DC `entire` (nobody instructed; the
     `uninstructed` scenario) the network alone earns at least this share of local_adc_greedy's
     reward on the same seeded episodes (models/manifest.yaml)."""
-    from sfda_ros.core.guards import NODE_EXECUTION
-    torch.set_num_threads(1)
     promise = MANIFEST[name]
-    data = load_checkpoint(os.path.join(MODELS, name))
-    config = data['config_object']
-    net = build_net(data, name)
-    world = load_world(map_name or config.game.map)
+    config, world, network_alone = network_alone_on(name, map_name)
     dcs = load_scenario('uninstructed', world.shape, config.game.n_agents).cases[0].dcs
-    ours = run_episodes(world, config.game, dcs, network_policy(
-        net, config, SEED, loop_guard=True, loop_memory=NODE_EXECUTION.loop_memory),
-        EPISODES, seed=SEED)
+    ours = run_episodes(world, config.game, dcs, network_alone, EPISODES, seed=SEED)
     script = run_episodes(world, config.game, dcs, scripted_policy('local_adc_greedy', SEED),
                           EPISODES, seed=SEED)
     bar = promise['min_uninstructed_vs_local_adc_greedy'] * script.team_reward.mean()
