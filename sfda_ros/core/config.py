@@ -229,6 +229,10 @@ class ImitationConfig:
     first rounds' data) ce reached 75 % agreement, margin 40-60 %."""
     margin: float = 0.8
     """Margin of the 'margin' loss (DQfD: 0.8)."""
+    compliant_labels: bool = False
+    """Label with the DC guard's object rule (core.imitation.compliant_costs): an instructed
+    agent walks around an object outside its DC where there is room, instead of taking it on
+    its way. False labels the teacher's moves as they are."""
     loop_guard: bool = True
     """The student acts with the loop guard (core/loops.py), as the policy node runs it, so
     the teacher labels the states the deployed policy visits."""

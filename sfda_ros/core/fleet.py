@@ -199,6 +199,7 @@ class FleetTracker:
         self.dcs = np.ones((self.n,) + self.shape, dtype=bool)
         self.last_state: tuple[int, float] | None = None     # (stamp, time published)
         self.in_flight: set[int] = set()     # agents the last state asked, not answered yet
+        self.unreported = self.n             # robots with no pose yet (a cell is never lost)
 
     # -- inputs ------------------------------------------------------------------------------
     def inside(self, cell) -> bool:
@@ -210,6 +211,8 @@ class FleetTracker:
         if robot.stale:
             robot.stale = False
             events.append(PoseEvent.BACK)
+        if robot.cell is None:
+            self.unreported -= 1
         robot.cell, robot.pose_time = (int(cell[0]), int(cell[1])), now
         if self.objects[robot.cell]:
             self.objects[robot.cell] = False
@@ -261,8 +264,10 @@ class FleetTracker:
 
     @property
     def ready(self) -> bool:
-        """Every robot reported a pose once (the state needs all N positions)."""
-        return all(r.cell is not None for r in self.robots)
+        """Every robot reported a pose once (the state needs all N positions). Kept as a count:
+        the bridge asks on every pose, and a scan of N robots each time cost a 64-robot
+        fleet's bridge a tenth of its time (bench_fleet profile)."""
+        return self.unreported == 0
 
     def waiting(self, now: float) -> list[int]:
         """Agents that want a decision now."""

@@ -29,6 +29,8 @@ import torch.nn.functional as F
 
 from sfda_ros.core.baselines import LocalScriptedPolicy, ScriptedPolicy
 from sfda_ros.core.config import TEACHERS
+from sfda_ros.core.guards import (foreign_object_moves, PERPENDICULAR, wall_moves,
+                                  with_room_beside)
 from sfda_ros.core.observation import seen_planes
 
 UNLABELLED = 0
@@ -97,19 +99,60 @@ def make_teacher(name: str, seed: int = 0, view_size: int = 7):
 
 def teacher_labels(teacher: ScriptedPolicy | HybridTeacher | LocalTeacher, walls: np.ndarray,
                    objects: np.ndarray, positions: np.ndarray, dcs: np.ndarray,
-                   adcs: np.ndarray) -> np.ndarray:
+                   adcs: np.ndarray, compliant: bool = False) -> np.ndarray:
     """The teacher's best first moves.
 
     Args: as ScriptedPolicy.act (walls (X, Y), objects (B, X, Y), positions (B, N, 2), dcs and
-        adcs (B, N, X, Y)).
+        adcs (B, N, X, Y)); compliant: label as compliant_costs leaves the costs.
     Returns:
         (B, N, A) bool: the moves whose path to the teacher's nearest target is shortest; all
         False where no target is reachable (the sample teaches nothing).
     """
     cost = teacher.first_step_costs(walls, objects, positions, dcs, adcs)
+    if compliant:
+        cost = compliant_costs(cost, walls, objects, positions, dcs)
     best = cost.min(axis=-1, keepdims=True)
     reachable = best < np.iinfo(np.int32).max
     return (cost == best) & reachable
+
+
+def compliant_costs(cost: np.ndarray, walls: np.ndarray, objects: np.ndarray,
+                    positions: np.ndarray, dcs: np.ndarray) -> np.ndarray:
+    """The teacher's step costs with the DC guard's object rule applied (imitation.
+    compliant_labels): an instructed agent's moves onto an object outside its DC, where the
+    object can be walked around (guards.with_room_beside), become unreachable. Where that
+    leaves no move that reaches the target, the step around it is labelled: the free,
+    object-free moves at right angles to the best move (the scripts' BFS stops at the agent,
+    so a longer move has no cost of its own to fall back on).
+
+    The scripts head for their DC by the shortest path and take what lies on it: those
+    objects earn the agent nothing and are taken from the agents whose DC they lie in. A
+    student labelled this way learns the walk around them, as the node's DC guard plays it.
+
+    Args: cost (B, N, A) as first_step_costs (np.iinfo(np.int32).max: unreachable); the rest
+        as teacher_labels.
+    Returns:
+        (B, N, A) float64.
+    """
+    unreached = float(np.iinfo(np.int32).max)
+    walls = np.asarray(walls, dtype=bool)
+    positions = np.asarray(positions)
+    cost = np.asarray(cost, dtype=np.float64)
+    into_walls = wall_moves(positions, walls)                                  # (B, N, A)
+    onto_foreign = foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
+                                        np.asarray(objects, dtype=bool), walls)
+    avoided = with_room_beside(onto_foreign, into_walls)
+    kept = np.where(avoided, unreached, cost)
+    lowest = cost.min(axis=-1, keepdims=True)
+    best_avoided = avoided & (cost == lowest) & (lowest < unreached)
+    open_moves = ~into_walls & ~onto_foreign
+    beside = np.zeros_like(avoided)
+    for move, sideways in enumerate(PERPENDICULAR):
+        beside[..., sideways] |= best_avoided[..., move, None] & open_moves[..., sideways]
+    around = np.where(beside, lowest + 1.0, unreached)
+    still_reaches = (kept < unreached).any(axis=-1, keepdims=True)             # (B, N, 1)
+    steps_around = beside.any(axis=-1, keepdims=True)
+    return np.where(still_reaches, kept, np.where(steps_around, around, cost))
 
 
 def pack_labels(best: np.ndarray) -> np.ndarray:

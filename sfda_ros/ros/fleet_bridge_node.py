@@ -37,6 +37,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from sfda_ros.core import maps
 from sfda_ros.core.fleet import FleetError, FleetTracker, GoalVerdict, load_fleet, PoseEvent
@@ -45,6 +46,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import DecisionRequest, FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
+from sfda_ros.ros.cdr import CdrError, pose_from_cdr, UnknownEncoding
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.parameters import check, declare, ParameterError
@@ -113,9 +115,10 @@ class FleetBridge(Node):
             i = robot.agent
             msg_type = Odometry if robot.pose_type == 'odometry' else PoseWithCovarianceStamped
             events = qos.endpoint_events('sub', k == 0)
+            # raw: the pose is read from the bytes (ros/cdr.py), no Python message is built
             self.create_subscription(msg_type, robot.pose_topic,
-                                     lambda msg, i=i: self.on_pose(i, msg), qos.STATE,
-                                     event_callbacks=events)
+                                     lambda data, i=i, t=msg_type: self.on_raw_pose(i, data, t),
+                                     qos.STATE, event_callbacks=events, raw=True)
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE,
                                      event_callbacks=events)
@@ -173,24 +176,42 @@ class FleetBridge(Node):
                      (info.origin.position.x, info.origin.position.y))
 
     # -- robots ------------------------------------------------------------------------------
-    def on_pose(self, agent: int, msg) -> None:
+    def on_raw_pose(self, agent: int, data: bytes, msg_type) -> None:
+        """A robot's serialized pose (Odometry or PoseWithCovarianceStamped): its frame and
+        position read from the bytes, or from the message for an encoding cdr.py does not
+        read."""
+        if self.tracker is None:
+            return
+        try:
+            frame_id, x, y = pose_from_cdr(data, child_frame=msg_type is Odometry)
+        except UnknownEncoding:
+            msg = deserialize_message(data, msg_type)
+            position = msg.pose.pose.position
+            frame_id, x, y = msg.header.frame_id, position.x, position.y
+        except CdrError as exc:
+            log_limited(self, 'bad_pose', f'{self.fleet.robots[agent].name}: unreadable pose '
+                        f'({exc}); ignored', level='warning')
+            return
+        self.on_pose(agent, frame_id, x, y)
+
+    def on_pose(self, agent: int, frame_id: str, x: float, y: float) -> None:
+        """A robot's pose: frame id and position in metres."""
         if self.tracker is None:
             return
         name = self.fleet.robots[agent].name
-        if msg.header.frame_id not in ('', self.frame):
-            log_limited(self, 'pose_frame', f'{name}: pose in frame {msg.header.frame_id!r}, '
+        if frame_id not in ('', self.frame):
+            log_limited(self, 'pose_frame', f'{name}: pose in frame {frame_id!r}, '
                         f'expected {self.frame!r} (transform it, or give AMCL poses); '
                         'ignored', level='warning')
             return
-        position = msg.pose.pose.position
         try:
-            cell = cv.point_to_cell(position.x, position.y, self.info)
+            cell = cv.point_to_cell(x, y, self.info)
         except cv.ConversionError as exc:
             log_limited(self, 'bad_pose', f'{name}: {exc}; ignored', level='warning')
             return
         if not self.tracker.inside(cell):
-            log_limited(self, 'pose_outside', f'{name}: pose ({position.x:.2f}, '
-                        f'{position.y:.2f}) lies outside the map; ignored', level='warning')
+            log_limited(self, 'pose_outside', f'{name}: pose ({x:.2f}, {y:.2f}) lies outside '
+                        'the map; ignored', level='warning')
             return
         events = self.tracker.on_pose(agent, cell, time.monotonic())
         if PoseEvent.BACK in events:

@@ -194,7 +194,8 @@ class ImitationTrainer:
             obs = game.observe(np.uint8)
             ages = seen.update(game.positions) if seen is not None else None
             best = teacher_labels(self.teacher, game.walls, game.objects, game.positions,
-                                  game.dcs, game.adcs)                         # (B, N, A)
+                                  game.dcs, game.adcs,
+                                  self.config.imitation.compliant_labels)      # (B, N, A)
             avoid = guards.avoid(game.positions) if guards.active else None
             student = act(self.net, obs.local_view, obs.positions, dc, adc, 0.0,
                           self.config.learner.n_action_quantiles, self.rng, self.generator,

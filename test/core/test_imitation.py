@@ -10,7 +10,7 @@ from sfda_ros.core.dc import named_dc
 from sfda_ros.core.game import Game
 from sfda_ros.core.imitation import (HybridTeacher, imitation_loss, LabelledStates,
                                      make_teacher, pack_labels, teacher_labels, unpack_labels)
-from sfda_ros.core.world import load_world
+from sfda_ros.core.world import load_world, World
 from sfda_ros.training.imitate import ImitationTrainer, main
 
 from core_helpers import box_game, place  # noqa: I100
@@ -34,6 +34,41 @@ def test_labels_are_every_shortest_first_move_toward_the_teachers_target():
     best = teacher_labels(teacher, game.walls, game.objects, game.positions, game.dcs,
                           game.adcs)
     assert not best.any()
+
+
+def _strip_world(height):
+    """A 9-wide walled box of `height` rows (3: a one-cell corridor along y = 1)."""
+    rows = ['#' * 9] + ['#' + '.' * 7 + '#'] * (height - 2) + ['#' * 9]
+    return World.from_ascii(rows, [(1, height // 2)], name='strip')
+
+
+@pytest.mark.parametrize('height', [5, 3])
+def test_compliant_labels_walk_around_a_foreign_object_where_there_is_room(height):
+    world = _strip_world(height)
+    walls = np.asarray(world.walls)
+    y = height // 2
+    objects = np.zeros((1,) + walls.shape, dtype=bool)
+    objects[0, 2, y] = True                    # on the way, outside the DC
+    objects[0, 6, y] = True                    # the DC's object
+    dc = np.zeros(walls.shape, dtype=bool)
+    dc[5:8] = True
+    entire = np.ones(walls.shape, dtype=bool)
+    positions = np.array([[[1, y], [1, y]]])
+    dcs = np.stack([dc, entire])[None]         # agent 0 instructed, agent 1 not
+    adcs = dcs[:, ::-1].astype(np.float32)
+    teacher = make_scripted_policy('greedy')
+    plain = teacher_labels(teacher, walls, objects, positions, dcs, adcs)
+    compliant = teacher_labels(teacher, walls, objects, positions, dcs, adcs, compliant=True)
+    up, down, left, right = range(4)
+    assert plain[0, 0].tolist() == [False, False, False, True]   # straight over the object
+    assert plain[0, 1].tolist() == compliant[0, 1].tolist()      # uninstructed: unchanged
+    if height == 5:
+        # Room above and below: the instructed agent is taught the step around it.
+        assert compliant[0, 0].tolist() == [True, True, False, False]
+    else:
+        # A corridor: the only way on is over the object, so it stays the label.
+        assert compliant[0, 0].tolist() == [False, False, False, True]
+    assert not compliant[0, 0, left]
 
 
 def test_hybrid_teacher_uses_full_state_moves_in_view_and_explores_elsewhere():
