@@ -11,8 +11,9 @@ the robot's pose in the goal cell (the robot got there). Goal latency = that pos
 -> the robot's next goal received (pose in -> bridge -> state -> policy -> bridge -> goal out),
 per goal; decisions/s = goals received / measured seconds.
 
-Per N it also prints the CPU seconds the policy process spent per decision and each process's
-resident memory (from /proc). It ends with `fleet_goal_latency_p95_ms_N: <x>` and
+Per N it also prints the CPU seconds the policy process spent per decision, the CPU seconds of
+every process (this script's robots too: on a real fleet they run elsewhere, here they share the
+cores) and each process's resident memory (from /proc). It ends with `fleet_goal_latency_p95_ms_N: <x>` and
 `fleet_decisions_per_s_N: <x>` for every N of `--robots` (default 4 16).
 
     .venv/bin/python benchmarks/bench_fleet.py [--robots 4 16 64] [--seconds 20] [--drive 0.2]
@@ -178,9 +179,10 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
         spin(20.0)                                  # start-up, discovery, first passes
         measuring[0] = True
         cpu_before = [process_figures(proc.pid)[0] for proc in procs]
-        started = time.perf_counter()
+        started, robots_cpu = time.perf_counter(), time.process_time()
         spin(seconds)
         elapsed = time.perf_counter() - started
+        robots_cpu = time.process_time() - robots_cpu
         figures = [process_figures(proc.pid) for proc in procs]
         cpu = [after - before for (after, _rss), before in zip(figures, cpu_before)]
         rss = [mib for _cpu, mib in figures]
@@ -200,7 +202,8 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                 os.killpg(proc.pid, signal.SIGKILL)
         log.close()
     return {'latency_ms': latencies, 'goals': goals[0], 'seconds': elapsed,
-            'status': status.get('last'), 'cpu_s': cpu, 'rss_mib': rss}
+            'status': status.get('last'), 'cpu_s': cpu, 'rss_mib': rss,
+            'robots_cpu_s': robots_cpu}
 
 
 def main() -> int:
@@ -245,7 +248,8 @@ def main() -> int:
             per_decision = 1e3 * r['cpu_s'][2] / max(1, r['goals'])
             print(f'{n:2d} robots: CPU per decision (policy process) {per_decision:.2f} ms; '
                   f'CPU s over the run: bridge {r["cpu_s"][0]:.1f}, manager {r["cpu_s"][1]:.1f}, '
-                  f'policies {r["cpu_s"][2]:.1f}; resident MiB: bridge {r["rss_mib"][0]:.0f}, '
+                  f'policies {r["cpu_s"][2]:.1f}, robots (this script) {r["robots_cpu_s"]:.1f}; '
+                  f'resident MiB: bridge {r["rss_mib"][0]:.0f}, '
                   f'manager {r["rss_mib"][1]:.0f}, policies {r["rss_mib"][2]:.0f}', flush=True)
     for n in args.robots:
         print(f'fleet_goal_latency_p95_ms_{n}: {results[n][0]:.1f}')
