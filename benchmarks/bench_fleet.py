@@ -13,8 +13,9 @@ per goal; decisions/s = goals received / measured seconds.
 
 Per N it also prints the CPU seconds the policy process spent per decision, the CPU seconds of
 every process (this script's robots too: on a real fleet they run elsewhere, here they share the
-cores) and each process's resident memory (from /proc). It ends with `fleet_goal_latency_p95_ms_N: <x>` and
-`fleet_decisions_per_s_N: <x>` for every N of `--robots` (default 4 16).
+cores) and each process's resident memory (from /proc). It ends with
+`fleet_goal_latency_p95_ms_N: <x>` and `fleet_decisions_per_s_N: <x>` for every N of `--robots`
+(default 4 16).
 
     .venv/bin/python benchmarks/bench_fleet.py [--robots 4 16 64] [--seconds 20] [--drive 0.2]
     .venv/bin/python benchmarks/bench_fleet.py --robots 64 --map procedural/aisles/100x60/3 \
