@@ -52,7 +52,7 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        executor.spin()
+        spin_until_interrupted(executor, interrupted)
     except tuple(codes) as exc:
         print(f'[{logger_name}] error: {exc}', file=sys.stderr, flush=True)
         code = next(c for kind, c in codes.items() if isinstance(exc, kind))
@@ -65,6 +65,25 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
         tear_down(nodes)
     if code:
         sys.exit(code)
+
+
+SIGNAL_CHECK = 0.5
+"""Seconds the executor waits at most before main() looks at the signals noted (see
+spin_until_interrupted)."""
+
+
+def spin_until_interrupted(executor, interrupted: list) -> None:
+    """executor.spin(), which also ends within SIGNAL_CHECK s of a noted signal.
+
+    rclpy's handler ends spin() by shutting the context down and waking the executor. On Jazzy,
+    under load, a policy process once stayed in the executor's wait for more than 5 s after
+    SIGINT, with nothing else due to wake it (bringup: "agent_1 did not end within 5 s of
+    SIGINT", its stack in `_wait_for_ready_callbacks`). Waking every SIGNAL_CHECK s lets the
+    Python handler of note_interrupts run, so a lost wake-up costs at most that long.
+    """
+    context = executor.context
+    while context.ok() and not interrupted:
+        executor.spin_once(timeout_sec=SIGNAL_CHECK)
 
 
 def note_interrupts() -> list:

@@ -438,6 +438,37 @@ def test_executor_built_after_a_signal_leaves_no_traceback(ros):
     assert 'Traceback' not in done.stderr, done.stderr
 
 
+def test_a_sigint_that_rclpy_never_wakes_the_executor_for_still_ends_the_node(ros):
+    """The lost wake-up seen once on Jazzy under load (process.spin_until_interrupted): here
+    rclpy's own signal handler is uninstalled once the node is built, so a SIGINT neither
+    shuts the context down nor wakes the executor, and the node has nothing else to wake it.
+    Only the Python handler of note_interrupts sees the signal; main() must still end, cleanly.
+    """
+    import subprocess
+    import sys
+    code = ('import rclpy, rclpy.signals\n'
+            'from rclpy.node import Node\n'
+            'from sfda_ros.ros.process import spin_single_node\n'
+            'def build():\n'
+            '    node = Node("deaf")\n'
+            '    rclpy.signals.uninstall_signal_handlers()\n'
+            '    print("built", flush=True)\n'
+            '    return node\n'
+            'spin_single_node(build, "t")\n'
+            'print("clean end", flush=True)\n')
+    proc = subprocess.Popen([sys.executable, '-c', code], env=ros.env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'built', proc.stderr.read()
+        time.sleep(1.0)                       # well into the executor's wait
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and 'clean end' in out, (proc.returncode, out, err)
+    assert 'Traceback' not in err, err
+
+
 def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
     """Ctrl-C between rclpy.init and the node's construction: rclpy's handler shuts the context
     down, the node's constructor raises RCLError; main() ends quietly instead of a traceback.
