@@ -359,6 +359,28 @@ def test_the_training_doc_scout_command_runs(tmp_path):
     assert data['config_object'].train.init_from.endswith('sfda7_teacher.pt')
 
 
+def test_the_training_doc_compliant_command_runs(tmp_path):
+    """docs/TRAINING.md, "Compliant labels": the fine-tuning command as written (from the
+    shipped map-independent weights), one short round on two maps."""
+    import os
+    import shlex
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with open(os.path.join(root, 'docs', 'TRAINING.md'), encoding='utf-8') as stream:
+        text = stream.read().replace('\\\n', ' ')
+    line = next(li.strip() for li in text.splitlines()
+                if li.strip().startswith('imitate ') and 'compliant_labels=true' in li)
+    args = shlex.split(line)[1:]
+    args[args.index('--run-dir') + 1] = str(tmp_path / 'compliant')
+    init = args.index('train.init_from=models/sfda7_anymap.pt')
+    args[init] = 'train.init_from=' + os.path.join(root, 'models', 'sfda7_anymap.pt')
+    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
+             'imitation.batch_size=16', 'game.episode_steps=40', 'imitation.procedural_maps=1']
+    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
+    data = load_checkpoint(str(tmp_path / 'compliant' / 'last.pt'))
+    assert data['config_object'].imitation.compliant_labels is True
+    assert data['config_object'].imitation.teacher == 'local_adc_scout'
+
+
 def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path, capsys):
     """scripts/offline_fit.py on a short run with a seen memory: it refits the student and
     prints both agreements before and after."""
