@@ -46,7 +46,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import DecisionRequest, FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.cdr import CdrError, pose_from_cdr, UnknownEncoding
+from sfda_ros.ros.cdr import pose_from_cdr, UnknownEncoding
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.parameters import check, declare, ParameterError
@@ -183,12 +183,13 @@ class FleetBridge(Node):
         if self.tracker is None:
             return
         try:
-            frame_id, x, y = pose_from_cdr(data, child_frame=msg_type is Odometry)
-        except UnknownEncoding:
-            msg = deserialize_message(data, msg_type)
-            position = msg.pose.pose.position
-            frame_id, x, y = msg.header.frame_id, position.x, position.y
-        except CdrError as exc:
+            try:
+                frame_id, x, y = pose_from_cdr(data, child_frame=msg_type is Odometry)
+            except UnknownEncoding:
+                msg = deserialize_message(data, msg_type)
+                position = msg.pose.pose.position
+                frame_id, x, y = msg.header.frame_id, position.x, position.y
+        except Exception as exc:  # noqa: BLE001 - unreadable bytes: one line, not a dead bridge
             log_limited(self, 'bad_pose', f'{self.fleet.robots[agent].name}: unreadable pose '
                         f'({exc}); ignored', level='warning')
             return

@@ -180,7 +180,8 @@ def test_bad_input_gets_a_line_and_the_bridge_keeps_serving(ros, tmp_path):
     ros.start('policy_node', extra=['--agents', '0'])
     assert ros.spin_until(lambda: status.last is not None and
                           status.robot('r0')['state'] != 'no_pose', 30), ros.logs()
-    # A pose in another frame, a task off the map, a goal for an agent not in the fleet.
+    # A pose in another frame, bytes that are no pose, a task off the map, a goal for an agent
+    # not in the fleet.
     from nav_msgs.msg import Odometry
     odom = ros.node.create_publisher(Odometry, '/r0/odom', qos.STATE)
     wrong = Odometry()
@@ -194,9 +195,11 @@ def test_bad_input_gets_a_line_and_the_bridge_keeps_serving(ros, tmp_path):
     for _ in range(3):
         odom.publish(wrong)
         ros.spin_for(0.1)
+    odom.publish(b'\x00\x01\x00\x00' + bytes(8))     # serialized, but cut short: not a pose
     tasks.publish(far)
     foreign.publish(PoseStamped())
     assert bridge.wait_for_output("pose in frame 'odom'", 15), bridge.output()
+    assert bridge.wait_for_output('r0: unreadable pose', 15), bridge.output()
     assert bridge.wait_for_output('off the map or on a wall', 15), bridge.output()
     assert bridge.wait_for_output('/agent_5/goal_pose', 15), bridge.output()
     # ... and it still serves r0: a good task gets collected.
