@@ -95,7 +95,8 @@ def note_interrupts() -> list:
     bytecode runs, which can be inside an rclpy constructor (an Executor, a Task), whose __del__
     then prints an AttributeError traceback at exit. This handler only notes the signal: a
     signal before rclpy.init ends main() before any node is built; after it the shut-down
-    context ends spin() (ExternalShutdownException) or fails the node being built.
+    context ends spin() (ExternalShutdownException) or fails the node being built, and the
+    noted signal ends spin_until_interrupted should rclpy's wake-up never come.
     """
     import signal
 
