@@ -1,4 +1,7 @@
 """Privileged-teacher imitation: labels, the aggregate, the loss and the DAgger trainer."""
+import os
+import shlex
+
 import numpy as np
 import pytest
 import torch
@@ -318,81 +321,75 @@ def test_several_maps_need_a_map_independent_student():
         load_config(TINY, QUICK + [o for o in ANYMAP if 'working_grid' not in o])
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DOC_QUICK = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
+             'imitation.batch_size=16']
+"""One round of two updates on two environments: what a doc's `imitate` line is run with
+(later --set win)."""
+
+
+def doc_lines(name):
+    """The lines of docs/<name>, shell line continuations joined."""
+    with open(os.path.join(ROOT, 'docs', name), encoding='utf-8') as stream:
+        return stream.read().replace('\\\n', ' ').splitlines()
+
+
+def run_doc_imitate(line, run_dir, extra=(), shipped=None):
+    """Run a doc's `imitate ...` line as written, but short (DOC_QUICK + extra) and into
+    run_dir; shipped: the models/ file its train.init_from names, found from the repository
+    root. Returns the run's config."""
+    args = shlex.split(line)[1:]
+    args[args.index('--run-dir') + 1] = str(run_dir)
+    if shipped:
+        init = args.index(f'train.init_from=models/{shipped}')
+        args[init] = 'train.init_from=' + os.path.join(ROOT, 'models', shipped)
+    quick = DOC_QUICK + list(extra)
+    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
+    return load_checkpoint(str(run_dir / 'last.pt'))['config_object']
+
+
 def test_the_fleet_doc_training_command_runs(tmp_path):
     """docs/FLEET.md, "Training on your own maps": its `imitate` command as written, with one
     round of two updates on two environments (later --set win) and the run directory moved."""
-    import os
-    import shlex
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    with open(os.path.join(root, 'docs', 'FLEET.md'), encoding='utf-8') as stream:
-        text = stream.read().replace('\\\n', ' ')
-    line = next(li for li in text.splitlines() if li.startswith('imitate '))
-    args = shlex.split(line)[1:]
-    args[args.index('--run-dir') + 1] = str(tmp_path / 'facility')
-    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
-             'imitation.batch_size=16']
-    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
-    data = load_checkpoint(str(tmp_path / 'facility' / 'last.pt'))
-    assert data['config_object'].imitation.maps == ('config/examples/facility.yaml',)
-    assert data['config_object'].train.dc_open_share == 0.15
+    line = next(li for li in doc_lines('FLEET.md') if li.startswith('imitate '))
+    config = run_doc_imitate(line, tmp_path / 'facility')
+    assert config.imitation.maps == ('config/examples/facility.yaml',)
+    assert config.train.dc_open_share == 0.15
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
     """docs/TRAINING.md, "Teachers": the scout fine-tuning command as written (from the
     shipped weights, with the scout's hybrid teacher), one short round."""
-    import os
-    import shlex
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    with open(os.path.join(root, 'docs', 'TRAINING.md'), encoding='utf-8') as stream:
-        text = stream.read().replace('\\\n', ' ')
-    line = next(li.strip() for li in text.splitlines()
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
                 if li.strip().startswith('imitate ') and 'hybrid_adc_scout' in li)
-    args = shlex.split(line)[1:]
-    args[args.index('--run-dir') + 1] = str(tmp_path / 'scout')
-    init = args.index('train.init_from=models/sfda7_teacher.pt')
-    args[init] = 'train.init_from=' + os.path.join(root, 'models', 'sfda7_teacher.pt')
-    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
-             'imitation.batch_size=16', 'game.episode_steps=40']
-    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
-    data = load_checkpoint(str(tmp_path / 'scout' / 'last.pt'))
-    assert data['config_object'].imitation.teacher == 'hybrid_adc_scout'
-    assert data['config_object'].train.init_from.endswith('sfda7_teacher.pt')
+    config = run_doc_imitate(line, tmp_path / 'scout', ['game.episode_steps=40'],
+                             shipped='sfda7_teacher.pt')
+    assert config.imitation.teacher == 'hybrid_adc_scout'
+    assert config.train.init_from.endswith('sfda7_teacher.pt')
 
 
 def test_the_training_doc_compliant_command_runs(tmp_path):
     """docs/TRAINING.md, "Compliant labels": the fine-tuning command as written (from the
     shipped map-independent weights), one short round on two maps."""
-    import os
-    import shlex
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    with open(os.path.join(root, 'docs', 'TRAINING.md'), encoding='utf-8') as stream:
-        text = stream.read().replace('\\\n', ' ')
-    line = next(li.strip() for li in text.splitlines()
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
                 if li.strip().startswith('imitate ') and 'compliant_labels=true' in li)
-    args = shlex.split(line)[1:]
-    args[args.index('--run-dir') + 1] = str(tmp_path / 'compliant')
-    init = args.index('train.init_from=models/sfda7_anymap.pt')
-    args[init] = 'train.init_from=' + os.path.join(root, 'models', 'sfda7_anymap.pt')
-    quick = ['imitation.rounds=1', 'imitation.updates_per_round=2', 'train.n_envs=2',
-             'imitation.batch_size=16', 'game.episode_steps=40', 'imitation.procedural_maps=1']
-    assert main(args + sum((['--set', o] for o in quick), []) + ['--no-progress']) == 0
-    data = load_checkpoint(str(tmp_path / 'compliant' / 'last.pt'))
-    assert data['config_object'].imitation.compliant_labels is True
-    assert data['config_object'].imitation.teacher == 'local_adc_scout'
+    config = run_doc_imitate(line, tmp_path / 'compliant',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='sfda7_anymap.pt')
+    assert config.imitation.compliant_labels is True
+    assert config.imitation.teacher == 'local_adc_scout'
 
 
 def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path, capsys):
     """scripts/offline_fit.py on a short run with a seen memory: it refits the student and
     prints both agreements before and after."""
     import importlib.util
-    import os
     import re
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     extra = QUICK + ['model.memory=seen', 'model.local_planes=true']
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path)] +
                 sum((['--set', o] for o in extra), [])) == 0
     spec = importlib.util.spec_from_file_location(
-        'offline_fit', os.path.join(root, 'scripts', 'offline_fit.py'))
+        'offline_fit', os.path.join(ROOT, 'scripts', 'offline_fit.py'))
     offline_fit = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(offline_fit)
     capsys.readouterr()
