@@ -233,6 +233,24 @@ class ImitationConfig:
     """Label with the DC guard's object rule (core.imitation.compliant_costs): an instructed
     agent walks around an object outside its DC where there is room, instead of taking it on
     its way. False labels the teacher's moves as they are."""
+    td_weight: float = 0.0
+    """Reward fine-tuning beside the labels (DQfD, Hester et al. 2018; beyond the paper): the
+    weight of IQN's n-step quantile Huber loss on the game's reward (learner.gamma, kappa,
+    n_target_quantiles, double_dqn), against a target network synced at every round's start.
+    The aggregate then keeps every agent-state with its move, reward and successor, labelled
+    or not. 0: the labels alone (the dataset as before)."""
+    td_steps: int = 3
+    """n of the n-step return of the TD loss; it is cut at the episode's end, where it
+    bootstraps (a time limit, as in `train`)."""
+    bc_weight: float = 1.0
+    """Weight of the imitation loss (imitation.loss); with td_weight > 0, 0 trains on the
+    reward alone."""
+    td_temperature: float = 0.05
+    """With td_weight > 0 the imitation loss reads the quantile means divided by this, so that
+    the gaps it asks between moves are of the size of the TD targets' advantages. When reward
+    fine-tuning starts, the head's advantages are scaled by it and its value is shifted to the
+    level of the returns (mean reward / (1 - gamma)); both leave the policy and the imitation
+    loss exactly as they were (a label-trained head's values sit at an arbitrary level)."""
     loop_guard: bool = True
     """The student acts with the loop guard (core/loops.py), as the policy node runs it, so
     the teacher labels the states the deployed policy visits."""
@@ -327,6 +345,11 @@ class Config:
             (im.lr_end >= 0, 'imitation.lr_end', im.lr_end, '>= 0'),
             (im.loss in ('margin', 'ce'), 'imitation.loss', im.loss, "'margin' or 'ce'"),
             (im.margin > 0, 'imitation.margin', im.margin, '> 0'),
+            (im.td_weight >= 0 and im.bc_weight >= 0 and im.td_weight + im.bc_weight > 0,
+             'imitation.td_weight/bc_weight', (im.td_weight, im.bc_weight),
+             'weights >= 0, not both 0'),
+            (im.td_steps >= 1, 'imitation.td_steps', im.td_steps, '>= 1'),
+            (im.td_temperature > 0, 'imitation.td_temperature', im.td_temperature, '> 0'),
             (all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
                  for n in im.team_sizes), 'imitation.team_sizes', im.team_sizes,
              'a list of team sizes >= 1'),

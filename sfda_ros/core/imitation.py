@@ -192,16 +192,27 @@ def imitation_loss(q_mean: torch.Tensor, best: torch.Tensor, kind: str = 'margin
     raise ValueError(f"imitation loss {kind!r}: expected 'margin' or 'ce'")
 
 
+TRANSITION_STORES = ('actions', 'rewards', 'stride', 'to_end')
+"""What a dataset with transitions (imitation.td_weight > 0) keeps beside the labels."""
+
+
 class LabelledStates:
     """Ring buffer of labelled agent-states (DAgger's aggregate), compact storage.
 
     Per sample: the local view (C, R, R) uint8, the position (2,) int16, DC and ADC ids (int32
     rows of the trainer's plane tables), the teacher's best moves as a uint8 bit mask and, for
     a student with a memory, its seen-memory ages (X, Y) uint8 (core.observation.SeenMemory).
+
+    With transitions (reward fine-tuning) every agent-state is kept, labelled or not, with the
+    move taken (uint8), its reward (float32), `stride` (int32: how many slots on the same
+    agent's next state lies; one step of a batch of games adds B x N samples) and `to_end`
+    (int16: the agent's steps left in the episode; its last state, stored with to_end 0, has
+    no transition of its own). A successor is newer than its state, so while a state is in the
+    ring its successors are too.
     """
 
     def __init__(self, capacity: int, n_channels: int, view_size: int,
-                 memory_shape: tuple[int, int] | None = None):
+                 memory_shape: tuple[int, int] | None = None, transitions: bool = False):
         self.capacity = int(capacity)
         self.memory = None if memory_shape is None else \
             np.zeros((capacity,) + tuple(memory_shape), np.uint8)
@@ -210,6 +221,12 @@ class LabelledStates:
         self.dc_id = np.zeros(capacity, np.int32)
         self.adc_id = np.zeros(capacity, np.int32)
         self.labels = np.zeros(capacity, np.uint8)
+        self.transitions = bool(transitions)
+        if self.transitions:
+            self.actions = np.zeros(capacity, np.uint8)
+            self.rewards = np.zeros(capacity, np.float32)
+            self.stride = np.zeros(capacity, np.int32)
+            self.to_end = np.zeros(capacity, np.int16)
         self.cursor = 0
         self.size = 0
 
@@ -218,17 +235,24 @@ class LabelledStates:
 
     def _stores(self) -> tuple[str, ...]:
         names = ('local_view', 'positions', 'dc_id', 'adc_id', 'labels')
-        return names + (('memory',) if self.memory is not None else ())
+        names += ('memory',) if self.memory is not None else ()
+        return names + (TRANSITION_STORES if self.transitions else ())
 
-    def add(self, local_view, positions, dc_id, adc_id, labels, memory=None) -> int:
-        """Append M samples (leading axes are flattened); unlabelled ones are skipped.
+    def add(self, local_view, positions, dc_id, adc_id, labels, memory=None, actions=None,
+            rewards=None, to_end: int | None = None) -> int:
+        """Append M samples (leading axes are flattened); without transitions unlabelled ones
+        are skipped.
 
         local_view (..., C, R, R), positions (..., 2), dc_id / adc_id / labels (...) and
         memory (..., X, Y) uint8 ages (a dataset with a memory) with the same leading axes.
+        A dataset with transitions also takes actions and rewards (...) and to_end, the steps
+        the episode has left after these states (0: the episode's last states; actions and
+        rewards are then ignored); the M samples are one step of M agents, so the next call's
+        M samples are their successors (stride M).
         Returns the number kept.
         """
         labels = np.asarray(labels, np.uint8).reshape(-1)
-        keep = labels != UNLABELLED
+        keep = np.ones(labels.shape, bool) if self.transitions else labels != UNLABELLED
         arrays = [np.asarray(local_view).reshape(-1, *self.local_view.shape[1:])[keep],
                   np.asarray(positions).reshape(-1, 2)[keep],
                   np.asarray(dc_id).reshape(-1)[keep], np.asarray(adc_id).reshape(-1)[keep],
@@ -238,6 +262,19 @@ class LabelledStates:
                 raise ValueError('this dataset keeps the seen memory: pass memory=')
             arrays.append(np.asarray(memory).reshape(-1, *self.memory.shape[1:])[keep])
         m = int(keep.sum())
+        if self.transitions:
+            if to_end is None or (to_end > 0 and (actions is None or rewards is None)):
+                raise ValueError('this dataset keeps transitions: pass actions=, rewards= and '
+                                 'to_end=')
+            if m > self.capacity:
+                raise ValueError(f'{m} samples of one step do not fit a capacity of '
+                                 f'{self.capacity}')
+            shape = labels.shape
+            arrays += [np.zeros(shape, np.uint8) if to_end == 0 else
+                       np.asarray(actions).reshape(-1).astype(np.uint8),
+                       np.zeros(shape, np.float32) if to_end == 0 else
+                       np.asarray(rewards, np.float32).reshape(-1),
+                       np.full(shape, m, np.int32), np.full(shape, to_end, np.int16)]
         slots = (self.cursor + np.arange(m)) % self.capacity
         for name, values in zip(self._stores(), arrays):
             getattr(self, name)[slots] = values
@@ -273,17 +310,44 @@ class LabelledStates:
 
     def gather(self, idx: np.ndarray, memory_decay: float = 0.98, device='cpu') -> dict:
         """The samples idx (b,) as a batch for one shared network (G = 1, b, ...), as sample
-        returns it."""
+        returns it: 'index' (b,) int64 is idx; with transitions, 'actions' (b,) int64 too."""
         def take(array, dtype):
             return torch.as_tensor(array[idx]).to(device=device, dtype=dtype).unsqueeze(0)
         batch = {'local_view': take(self.local_view, torch.float32),
                  'positions': take(self.positions, torch.int64),
                  'dc_id': take(self.dc_id, torch.int64), 'adc_id': take(self.adc_id, torch.int64),
-                 'labels': take(self.labels, torch.uint8)[0], 'memory': None}
+                 'labels': take(self.labels, torch.uint8)[0], 'memory': None,
+                 'index': np.asarray(idx, np.int64)}
         if self.memory is not None:
             planes = seen_planes(self.memory[idx], memory_decay)
             batch['memory'] = torch.from_numpy(planes).to(device).unsqueeze(0)
+        if self.transitions:
+            batch['actions'] = take(self.actions, torch.int64)[0]
         return batch
+
+    def n_step(self, idx: np.ndarray, n: int, gamma: float) -> tuple[np.ndarray, ...]:
+        """The n-step transitions from the samples idx (b,) of a dataset with transitions.
+
+        The return is cut at the episode's end: m = min(n, to_end) steps.
+        Returns:
+            successor (b,) int64: the index of the state m steps on;
+            returns (b,) float32: sum_{k < m} gamma^k r_{t+k};
+            discount (b,) float32: gamma^m;
+            valid (b,) bool: m >= 1 (False for an episode's last state, which has none).
+        """
+        if not self.transitions:
+            raise ValueError('this dataset keeps no transitions (imitation.td_weight = 0)')
+        idx = np.asarray(idx, np.int64)
+        steps = np.minimum(int(n), self.to_end[idx].astype(np.int64))
+        stride = self.stride[idx].astype(np.int64)
+        returns = np.zeros(idx.shape, np.float64)
+        for k in range(int(n)):
+            on = k < steps
+            returns += np.where(on, gamma ** k * self.rewards[(idx + k * stride)
+                                                              % self.capacity], 0.0)
+        successor = (idx + steps * stride) % self.capacity
+        return (successor, returns.astype(np.float32),
+                (gamma ** steps).astype(np.float32), steps >= 1)
 
     def oldest_first(self) -> None:
         """Reorder a full ring so that index 0 is the oldest sample and size - 1 the newest (as
@@ -315,6 +379,9 @@ class LabelledStates:
             raise ValueError(f'the saved dataset holds {n} samples; capacity is {self.capacity}')
         if ('memory' in state) != (self.memory is not None):
             raise ValueError('the saved dataset and this one disagree on the seen memory')
+        if ('rewards' in state) != self.transitions:
+            raise ValueError('the saved dataset and this one disagree on transitions '
+                             '(imitation.td_weight > 0 keeps them)')
         for name in self._stores():
             getattr(self, name)[:n] = state[name].numpy()
         self.size = n

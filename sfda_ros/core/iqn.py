@@ -84,7 +84,7 @@ def greedy_actions(quantiles: torch.Tensor, avoid: torch.Tensor | None = None) -
 
 
 def iqn_target(rewards: torch.Tensor, next_target_quantiles: torch.Tensor,
-               next_actions: torch.Tensor, gamma: float,
+               next_actions: torch.Tensor, gamma: float | torch.Tensor,
                terminal: torch.Tensor | None = None) -> torch.Tensor:
     """IQN target r + gamma (1 - terminal) Z_target(s', a*; tau'_j).
 
@@ -96,7 +96,8 @@ def iqn_target(rewards: torch.Tensor, next_target_quantiles: torch.Tensor,
         rewards: (B,) float.
         next_target_quantiles: (B, T', A) target network at s'.
         next_actions: (B,) int64 a*.
-        gamma: discount in [0, 1).
+        gamma: discount in [0, 1), or (B,) per transition (an n-step return: gamma^n, the
+            n cut short at an episode's end).
         terminal: (B,) bool or None (None: no terminal states).
     Returns:
         (B, T') targets (no gradient).
@@ -104,6 +105,9 @@ def iqn_target(rewards: torch.Tensor, next_target_quantiles: torch.Tensor,
     b, t_prime, n_actions = next_target_quantiles.shape
     assert rewards.shape == (b,), (rewards.shape, b)
     assert next_actions.shape == (b,), (next_actions.shape, b)
+    if isinstance(gamma, torch.Tensor):
+        assert gamma.shape == (b,), (gamma.shape, b)
+        gamma = gamma.unsqueeze(1)
     index = next_actions.view(b, 1, 1).expand(b, t_prime, 1)
     next_z = next_target_quantiles.gather(2, index).squeeze(2)          # (B, T')
     not_done = torch.ones_like(rewards) if terminal is None else (~terminal).to(rewards.dtype)

@@ -13,15 +13,17 @@ names its best moves; each agent's move is the teacher's with probability beta a
 student's otherwise (with the loop guard, as the policy node plays), beta decaying from
 imitation.beta_start to beta_end. Every labelled agent-state joins the aggregated dataset
 (DAgger), and imitation.updates_per_round gradient steps of imitation.loss follow. The result
-is an ordinary checkpoint (model sfda7, IQN head) that every node and `evaluate` load; a
-student without memory or local planes can be fine-tuned on the reward by
-`train --set train.init_from=...` (the IQN trainer refuses the others).
+is an ordinary checkpoint (model sfda7, IQN head) that every node and `evaluate` load.
+imitation.td_weight > 0 adds IQN's n-step TD loss on the game's reward beside the labels
+(DQfD-style reward fine-tuning; the aggregate then keeps each move, reward and successor), for
+any student, with a memory too (`train` refuses those).
 
 Run directory: config.yaml, progress.csv (one row per round: beta, the team figures of the
 round's episodes, the student's agreement with the teacher on its own states, loss, samples
-per second), checkpoints/ckpt_<episode>.pt (the last train.keep_checkpoints), last.pt,
-best.pt (the highest mean team reward, between two checkpoints, of rounds the student played
-almost alone: beta <= 0.05) and dataset.pt (the aggregate at last.pt, for an exact resume).
+per second, the learning rate, the TD loss), checkpoints/ckpt_<episode>.pt (the last
+train.keep_checkpoints), last.pt, best.pt (the highest mean team reward, between two
+checkpoints, of rounds the student played almost alone: beta <= 0.05) and dataset.pt (the
+aggregate at last.pt, for an exact resume).
 
 Ctrl-C / SIGTERM: the round finishes, a checkpoint is written, exit 0; `--resume
 RUN_DIR/last.pt` goes on.
@@ -29,6 +31,7 @@ RUN_DIR/last.pt` goes on.
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import os
@@ -46,7 +49,8 @@ from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game
 from sfda_ros.core.guards import Guards, NODE_EXECUTION, PAPER_EXECUTION
 from sfda_ros.core.imitation import (imitation_loss, LabelledStates, make_teacher,
-                                     pack_labels, teacher_labels, unpack_labels)
+                                     pack_labels, teacher_labels, UNLABELLED, unpack_labels)
+from sfda_ros.core.iqn import greedy_actions, iqn_target, quantile_huber_loss, select_taken
 from sfda_ros.core.model import build_model, N_ACTIONS, Planes
 from sfda_ros.core.observation import n_local_channels, SeenMemory
 from sfda_ros.core.replay import PlaneTable
@@ -60,7 +64,7 @@ STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guar
 GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
-              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr')
+              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr', 'td_loss')
 
 
 @dataclasses.dataclass
@@ -109,6 +113,8 @@ class ImitationState(RunState):
 
     samples: int = 0                  # agent-states played (labelled or not)
     beta: float = 1.0                 # the teacher's share of the moves in the next round
+    values_centred: bool = False      # reward fine-tuning has rescaled the head (_centre_values)
+    OPTIONAL = RunState.OPTIONAL + ('values_centred',)
 
 
 class ImitationTrainer:
@@ -149,7 +155,8 @@ class ImitationTrainer:
                               DCSampler(t.dc_sampler, t.dc_set, world.object_area, n,
                                         t.dc_open_share)))
             dataset = LabelledStates(im.dataset_capacity // len(worlds), self.n_channels,
-                                     g.view_size, world.shape if self.net.has_memory else None)
+                                     g.view_size, world.shape if self.net.has_memory else None,
+                                     transitions=im.td_weight > 0)
             self.slots.append(MapSlot(
                 world, games, dataset, PlaneTable(world.shape), PlaneTable(world.shape),
                 sum(game.n_envs * game.n_agents for game, _ in games) * g.episode_steps))
@@ -161,6 +168,9 @@ class ImitationTrainer:
             self._resume(resume)
         elif t.init_from:
             warm_start(self.net, config, t.init_from, self.device)
+        # reward fine-tuning: the TD loss's target network, synced at every round's start
+        self.target = copy.deepcopy(self.net).requires_grad_(False).eval() \
+            if im.td_weight > 0 else None
         save_config(config, os.path.join(run_dir, 'config.yaml'))
         self.csv_path = os.path.join(run_dir, 'progress.csv')
         if not os.path.exists(self.csv_path) or self.state.round == 0:
@@ -190,6 +200,8 @@ class ImitationTrainer:
         decay = self.config.model.memory_decay
         figures = {k: np.zeros(b) for k in ('objects', 'reward', 'in_dc', 'collisions')}
         agree = labelled = 0
+        transitions = slot.dataset.transitions
+        steps_left = game.config.episode_steps
         while not game.done:
             obs = game.observe(np.uint8)
             ages = seen.update(game.positions) if seen is not None else None
@@ -210,32 +222,48 @@ class ImitationTrainer:
             teacher = ties.argmax(-1)
             use_teacher = has_label & (self.rng.random((b, n)) < self.state.beta)
             actions = np.where(use_teacher, teacher, student)
-            slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
-                             ages)
             guards.record(actions)
             result = game.step(actions)
+            if transitions:
+                slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
+                                 pack_labels(best), ages, actions, result.rewards, steps_left)
+                steps_left -= 1
+            else:
+                slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
+                                 pack_labels(best), ages)
             figures['objects'] += result.collected.sum(1)
             figures['reward'] += result.rewards.sum(1)
             figures['in_dc'] += result.collected_in_dc.sum(1)
             figures['collisions'] += result.collided.sum(1)
             self.state.samples += b * n
+        if transitions:     # the episode's last states: the successors of its last moves
+            obs = game.observe(np.uint8)
+            ages = seen.update(game.positions) if seen is not None else None
+            slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
+                             np.full((b, n), UNLABELLED, np.uint8), ages, to_end=0)
         figures['agree'], figures['labelled'] = agree, labelled
         return figures
 
-    def _learn(self) -> float:
-        """imitation.updates_per_round gradient steps on the aggregates; the mean loss. Each
-        batch comes from one map, drawn in proportion to the states its aggregate holds."""
+    def _learn(self) -> tuple[float, float]:
+        """imitation.updates_per_round gradient steps on the aggregates; the mean imitation
+        and TD losses (nan where not trained). Each batch comes from one map, drawn in
+        proportion to the states its aggregate holds."""
         im, lc = self.config.imitation, self.config.learner
         sizes = np.array([len(slot.dataset) for slot in self.slots], dtype=np.float64)
         if sizes.max() < im.batch_size or im.updates_per_round == 0:
-            return float('nan')
+            return float('nan'), float('nan')
         sizes[sizes < im.batch_size] = 0
         tables = [(slot.dc_table.tensor(self.device), slot.adc_table.tensor(self.device),
                    torch.as_tensor(np.array(slot.world.walls), dtype=torch.float32,
                                    device=self.device).unsqueeze(0)) for slot in self.slots]
         for group in self.optimizer.param_groups:
             group['lr'] = self.learning_rate()
-        losses = []
+        if self.target is not None:
+            if not self.state.values_centred:
+                self._centre_values()
+            self.target.load_state_dict(self.net.state_dict())
+        temperature = im.td_temperature if self.target is not None else 1.0
+        losses, td_losses = [], []
         self.net.train()
         for _ in range(im.updates_per_round):
             k = 0 if len(self.slots) == 1 else int(self.rng.choice(len(sizes),
@@ -251,14 +279,79 @@ class ImitationTrainer:
             quantiles = student_quantiles(self.net, batch, dc_table, adc_table, taus,
                                           wall_planes)                     # (1, b, T, A)
             best = unpack_labels(batch['labels'], N_ACTIONS)
-            loss = imitation_loss(quantiles[0].mean(dim=1), best, im.loss, im.margin).mean()
+            labelled = best.any(dim=-1)
+            # an unlabelled sample (kept for its transition) counts as "every move is best":
+            # both losses are then exactly 0 on it
+            per_sample = imitation_loss(quantiles[0].mean(dim=1) / temperature,
+                                        best | ~labelled[:, None], im.loss, im.margin)
+            loss = per_sample.sum() / labelled.sum().clamp(min=1)
+            losses.append(float(loss.detach()))
+            loss = im.bc_weight * loss
+            if self.target is not None:
+                td = self._td_loss(slot, batch, quantiles[0], taus[0], dc_table, adc_table,
+                                   wall_planes)
+                td_losses.append(float(td.detach()))
+                loss = loss + im.td_weight * td
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), GRAD_CLIP)
             self.optimizer.step()
-            losses.append(float(loss.detach()))
         self.net.eval()
-        return float(np.mean(losses))
+        return float(np.mean(losses)), float(np.mean(td_losses)) if td_losses else float('nan')
+
+    @torch.no_grad()
+    def _centre_values(self) -> None:
+        """Put a label-trained head on the returns' scale before reward fine-tuning.
+
+        Its advantages are multiplied by imitation.td_temperature, and its value stream
+        restarts as the constant mean reward / (1 - gamma) over the aggregates' moves: a
+        head trained on labels alone has its values at an arbitrary level, spread widely over
+        tau (the labels only ever saw their mean), which would swamp the first TD steps.
+        The moves' ranking and the tempered imitation loss are unchanged.
+        """
+        im, lc = self.config.imitation, self.config.learner
+        rewards = np.concatenate([s.dataset.rewards[:len(s.dataset)][
+            s.dataset.to_end[:len(s.dataset)] > 0] for s in self.slots])
+        level = float(rewards.mean()) / (1.0 - lc.gamma) if len(rewards) else 0.0
+        self.net.adv2.weight.mul_(im.td_temperature)
+        self.net.adv2.bias.mul_(im.td_temperature)
+        self.net.value2.weight.zero_()
+        self.net.value2.bias.fill_(level)
+        self.state.values_centred = True
+
+    def _td_loss(self, slot: MapSlot, batch: dict, quantiles: torch.Tensor, taus: torch.Tensor,
+                 dc_table: torch.Tensor, adc_table: torch.Tensor, walls) -> torch.Tensor:
+        """IQN's n-step quantile Huber loss (imitation.td_steps) of a batch's taken moves,
+        averaged over the samples that have a transition.
+
+        Args: quantiles (b, T, A) and taus (b, T) of the online network on the batch; walls:
+            the wall Planes of a network with a map stream, else None.
+        Returns:
+            () the loss (gradient to the online network only).
+        """
+        im, lc = self.config.imitation, self.config.learner
+        b = quantiles.shape[0]
+        successor, returns, discount, valid = slot.dataset.n_step(batch['index'], im.td_steps,
+                                                                  lc.gamma)
+        following = slot.dataset.gather(successor, self.config.model.memory_decay, self.device)
+        with torch.no_grad():
+            taus_next = torch.rand(1, b, lc.n_target_quantiles, generator=self.generator,
+                                   device=self.device)
+            next_target = student_quantiles(self.target, following, dc_table, adc_table,
+                                            taus_next, walls)[0]           # (b, T', A)
+            if lc.double_dqn:
+                taus_select = torch.rand(1, b, lc.n_action_quantiles, generator=self.generator,
+                                         device=self.device)
+                next_actions = greedy_actions(student_quantiles(
+                    self.net, following, dc_table, adc_table, taus_select, walls)[0])
+            else:
+                next_actions = greedy_actions(next_target)
+            targets = iqn_target(torch.from_numpy(returns).to(self.device), next_target,
+                                 next_actions, torch.from_numpy(discount).to(self.device))
+        taken = select_taken(quantiles, batch['actions'])                  # (b, T)
+        per_transition = quantile_huber_loss(taken, targets, taus, lc.kappa, reduce=False)
+        mask = torch.from_numpy(valid).to(self.device, per_transition.dtype)
+        return (per_transition * mask).sum() / mask.sum().clamp(min=1)
 
     def learning_rate(self) -> float:
         """learner.lr, falling linearly to imitation.lr_end at the last round (if set)."""
@@ -280,7 +373,7 @@ class ImitationTrainer:
         figures['agreement'] = sum(p['agree'] for p in parts) / max(1, labelled)
         figures['beta'] = self.state.beta
         figures['lr'] = self.learning_rate()
-        figures['loss'] = self._learn()
+        figures['loss'], figures['td_loss'] = self._learn()
         self.state.round += 1
         self.state.episodes += len(figures['objects'])
         im = self.config.imitation
@@ -334,7 +427,7 @@ class ImitationTrainer:
                float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
                round(figures['agreement'], 4), figures['loss'],
                sum(len(slot.dataset) for slot in self.slots),
-               round(rate, 1), round(wall, 1), figures['lr']]
+               round(rate, 1), round(wall, 1), figures['lr'], figures['td_loss']]
         with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
             csv.writer(stream).writerow(row)
 

@@ -66,6 +66,7 @@ class RunState:
     episodes: int = 0
     best_reward: float = -math.inf
     wall_s: float = 0.0
+    OPTIONAL = ('best_reward',)       # counters older checkpoints may lack (defaults apply)
 
     def saved(self, wall_s: float) -> dict:
         """The counters as saved, with the training wall seconds up to now."""
@@ -75,7 +76,7 @@ class RunState:
     def restored(cls, counters: dict):
         """From a checkpoint's counters; one without a field this class has is refused."""
         names = [f.name for f in dataclasses.fields(cls)]
-        missing = [n for n in names if n not in counters and n != 'best_reward']
+        missing = [n for n in names if n not in counters and n not in cls.OPTIONAL]
         if missing:
             raise CheckpointError(f"the checkpoint's training counters lack {missing}")
         return cls(**{n: counters[n] for n in names if n in counters})
@@ -99,7 +100,8 @@ class Trainer:
         if config.model.memory or config.model.local_planes:
             raise CheckpointError('model.memory / model.local_planes: the IQN trainer keeps no '
                                   'seen memory in its replay and encodes the target planes '
-                                  'once; train such a network with imitate')
+                                  'once; train such a network with imitate (its '
+                                  'imitation.td_weight fine-tunes it on the reward)')
         self.config = config
         self.run_dir = run_dir
         self.device = torch.device(device or config.train.device)

@@ -13,8 +13,9 @@ from sfda_ros.core.dc import named_dc
 from sfda_ros.core.game import Game
 from sfda_ros.core.imitation import (HybridTeacher, imitation_loss, LabelledStates,
                                      make_teacher, pack_labels, teacher_labels, unpack_labels)
+from sfda_ros.core.model import N_ACTIONS
 from sfda_ros.core.world import load_world, World
-from sfda_ros.training.imitate import ImitationTrainer, main
+from sfda_ros.training.imitate import ImitationTrainer, main, student_quantiles
 
 from core_helpers import box_game, place  # noqa: I100
 
@@ -174,6 +175,37 @@ def test_dataset_skips_unlabelled_states_wraps_and_saves_with_the_memory():
     assert (data.labels == copy.labels[[1, 2, 3, 4, 0]]).all()
 
 
+def test_a_dataset_with_transitions_keeps_every_state_and_its_n_step_returns():
+    """Two agents, an episode of three steps: states s_0..s_3 each (s_3 only a successor)."""
+    data = LabelledStates(7, 1, 3, transitions=True)
+    views = np.zeros((2, 1, 3, 3), np.uint8)
+    labels = np.array([1, 0], np.uint8)                     # agent 1 unlabelled: kept too
+    for t, reward in enumerate([[1.0, 10.0], [2.0, 20.0], [4.0, 40.0]]):
+        assert data.add(views, np.full((2, 2), t), [0, 1], [0, 1], labels, actions=[t, 3 - t],
+                        rewards=reward, to_end=3 - t) == 2
+    data.add(views, np.full((2, 2), 3), [0, 1], [0, 1], [0, 0], to_end=0)
+    assert len(data) == 7 and data.cursor == 1                # 8 states in a ring of 7
+    assert data.positions[0].tolist() == [3, 3]               # agent 1's s_3 overwrote slot 0
+    # slot 1: agent 1's s_0 (2 steps: 10 + 0.5 * 20, on to slot 5); slot 3: its s_1 (on to
+    # s_3 in slot 7 % 7); slot 4: agent 0's s_2 (one step left); slot 6: its s_3 (none)
+    successor, returns, discount, valid = data.n_step(np.array([1, 2, 3, 4, 6]), 2, 0.5)
+    assert successor.tolist() == [5, 6, 0, 6, 6]
+    assert np.allclose(returns, [10 + 0.5 * 20, 2 + 0.5 * 4, 20 + 0.5 * 40, 4, 0])
+    assert np.allclose(discount, [0.25, 0.25, 0.25, 0.5, 1.0])
+    assert valid.tolist() == [True] * 4 + [False]
+    assert data.gather(np.array([3]))['actions'].tolist() == [2]
+    copy = LabelledStates(7, 1, 3, transitions=True)
+    copy.load_state_dict(data.state_dict())
+    assert [a.tolist() for a in copy.n_step(np.array([2, 3]), 3, 0.5)] == \
+        [a.tolist() for a in data.n_step(np.array([2, 3]), 3, 0.5)]
+    with pytest.raises(ValueError, match='transitions'):
+        LabelledStates(7, 1, 3).load_state_dict(data.state_dict())
+    with pytest.raises(ValueError, match='transitions'):
+        data.add(views, np.zeros((2, 2)), [0, 1], [0, 1], labels)
+    with pytest.raises(ValueError, match='no transitions'):
+        LabelledStates(7, 1, 3).n_step(np.array([0]), 1, 0.5)
+
+
 def test_grouped_batches_share_planes_and_cover_the_aggregate():
     data = LabelledStates(1000, 1, 3)
     dc = np.repeat(np.arange(10), 100)                 # ten agent-episodes of 100 states
@@ -209,10 +241,12 @@ def _weights(path):
     return load_checkpoint(path)['weights']
 
 
-@pytest.mark.parametrize('memory, local_planes', [('', False), ('seen', True)])
-def test_resume_equals_uninterrupted(tmp_path, memory, local_planes):
+@pytest.mark.parametrize('memory, local_planes, td_weight',
+                         [('', False, 0.0), ('seen', True, 0.0), ('seen', True, 0.5)])
+def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
     extra = QUICK + [f'model.memory={memory}', f'model.local_planes={local_planes}',
-                     'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5']
+                     'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5',
+                     f'imitation.td_weight={td_weight}']
     sets = sum((['--set', o] for o in extra), [])
     whole = tmp_path / 'whole'
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(whole)] + sets +
@@ -251,6 +285,76 @@ def test_the_student_learns_the_teacher_on_its_own_states(tmp_path):
     rows = (tmp_path / 'progress.csv').read_text().strip().splitlines()[1:]
     agreement = [float(r.split(',')[7]) for r in rows]
     assert np.mean(agreement[-3:]) > np.mean(agreement[:1]) + 0.2, agreement
+
+
+def test_reward_fine_tuning_fits_the_values_of_the_moves_taken(tmp_path):
+    """With the labels off (bc_weight 0) and gamma 0 the TD target is the move's reward
+    (a collision -1, an object of the DC +1): the student's mean quantile of the moves taken
+    comes to predict it, far better than the untrained network does."""
+    config = load_config(TINY, QUICK + [
+        'model.memory=seen', 'model.local_planes=true', 'imitation.td_weight=1',
+        'imitation.bc_weight=0', 'imitation.td_steps=1', 'learner.gamma=0',
+        'imitation.beta_start=0', 'train.n_envs=4', 'imitation.rounds=6',
+        'imitation.updates_per_round=40', 'imitation.batch_size=64', 'learner.lr=0.002',
+        'imitation.dataset_capacity=50000'])
+    trainer = ImitationTrainer(config, str(tmp_path), progress=False)
+
+    def value_error() -> float:
+        slot = trainer.slots[0]
+        data = slot.dataset
+        idx = np.flatnonzero(data.to_end[:len(data)] > 0)
+        batch = data.gather(idx, config.model.memory_decay)
+        taus = torch.rand(1, len(idx), 8, generator=torch.Generator().manual_seed(0))
+        with torch.no_grad():
+            q = student_quantiles(trainer.net, batch, slot.dc_table.tensor(),
+                                  slot.adc_table.tensor(), taus)[0].mean(dim=1)
+        taken = q.gather(1, batch['actions'][:, None])[:, 0].numpy()
+        return float(np.mean((taken - data.rewards[idx]) ** 2))
+
+    for _ in range(6):
+        trainer._round()
+    assert (trainer.slots[0].dataset.rewards != 0).sum() > 20    # collisions and objects
+    fitted = value_error()
+    trainer.net.load_state_dict(ImitationTrainer(config, str(tmp_path / 'fresh'),
+                                                 progress=False).net.state_dict())
+    untrained = value_error()
+    assert fitted < 0.5 * untrained, (fitted, untrained)
+    rows = (tmp_path / 'progress.csv').read_text().strip().splitlines()
+    assert rows[0].split(',')[-1] == 'td_loss'
+
+
+def test_centring_the_values_keeps_the_policy_and_the_tempered_loss(tmp_path):
+    """Reward fine-tuning starts by putting the head on the returns' scale: the moves ranked
+    and the imitation loss at temperature T are those of the head before at temperature 1,
+    the moves taken are now worth about mean reward / (1 - gamma) and the gaps between moves
+    shrink by T."""
+    config = load_config(TINY, QUICK + ['model.memory=seen', 'model.local_planes=true',
+                                        'imitation.td_weight=1', 'imitation.td_temperature=0.1',
+                                        'imitation.updates_per_round=0', 'learner.gamma=0.5'])
+    trainer = ImitationTrainer(config, str(tmp_path), progress=False)
+    trainer._round()
+    slot = trainer.slots[0]
+    data = slot.dataset
+    idx = np.flatnonzero(data.to_end[:len(data)] > 0)
+    batch = data.gather(idx, config.model.memory_decay)
+    labelled = batch['labels'] != 0
+
+    def outputs():
+        taus = torch.rand(1, len(idx), 8, generator=torch.Generator().manual_seed(0))
+        with torch.no_grad():
+            return student_quantiles(trainer.net, batch, slot.dc_table.tensor(),
+                                     slot.adc_table.tensor(), taus)[0].mean(dim=1)
+    best = unpack_labels(batch['labels'], N_ACTIONS)[labelled]
+    before = outputs()
+    trainer._centre_values()
+    after = outputs()
+    assert torch.equal(before.argmax(-1), after.argmax(-1))
+    assert torch.allclose(imitation_loss(before[labelled], best, 'ce'),
+                          imitation_loss(after[labelled] / 0.1, best, 'ce'), atol=1e-4)
+    taken = after.gather(1, batch['actions'][:, None]).mean()
+    assert abs(float(taken) - data.rewards[idx].mean() / 0.5) < 0.1
+    assert after.std(dim=-1).mean() < before.std(dim=-1).mean() * 0.1 + 1e-6
+    assert trainer.state.values_centred
 
 
 def test_the_iqn_trainer_refuses_a_network_with_a_memory(tmp_path, capsys):

@@ -62,6 +62,11 @@ def test_iqn_target_double_dqn_and_no_terminal():
     cut = iqn_target(torch.tensor([1.0]), next_target, torch.tensor([1]), 0.9,
                      terminal=torch.tensor([True]))
     assert cut.tolist()[0] == pytest.approx([1.0, 1.0])
+    # n-step returns: a discount per transition (gamma^n, n cut at an episode's end)
+    two = iqn_target(torch.tensor([1.0, 2.0]), next_target.repeat(2, 1, 1),
+                     torch.tensor([1, 0]), torch.tensor([0.81, 0.9]))
+    assert two.tolist()[0] == pytest.approx([1 + 0.81 * 5, 1 + 0.81 * 7])
+    assert two.tolist()[1] == pytest.approx([2 + 0.9 * 1, 2 + 0.9 * 3])
 
 
 def test_greedy_and_select_taken():
