@@ -82,6 +82,11 @@ def main(argv=None) -> int:
     dc_table.load_state_dict(state['dc_table'])
     adc_table.load_state_dict(state['adc_table'])
     aggregate = torch.load(os.path.join(args.run_dir, 'dataset.pt'), weights_only=True)
+    if 'rewards' in aggregate['dataset']:
+        print(f'offline_fit: {args.run_dir} was fine-tuned on the reward (imitation.td_weight > '
+              '0): its aggregate holds unlabelled states too; this script refits labels only',
+              file=sys.stderr)
+        return 2
     dataset = LabelledStates(int(aggregate['dataset']['size']), net.n_local_channels,
                              g.view_size, world.shape if net.has_memory else None)
     dataset.load_state_dict(aggregate['dataset'])

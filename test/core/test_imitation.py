@@ -484,6 +484,19 @@ def test_the_training_doc_compliant_command_runs(tmp_path):
     assert config.imitation.teacher == 'local_adc_scout'
 
 
+def test_the_training_doc_reward_command_runs(tmp_path):
+    """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
+    weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
+                if li.strip().startswith('imitate --config') and 'td_weight=1' in li)
+    config = run_doc_imitate(line, tmp_path / 'reward', ['game.episode_steps=40'],
+                             shipped='sfda7_teacher.pt')
+    assert (config.imitation.td_weight, config.imitation.bc_weight) == (1.0, 0.25)
+    saved = torch.load(str(tmp_path / 'reward' / 'dataset.pt'), weights_only=True)
+    assert int(saved['dataset']['size']) == 2 * 4 * 41            # every state, the last too
+    assert saved['dataset']['to_end'].max() == 40
+
+
 def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path, capsys):
     """scripts/offline_fit.py on a short run with a seen memory: it refits the student and
     prints both agreements before and after."""
@@ -505,3 +518,10 @@ def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path,
     for line in (lines[1], lines[-1]):
         held, _, trained, _ = (float(v) for v in re.search(pattern, line).groups())
         assert 0 <= held <= 1 and 0 <= trained <= 1, line
+    # a run fine-tuned on the reward keeps unlabelled states too: refused with a line
+    rewarded = tmp_path / 'rewarded'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(rewarded)] +
+                sum((['--set', o] for o in extra + ['imitation.td_weight=1']), [])) == 0
+    capsys.readouterr()
+    assert offline_fit.main([str(rewarded), '--updates', '3']) == 2
+    assert 'refits labels only' in capsys.readouterr().err
