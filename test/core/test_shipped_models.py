@@ -143,18 +143,22 @@ def test_policy_stays_above_the_script_that_sees_what_it_sees(name, map_name):
 
 UNINSTRUCTED_BAR = sorted(name for name, promise in MANIFEST.items()
                           if promise.get('min_uninstructed_vs_local_adc_greedy'))
+# Everyone `entire` spreads more than the instructed cases: two episodes of the same policy
+# ranged 150-232 team reward; eight (one batch) keep the check about the policy.
+UNINSTRUCTED_EPISODES = 8
 
 
 @pytest.mark.parametrize('name, map_name', checked(UNINSTRUCTED_BAR))
 def test_the_uninstructed_team_stays_near_the_script(name, map_name):
     """min_uninstructed_vs_local_adc_greedy: with every DC `entire` (nobody instructed; the
     `uninstructed` scenario) the network alone earns at least this share of local_adc_greedy's
-    reward on the same seeded episodes (models/manifest.yaml)."""
+    reward on the same eight seeded episodes (models/manifest.yaml)."""
     promise = MANIFEST[name]
     config, world, network_alone = network_alone_on(name, map_name)
     dcs = load_scenario('uninstructed', world.shape, config.game.n_agents).cases[0].dcs
-    ours = run_episodes(world, config.game, dcs, network_alone, EPISODES, seed=SEED)
+    ours = run_episodes(world, config.game, dcs, network_alone, UNINSTRUCTED_EPISODES,
+                        seed=SEED)
     script = run_episodes(world, config.game, dcs, scripted_policy('local_adc_greedy', SEED),
-                          EPISODES, seed=SEED)
+                          UNINSTRUCTED_EPISODES, seed=SEED)
     bar = promise['min_uninstructed_vs_local_adc_greedy'] * script.team_reward.mean()
     assert ours.team_reward.mean() >= bar, (ours.team_reward.mean(), script.team_reward.mean())
