@@ -168,6 +168,10 @@ class ImitationTrainer:
             self._resume(resume)
         elif t.init_from:
             warm_start(self.net, config, t.init_from, self.device)
+            # a head an earlier reward fine-tuning already put on the returns' scale stays
+            # there: centring it again would shrink its gaps by the temperature once more
+            counters = (load_checkpoint(t.init_from).get('training') or {}).get('counters', {})
+            self.state.values_centred = bool(counters.get('values_centred', False))
         # reward fine-tuning: the TD loss's target network, synced at every round's start
         self.target = copy.deepcopy(self.net).requires_grad_(False).eval() \
             if im.td_weight > 0 else None
@@ -262,7 +266,9 @@ class ImitationTrainer:
             if not self.state.values_centred:
                 self._centre_values()
             self.target.load_state_dict(self.net.state_dict())
-        temperature = im.td_temperature if self.target is not None else 1.0
+        # a centred head's gaps are the TD advantages' size: the labels read them tempered,
+        # with or without the TD loss
+        temperature = im.td_temperature if self.state.values_centred else 1.0
         losses, td_losses = [], []
         self.net.train()
         for _ in range(im.updates_per_round):
@@ -442,7 +448,8 @@ class ImitationTrainer:
                 save_checkpoint(os.path.join(self.run_dir, 'best.pt'), self.config, self.net,
                                 {'counters': {'episodes': self.state.episodes,
                                               'round': self.state.round,
-                                              'reward_mean': score}})
+                                              'reward_mean': score,
+                                              'values_centred': self.state.values_centred}})
         state = {'optimizer': self.optimizer.state_dict(),
                  'counters': self.state.saved(wall),
                  'rng': self.rng.bit_generator.state,

@@ -357,6 +357,33 @@ def test_centring_the_values_keeps_the_policy_and_the_tempered_loss(tmp_path):
     assert trainer.state.values_centred
 
 
+def test_a_head_centred_before_is_not_centred_again(tmp_path):
+    """train.init_from a reward-fine-tuned checkpoint (the shipped sfda7_teacher.pt is one):
+    its head is on the returns' scale already, so a new fine-tuning starts from its weights as
+    they are; a labels-only checkpoint's head is still to be centred."""
+    base = QUICK + ['model.memory=seen', 'model.local_planes=true',
+                    'imitation.updates_per_round=0', 'imitation.rounds=1']
+
+    def start(name, extra):
+        return ImitationTrainer(load_config(TINY, base + extra), str(tmp_path / name),
+                                progress=False)
+
+    labels_only = start('labels', [])
+    labels_only._round()
+    labels_only.save(0.0)
+    first = start('first', ['imitation.td_weight=1',
+                            'train.init_from=' + str(tmp_path / 'labels' / 'last.pt')])
+    assert not first.state.values_centred
+    first._round()
+    first._centre_values()                  # what its first update does
+    first.save(0.0)
+    again = start('again', ['imitation.td_weight=1',
+                            'train.init_from=' + str(tmp_path / 'first' / 'last.pt')])
+    assert again.state.values_centred
+    for name, weights in first.net.state_dict().items():
+        assert torch.equal(again.net.state_dict()[name], weights), name
+
+
 def test_the_iqn_trainer_refuses_a_network_with_a_memory(tmp_path, capsys):
     from sfda_ros.training.train import main as train_main
     assert train_main(['--config', TINY, '--set', 'model.memory=seen', '--run-dir',
