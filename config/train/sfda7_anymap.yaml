@@ -30,6 +30,8 @@ train:
   checkpoint_every: 64
   keep_checkpoints: 3
   run_dir: runs
+  # the users' policy; the shipped sfda7_anymap.pt started from its round 88 (docs/REPRODUCTION.md
+  # §10: git show 622823d:models/sfda7_teacher.pt), the file is round 28 of §10c since 2026-12-22
   init_from: models/sfda7_teacher.pt
 imitation:
   teacher: adc_greedy
