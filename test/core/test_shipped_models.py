@@ -143,8 +143,8 @@ def test_policy_stays_above_the_script_that_sees_what_it_sees(name, map_name):
 
 UNINSTRUCTED_BAR = sorted(name for name, promise in MANIFEST.items()
                           if promise.get('min_uninstructed_vs_local_adc_greedy'))
-# Everyone `entire` spreads more than the instructed cases: two episodes of the same policy
-# ranged 150-232 team reward; eight (one batch) keep the check about the policy.
+# Everyone `entire` spreads more than the instructed cases: one policy's episodes ranged
+# 143-238 team reward, pairs of them 158 / 232; eight (one batch) keep the check about the policy.
 UNINSTRUCTED_EPISODES = 8
 
 
