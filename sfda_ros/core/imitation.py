@@ -248,7 +248,8 @@ class LabelledStates:
         A dataset with transitions also takes actions and rewards (...) and to_end, the steps
         the episode has left after these states (0: the episode's last states; actions and
         rewards are then ignored); the M samples are one step of M agents, so the next call's
-        M samples are their successors (stride M).
+        M samples are their successors (stride M). A dataset without transitions ignores all
+        three.
         Returns the number kept.
         """
         labels = np.asarray(labels, np.uint8).reshape(-1)

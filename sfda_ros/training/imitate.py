@@ -167,10 +167,10 @@ class ImitationTrainer:
         if resume:
             self._resume(resume)
         elif t.init_from:
-            warm_start(self.net, config, t.init_from, self.device)
+            source = warm_start(self.net, config, t.init_from, self.device)
             # a head an earlier reward fine-tuning already put on the returns' scale stays
             # there: centring it again would shrink its gaps by the temperature once more
-            counters = (load_checkpoint(t.init_from).get('training') or {}).get('counters', {})
+            counters = (source.get('training') or {}).get('counters', {})
             self.state.values_centred = bool(counters.get('values_centred', False))
         # reward fine-tuning: the TD loss's target network, synced at every round's start
         self.target = copy.deepcopy(self.net).requires_grad_(False).eval() \
@@ -228,13 +228,10 @@ class ImitationTrainer:
             actions = np.where(use_teacher, teacher, student)
             guards.record(actions)
             result = game.step(actions)
-            if transitions:
-                slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
-                                 pack_labels(best), ages, actions, result.rewards, steps_left)
-                steps_left -= 1
-            else:
-                slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
-                                 pack_labels(best), ages)
+            # (a dataset without transitions ignores the move, reward and steps left)
+            slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids, pack_labels(best),
+                             ages, actions, result.rewards, steps_left)
+            steps_left -= 1
             figures['objects'] += result.collected.sum(1)
             figures['reward'] += result.rewards.sum(1)
             figures['in_dc'] += result.collected_in_dc.sum(1)

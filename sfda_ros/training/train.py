@@ -386,8 +386,9 @@ def trim_progress(run_dir: str, last: int, fields) -> None:
         csv.writer(stream).writerows(kept)
 
 
-def warm_start(net, config: Config, path: str, device='cpu') -> None:
-    """Load the online weights of checkpoint `path` into `net` (built from `config`).
+def warm_start(net, config: Config, path: str, device='cpu') -> dict:
+    """Load the online weights of checkpoint `path` into `net` (built from `config`); returns
+    the loaded checkpoint (its training counters say what the source had been through).
 
     The source may be independent learners with the paper's per-agent view while `config`
     trains one shared network on the N-independent 'self_others' view: its weights are
@@ -413,7 +414,7 @@ def warm_start(net, config: Config, path: str, device='cpu') -> None:
         except (RuntimeError, ValueError) as exc:
             raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
                 from exc
-        return
+        return data
     if source.model != config.model or source.game.n_agents != config.game.n_agents:
         raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
                               'from this config')
@@ -428,6 +429,7 @@ def warm_start(net, config: Config, path: str, device='cpu') -> None:
     except (RuntimeError, ValueError, KeyError) as exc:
         raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
             from exc
+    return data
 
 
 def run_until_signalled(trainer, prog: str, n_envs: int) -> tuple[dict | None, int]:
