@@ -64,7 +64,7 @@ STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guar
 GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
-              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr', 'td_loss')
+              'agreement', 'loss', 'dataset', 'samples_per_s', 'wall_s', 'lr', 'td_loss', 'cpu_s')
 
 
 @dataclasses.dataclass
@@ -387,6 +387,7 @@ class ImitationTrainer:
     def run(self) -> dict:
         rounds = self.config.imitation.rounds
         start = time.time()
+        cpu_start = time.process_time()
         samples_start = self.state.samples
         bar = None
         if self.progress:
@@ -401,8 +402,10 @@ class ImitationTrainer:
                 figures = self._round()
                 elapsed = time.time() - start
                 wall = self.state.wall_s + elapsed
+                # CPU seconds, not wall: the cost in core-hours whatever else shares the CPU
+                cpu = self.state.cpu_s + time.process_time() - cpu_start
                 rate = (self.state.samples - samples_start) / max(1e-9, elapsed)
-                self._log(figures, rate, wall)
+                self._log(figures, rate, wall, cpu)
                 if figures['beta'] <= STUDENT_BETA:
                     self.window_rewards.extend(figures['reward'].tolist())
                 if bar is not None:
@@ -412,7 +415,7 @@ class ImitationTrainer:
                                     beta=f"{figures['beta']:.2f}")
                 crossed = self.state.episodes // every > episodes_before // every
                 if crossed or self.state.round == rounds or self.stop_requested:
-                    self.save(wall)
+                    self.save(wall, cpu)
                 if self.stop_requested:
                     break
         finally:
@@ -421,22 +424,24 @@ class ImitationTrainer:
         return {'rounds': self.state.round, 'episodes': self.state.episodes,
                 'samples': self.state.samples,
                 'wall_s': self.state.wall_s + time.time() - start,
+                'cpu_s': self.state.cpu_s + time.process_time() - cpu_start,
                 'last_reward_mean': float(figures['reward'].mean()) if figures else None,
                 'run_dir': self.run_dir}
 
-    def _log(self, figures: dict, rate: float, wall: float) -> None:
+    def _log(self, figures: dict, rate: float, wall: float, cpu: float) -> None:
         row = [self.state.round, self.state.episodes, round(figures['beta'], 5),
                float(figures['objects'].mean()), float(figures['reward'].mean()),
                float(figures['in_dc'].mean()), float(figures['collisions'].mean()),
                round(figures['agreement'], 4), figures['loss'],
                sum(len(slot.dataset) for slot in self.slots),
-               round(rate, 1), round(wall, 1), figures['lr'], figures['td_loss']]
+               round(rate, 1), round(wall, 1), figures['lr'], figures['td_loss'], round(cpu, 1)]
         with open(self.csv_path, 'a', newline='', encoding='utf-8') as stream:
             csv.writer(stream).writerow(row)
 
     # ------------------------------------------------------------------ checkpoints
-    def save(self, wall: float) -> str:
-        """Write ckpt_<episode>.pt, last.pt, maybe best.pt and dataset.pt."""
+    def save(self, wall: float, cpu: float | None = None) -> str:
+        """Write ckpt_<episode>.pt, last.pt, maybe best.pt and dataset.pt; wall / cpu: the
+        run's training wall and CPU seconds up to now."""
         if self.window_rewards:
             score = float(np.mean(self.window_rewards))
             self.window_rewards = []
@@ -448,7 +453,7 @@ class ImitationTrainer:
                                               'reward_mean': score,
                                               'values_centred': self.state.values_centred}})
         state = {'optimizer': self.optimizer.state_dict(),
-                 'counters': self.state.saved(wall),
+                 'counters': self.state.saved(wall, cpu),
                  'rng': self.rng.bit_generator.state,
                  'teacher_rng': self.teacher.rng.bit_generator.state,
                  'generator': self.generator.get_state(),
@@ -522,8 +527,8 @@ def main(argv=None) -> int:
         parse_args(argv, prog='imitate', description=__doc__.split('\n')[0]), 'imitate',
         ImitationTrainer, lambda s: f"round {s['rounds']}",
         lambda s: f"{s['rounds']} rounds, {s['episodes']} episodes, {s['samples']} labelled "
-                  f"agent-states in {s['wall_s']:.0f} s; last reward/episode "
-                  f"{s['last_reward_mean']}")
+                  f"agent-states in {s['wall_s']:.0f} s ({s['cpu_s']:.0f} CPU s); "
+                  f"last reward/episode {s['last_reward_mean']}")
 
 
 if __name__ == '__main__':

@@ -60,17 +60,21 @@ CSV_FIELDS = ('episode', 'env', 'env_steps', 'objects', 'reward', 'objects_in_dc
 class RunState:
     """The counters of a training run that a checkpoint saves (its training['counters']) and a
     resume restores; the rest of an exact resume (weights, optimiser, random generators,
-    buffers) is saved beside them. wall_s: training wall seconds before this process."""
+    buffers) is saved beside them. wall_s: training wall seconds before this process; cpu_s:
+    the CPU seconds of the training processes before this one (user + system, all threads;
+    kept by `imitate`, 0 where a run did not count them)."""
 
     round: int = 0
     episodes: int = 0
     best_reward: float = -math.inf
     wall_s: float = 0.0
-    OPTIONAL = ('best_reward',)       # counters older checkpoints may lack (defaults apply)
+    cpu_s: float = 0.0
+    OPTIONAL = ('best_reward', 'cpu_s')  # counters older checkpoints may lack (defaults apply)
 
-    def saved(self, wall_s: float) -> dict:
-        """The counters as saved, with the training wall seconds up to now."""
-        return dataclasses.asdict(dataclasses.replace(self, wall_s=float(wall_s)))
+    def saved(self, wall_s: float, cpu_s: float | None = None) -> dict:
+        """The counters as saved, with the training wall (and CPU) seconds up to now."""
+        cpu = self.cpu_s if cpu_s is None else float(cpu_s)
+        return dataclasses.asdict(dataclasses.replace(self, wall_s=float(wall_s), cpu_s=cpu))
 
     @classmethod
     def restored(cls, counters: dict):

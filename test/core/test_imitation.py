@@ -264,6 +264,12 @@ def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
         rows = (resumed / 'progress.csv').read_text().strip().splitlines()
         assert [r.split(',')[0] for r in rows[1:]] == ['1', '2', '3', '4']
+        # the CPU seconds go on from the resumed checkpoint's, not from 0
+        assert rows[0].split(',')[-1] == 'cpu_s'
+        cpu = [float(r.split(',')[-1]) for r in rows[1:]]
+        assert cpu[0] > 0 and all(x <= y for x, y in zip(cpu, cpu[1:]))
+        counters = load_checkpoint(resumed / 'last.pt')['training']['counters']
+        assert counters['cpu_s'] == pytest.approx(cpu[-1], abs=0.06) and counters['cpu_s'] > cpu[1]
 
 
 def test_bad_command_lines_exit_2(tmp_path, capsys):
