@@ -128,19 +128,26 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
     executor.add_node(node)
     cells = start_cells(n, map_name)
     position = [((x + 0.5) * CELL, (y + 0.5) * CELL) for x, y in cells]
-    pubs = [node.create_publisher(Odometry, f'/robot_{k}/odom', qos.STATE) for k in range(n)]
+    # QoS event handlers on robot 0's endpoints only, as the bridge does (qos.endpoint_events:
+    # with them on all 128 endpoints this script's wait sets took half a core)
+    pubs = [node.create_publisher(Odometry, f'/robot_{k}/odom', qos.STATE,
+                                  event_callbacks=qos.endpoint_events('pub', k == 0))
+            for k in range(n)]
     arrive_at = [None] * n          # when to publish the pose at the goal
     target = list(position)         # the goal each robot drives to
     reached_sent = [None] * n       # perf time of the pose that reached the previous goal
     latencies, goals = [], [0]
     measuring = [False]
 
-    def publish(k):
-        msg = Odometry()
+    odometry = [Odometry() for _ in range(n)]      # one message per robot, updated in place
+    for msg in odometry:
         msg.header.frame_id = 'map'
+        msg.pose.pose.orientation.w = 1.0
+
+    def publish(k):
+        msg = odometry[k]
         msg.header.stamp = node.get_clock().now().to_msg()
         msg.pose.pose.position.x, msg.pose.pose.position.y = position[k]
-        msg.pose.pose.orientation.w = 1.0
         pubs[k].publish(msg)
 
     def on_goal(k, msg):
@@ -159,7 +166,8 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                              lambda msg: status.__setitem__('last', msg), qos.STATE)
     for k in range(n):
         node.create_subscription(PoseStamped, f'/robot_{k}/goal_pose',
-                                 lambda msg, k=k: on_goal(k, msg), qos.STATE)
+                                 lambda msg, k=k: on_goal(k, msg), qos.STATE,
+                                 event_callbacks=qos.endpoint_events('sub', k == 0))
     try:
         def spin(duration):
             end = time.perf_counter() + duration
@@ -176,7 +184,10 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                     for k in range(n):
                         publish(k)
                     next_all = now + 0.1
-                executor.spin_once(timeout_sec=0.002)
+                # wait for a goal until the next arrival or pose round is due (a fixed short
+                # poll cost this script a quarter of the machine at 64 robots)
+                due = min([next_all, end] + [t for t in arrive_at if t is not None])
+                executor.spin_once(timeout_sec=max(0.0, due - time.perf_counter()))
         spin(20.0)                                  # start-up, discovery, first passes
         measuring[0] = True
         cpu_before = [process_figures(proc.pid)[0] for proc in procs]
@@ -252,9 +263,22 @@ def main() -> int:
                   f'policies {r["cpu_s"][2]:.1f}, robots (this script) {r["robots_cpu_s"]:.1f}; '
                   f'resident MiB: bridge {r["rss_mib"][0]:.0f}, '
                   f'manager {r["rss_mib"][1]:.0f}, policies {r["rss_mib"][2]:.0f}', flush=True)
+            status = r['status']
+            if status is not None:
+                print(f'{n:2d} robots: first answers (the last '
+                      f'{status.goal_latency_first_count} goals the bridge forwarded with no '
+                      'hold, blocked or wall answer refused before) p50 '
+                      f'{status.goal_latency_first_p50_ms:.1f} ms, p95 '
+                      f'{status.goal_latency_first_p95_ms:.1f} ms', flush=True)
+                results[n] += (status.goal_latency_first_p95_ms,)
+                counters = dict(zip(status.counter_names, status.counter_values))
+                print(f'{n:2d} robots: bridge counters ' + ', '.join(
+                    f'{k} {v}' for k, v in sorted(counters.items())), flush=True)
     for n in args.robots:
         print(f'fleet_goal_latency_p95_ms_{n}: {results[n][0]:.1f}')
         print(f'fleet_decisions_per_s_{n}: {results[n][1]:.1f}')
+        if len(results[n]) > 2:
+            print(f'fleet_first_answer_latency_p95_ms_{n}: {results[n][2]:.1f}')
     return 0
 
 

@@ -20,7 +20,9 @@
   per cell); a task is done when a robot's pose is in its cell. /objects shows the open ones.
 - /fleet/status (sfda_ros/FleetStatus, every `status_period` s): per robot its cell, state,
   tasks done (inside its DC), goals sent and timed out; open tasks; the goal latency (pose that
-  reached a goal in -> next goal out, ms); the counters of refused input.
+  reached a goal in -> next goal out, ms), of all goals and of the first answers (no hold,
+  blocked or wall answer refused before, each of which makes the robot wait 0.2 s by the
+  game's rule); the counters of refused input.
 
 Bad input gets a rate-limited log line and a counter and is dropped: a pose in another frame
 or outside the map, a task off the map or on a wall, a malformed goal or DC; a missing or
@@ -50,7 +52,7 @@ from sfda_ros.ros.cdr import pose_from_cdr, UnknownEncoding
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.parameters import check, declare, ParameterError
-from sfda_ros.ros.process import spin_single_node
+from sfda_ros.ros.process import spin_nodes
 
 PARAMETERS = {
     'fleet': ('fleet', 'fleet YAML: robots, their pose / goal topics and agent ids'),
@@ -93,7 +95,9 @@ class FleetBridge(Node):
         self.frame = self.fleet.map_frame
         self.counters = collections.Counter()
         self.latency_ms = collections.deque(maxlen=LATENCY_WINDOW)
+        self.first_latency_ms = collections.deque(maxlen=LATENCY_WINDOW)  # no answer refused
         self.reached_at = [None] * self.n        # perf time of the pose that reached a goal
+        self.refused = [False] * self.n          # an answer refused since it reached
         self.tracker = None
         self.info = None
         self.reported = set()
@@ -111,6 +115,15 @@ class FleetBridge(Node):
         self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE,
                                                event_callbacks=qos.endpoint_events('pub', k == 0))
                          for k, r in enumerate(self.fleet.robots)]
+        # The DC readers (two per robot, a message now and then) live on a helper node that the
+        # executor waits on once per sweep only (process.make_executor, hot_nodes): they were
+        # half of the wait set rclpy builds at each of the bridge's wake-ups (64 robots: 128
+        # of 258 subscriptions). A DC is then up to a sweep (0.1 s) late. Like nav2's
+        # `<node>_rclcpp_node` helpers it takes no global arguments (a `__node:=` remap would
+        # rename it too): its name and namespace follow the bridge's.
+        self.dc_readers = Node(f'{self.get_name()}_dc_readers', namespace=self.get_namespace(),
+                               context=self.context, use_global_arguments=False,
+                               start_parameter_services=False)
         for k, robot in enumerate(self.fleet.robots):
             i = robot.agent
             msg_type = Odometry if robot.pose_type == 'odometry' else PoseWithCovarianceStamped
@@ -122,7 +135,7 @@ class FleetBridge(Node):
             self.create_subscription(PoseStamped, f'{agent_ns(i)}/goal_pose',
                                      lambda msg, i=i: self.on_goal(i, msg), qos.STATE,
                                      event_callbacks=events)
-            subscribe_any_durability(self, OccupancyGrid, f'{agent_ns(i)}/dc',
+            subscribe_any_durability(self.dc_readers, OccupancyGrid, f'{agent_ns(i)}/dc',
                                      lambda msg, i=i: self.on_dc(i, msg), warn=k == 0)
         subscribe_any_durability(self, PoseArray, self.fleet.tasks_topic,
                                  self.on_tasks)
@@ -219,6 +232,7 @@ class FleetBridge(Node):
             self.get_logger().info(f'{name} reports again: back in the team')
         if PoseEvent.REACHED in events:
             self.reached_at[agent] = time.perf_counter()
+            self.refused[agent] = False
         for event in (PoseEvent.COLLECTED, PoseEvent.COLLECTED_IN_DC):
             if event in events:
                 self.counters[event.value] += 1
@@ -238,6 +252,8 @@ class FleetBridge(Node):
         verdict = self.tracker.on_goal(agent, cv.stamp_to_ns(msg.header.stamp), cell, now)
         self.counters[f'goal_{verdict.value}'] += 1
         if verdict is not GoalVerdict.FORWARD:
+            if verdict in (GoalVerdict.HOLD, GoalVerdict.BLOCKED, GoalVerdict.WALL):
+                self.refused[agent] = True     # the robot waits tracker.retry s by rule
             self.publish_state_if_needed()     # the state in flight may be answered now
             return
         robot = self.tracker.robots[agent]
@@ -248,7 +264,10 @@ class FleetBridge(Node):
         goal.pose.orientation.z, goal.pose.orientation.w = z, w
         self.pub_goal[agent].publish(goal)
         if self.reached_at[agent] is not None:
-            self.latency_ms.append((time.perf_counter() - self.reached_at[agent]) * 1e3)
+            latency = (time.perf_counter() - self.reached_at[agent]) * 1e3
+            self.latency_ms.append(latency)
+            if not self.refused[agent]:
+                self.first_latency_ms.append(latency)
             self.reached_at[agent] = None
         self.publish_state_if_needed()         # robots that reached meanwhile: the next state
 
@@ -340,6 +359,11 @@ class FleetBridge(Node):
         if latency.size:
             p50, p95 = np.percentile(latency, [50, 95])
             msg.goal_latency_p50_ms, msg.goal_latency_p95_ms = float(p50), float(p95)
+        first = np.asarray(self.first_latency_ms, dtype=np.float64)
+        msg.goal_latency_first_count = int(first.size)
+        if first.size:
+            p50, p95 = np.percentile(first, [50, 95])
+            msg.goal_latency_first_p50_ms, msg.goal_latency_first_p95_ms = float(p50), float(p95)
         names = sorted(self.counters)
         msg.counter_names = names
         msg.counter_values = [int(self.counters[k]) for k in names]
@@ -347,7 +371,11 @@ class FleetBridge(Node):
 
 
 def main(args=None):
-    spin_single_node(FleetBridge, 'fleet_bridge', args)
+    def build(nodes: list) -> dict:
+        bridge = FleetBridge()
+        nodes += [bridge, bridge.dc_readers]
+        return {'hot_nodes': [bridge]}
+    spin_nodes(build, 'fleet_bridge', args)
 
 
 if __name__ == '__main__':

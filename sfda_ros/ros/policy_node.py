@@ -443,6 +443,7 @@ def main(args=None):
             batch = TeamBatch(nodes, functools.partial(one_shot_timer, nodes[0]))
             for node in nodes:
                 node.batch = batch
+        return {'hot_nodes': nodes[:1]}
     spin_nodes(build, 'policy', argv, {CheckpointError: 3})
 
 

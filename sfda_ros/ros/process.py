@@ -8,20 +8,49 @@ from sfda_ros.launcher import exit_if_stuck
 from sfda_ros.ros.parameters import ParameterError
 
 
-def make_executor(context=None):
+def make_executor(context=None, hot_nodes=None, sweep_s: float = 0.1):
     """The executor of every node main (one place to change it). rclpy's experimental
     EventsExecutor delivered no state at all in this setup (Kilted wheels), so it is not used.
+
+    rclpy's SingleThreadedExecutor builds, in Python, a wait set of every entity of every node
+    (each subscription, timer, service) at each wake-up, and under load it wakes up about once
+    per message. hot_nodes: wait on these nodes' entities only, and on every node's once every
+    sweep_s (then without blocking): a cold node's message, timer or parameter request is up to
+    sweep_s late. Composed policies wait on the node that takes the states instead of on 64
+    nodes' DC readers and parameter services; fleet_bridge on itself, not on its DC readers'
+    node (benchmarks/bench_fleet.py, docs/FLEET.md "Scaling to 64 robots").
     """
+    import time
+
     from rclpy.executors import SingleThreadedExecutor
 
     class Executor(SingleThreadedExecutor):
         """SingleThreadedExecutor whose __del__ survives an interrupted __init__: a Ctrl-C (or
         the shutdown it causes) while rclpy builds the executor leaves `_sigint_gc` unset, and
-        rclpy's own __del__ then prints an AttributeError traceback at exit."""
+        rclpy's own __del__ then prints an AttributeError traceback at exit. With hot_nodes it
+        waits on those between sweeps."""
+
+        next_sweep = 0.0                # monotonic time of the next wait on every node
 
         def __del__(self) -> None:
             if getattr(self, '_sigint_gc', None) is not None:
                 super().__del__()
+
+        def _wait_for_ready_callbacks(self, timeout_sec=None, nodes=None,
+                                      condition=lambda: False):
+            # rclpy's generator of the callbacks one wait set made ready (this signature in
+            # Jazzy and Kilted); a new one is made for each wait set
+            if hot_nodes and nodes is None:
+                now = time.monotonic()
+                if now >= self.next_sweep:
+                    self.next_sweep = now + sweep_s
+                    timeout_sec = 0.0       # take what every node has, without blocking
+                elif timeout_sec is None or isinstance(timeout_sec, (int, float)):
+                    until_sweep = self.next_sweep - now
+                    if timeout_sec is None or timeout_sec < 0 or timeout_sec > until_sweep:
+                        timeout_sec = until_sweep
+                    nodes = [node for node in hot_nodes if node in self.get_nodes()]
+            return super()._wait_for_ready_callbacks(timeout_sec, nodes, condition)
 
     return Executor(context=context)
 
@@ -32,8 +61,9 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
     composed on one executor.
 
     rclpy.init, `build(nodes)` appends the nodes it makes (those made before a failure are torn
-    down too), spin; Ctrl-C or an external shutdown end it cleanly (exit 0). An error of a type
-    in `exit_codes` (ParameterError: 2, always) prints its message and exits with its code.
+    down too) and may return keyword arguments of make_executor (hot_nodes), spin; Ctrl-C or
+    an external shutdown end it cleanly (exit 0). An error of a type in `exit_codes`
+    (ParameterError: 2, always) prints its message and exits with its code.
     """
     import sys
 
@@ -48,8 +78,8 @@ def spin_nodes(build: Callable[[list], Any], logger_name: str, args=None,
     try:
         if interrupted:
             return
-        build(nodes)
-        executor = make_executor()
+        options = build(nodes) or {}
+        executor = make_executor(**options)
         for node in nodes:
             executor.add_node(node)
         spin_until_interrupted(executor, interrupted)

@@ -375,3 +375,77 @@ def test_only_the_first_robots_topics_carry_qos_event_handlers(ros, tmp_path):
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_status_splits_the_latency_of_first_answers_from_answers_after_a_refusal(ros, tmp_path):
+    """/fleet/status's goal latency covers every goal after a robot reached its last one; the
+    first-answer figures leave out the goals a refused answer (here a hold) came before: by the
+    game's rule the robot then waits the tracker's retry (0.2 s) before it is asked again, which
+    is no time the decision pipeline spent. Robot r0 holds once on its way, r1 never."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+    from sfda_ros.msg import DecisionRequest
+    from sfda_ros.ros import conversions as cv
+    path = tmp_path / 'two.yaml'
+    path.write_text(yaml.safe_dump({'robots': [{'name': 'r0'}, {'name': 'r1'}],
+                                    'goal_timeout': 30.0, 'pose_timeout': 5.0}))
+    ros.start('fleet_bridge_node', params={'fleet': str(path), 'map': facility(tmp_path),
+                                           'cell_size': CELL})
+    status = Status(ros)
+    node = ros.node
+    cells = {0: (3, 3), 1: (10, 3)}
+    # what each robot's policy answers from a cell (r0: a move, a hold, a move; r1: two moves)
+    plans = {0: {(3, 3): (4, 3), (5, 3): None}, 1: {(10, 3): (11, 3), (11, 3): (12, 3),
+                                                    (12, 3): None}}
+    held = []
+    odom = [node.create_publisher(Odometry, f'/r{k}/odom', qos.STATE) for k in range(2)]
+    answers = [node.create_publisher(PoseStamped, f'/agent_{k}/goal_pose', qos.STATE)
+               for k in range(2)]
+    asked = {}
+
+    def publish_poses():
+        for k in range(2):
+            msg = Odometry()
+            msg.header.frame_id = 'map'
+            msg.pose.pose.position.x, msg.pose.pose.position.y = centre(*cells[k])
+            odom[k].publish(msg)
+
+    def on_goal(k, msg):            # the robot is there at once
+        cells[k] = (int((msg.pose.position.x - ORIGIN[0]) // CELL),
+                    int((msg.pose.position.y - ORIGIN[1]) // CELL))
+        publish_poses()
+
+    def on_asking(msg):
+        stamp, agents = cv.msg_to_decision_request(msg)
+        asked[stamp] = agents
+
+    def on_state(msg):
+        stamp = cv.stamp_to_ns(msg.header.stamp)
+        for k in sorted(asked.pop(stamp, ())):
+            x = int((msg.poses[k].position.x - ORIGIN[0]) // CELL)
+            y = int((msg.poses[k].position.y - ORIGIN[1]) // CELL)
+            if k == 0 and (x, y) == (4, 3):
+                target = (4, 3) if not held else (5, 3)      # hold once, then move on
+                held.append(stamp)
+            else:
+                target = plans[k].get((x, y))
+            if target is not None:
+                answers[k].publish(cv.goal_to_msg(target, msg_info, msg.header.stamp))
+
+    from sfda_ros.ros.conversions import make_info
+    msg_info = make_info((16, 8), CELL, ORIGIN, 0)
+    for k in range(2):
+        node.create_subscription(PoseStamped, f'/r{k}/goal_pose',
+                                 lambda msg, k=k: on_goal(k, msg), qos.STATE)
+    node.create_subscription(DecisionRequest, cv.ASKING_TOPIC, on_asking, qos.STATE)
+    node.create_subscription(PoseArray, '/agents/poses', on_state, qos.STATE)
+    node.create_timer(0.1, publish_poses)
+    assert ros.spin_until(lambda: cells == {0: (5, 3), 1: (12, 3)}, 60), (cells, ros.logs())
+    assert ros.spin_until(lambda: status.last is not None and
+                          status.last.goal_latency_count == 2, 30), (status.last, ros.logs())
+    last = status.last
+    assert status.counter('goal_hold') >= 1, last
+    assert last.goal_latency_first_count == 1, last       # r1's second goal only
+    # r0's second goal came after its hold: at least the retry later than its arrival
+    assert last.goal_latency_p95_ms > last.goal_latency_first_p95_ms, last
+    assert last.goal_latency_p95_ms >= 0.95 * 200.0, last

@@ -488,3 +488,54 @@ def test_node_built_after_a_signal_shut_rclpy_down_ends_cleanly(ros):
     assert 'clean end' in done.stdout, done.stdout + done.stderr
     assert done.returncode == 1 and 'RuntimeError: a real bug' in done.stderr
     assert done.stderr.count('Traceback') == 1, done.stderr
+
+
+def test_an_executor_with_hot_nodes_waits_on_them_and_still_serves_the_others(ros, monkeypatch):
+    """make_executor(hot_nodes=...) (composed policies, fleet_bridge): between sweeps the wait
+    set holds the hot node's entities only; a cold node's subscription, timer and parameter
+    service are still served, at the sweeps."""
+    import rclpy
+    from rclpy.executors import Executor
+    from rcl_interfaces.srv import ListParameters
+    from std_msgs.msg import String
+    from sfda_ros.ros.process import make_executor
+    waited_on = []
+    original = Executor._wait_for_ready_callbacks
+
+    def spy(self, timeout_sec=None, nodes=None, condition=lambda: False):
+        waited_on.append(None if nodes is None else [n.get_name() for n in nodes])
+        return original(self, timeout_sec, nodes, condition)
+    monkeypatch.setattr(Executor, '_wait_for_ready_callbacks', spy)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros.domain)
+    try:
+        hot, cold, talker = (rclpy.create_node(name, context=context)
+                             for name in ('hot', 'cold', 'talker'))
+        executor = make_executor(context, hot_nodes=[hot], sweep_s=0.05)
+        for node in (hot, cold, talker):
+            executor.add_node(node)
+        got = {'hot': 0, 'cold': 0, 'timer': 0}
+
+        def count(key):
+            got[key] += 1
+        hot.create_subscription(String, '/exec_hot', lambda msg: count('hot'), 10)
+        cold.create_subscription(String, '/exec_cold', lambda msg: count('cold'), 10)
+        cold.create_timer(0.02, lambda: count('timer'))
+        pubs = [talker.create_publisher(String, topic, 10)
+                for topic in ('/exec_hot', '/exec_cold')]
+        client = talker.create_client(ListParameters, '/cold/list_parameters')
+        future = None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (
+                min(got.values()) >= 3 and future is not None and future.done()):
+            for pub in pubs:
+                pub.publish(String(data='x'))
+            if future is None and client.service_is_ready():
+                future = client.call_async(ListParameters.Request())
+            executor.spin_once(timeout_sec=0.01)
+        assert min(got.values()) >= 3 and future is not None and future.done(), got
+        assert 'use_sim_time' in future.result().result.names
+        assert None in waited_on and ['hot'] in waited_on, waited_on
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown(context=context)
