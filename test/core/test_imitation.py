@@ -325,8 +325,9 @@ def test_reward_fine_tuning_fits_the_values_of_the_moves_taken(tmp_path):
                                                  progress=False).net.state_dict())
     untrained = value_error()
     assert fitted < 0.5 * untrained, (fitted, untrained)
-    rows = (tmp_path / 'progress.csv').read_text().strip().splitlines()
-    assert rows[0].split(',')[-1] == 'td_loss'
+    rows = [r.split(',') for r in (tmp_path / 'progress.csv').read_text().strip().splitlines()]
+    column = rows[0].index('td_loss')
+    assert all(float(r[column]) > 0 for r in rows[1:]), rows    # the TD loss is logged
 
 
 def test_centring_the_values_keeps_the_policy_and_the_tempered_loss(tmp_path):
