@@ -15,7 +15,9 @@ Per N it also prints the CPU seconds the policy process spent per decision, the 
 every process (this script's robots too: on a real fleet they run elsewhere, here they share the
 cores) and each process's resident memory (from /proc). It ends with
 `fleet_goal_latency_p95_ms_N: <x>` and `fleet_decisions_per_s_N: <x>` for every N of `--robots`
-(default 4 16).
+(default 4 16), and `fleet_first_answer_latency_p95_ms_N: <x>`: the bridge's own figure (its
+last /fleet/status) over the goals that no refused answer came before (a hold, blocked or wall
+answer makes a robot wait 0.2 s by the game's rule), its last 2000 goals at most.
 
     .venv/bin/python benchmarks/bench_fleet.py [--robots 4 16 64] [--seconds 20] [--drive 0.2]
     .venv/bin/python benchmarks/bench_fleet.py --robots 64 --map procedural/aisles/100x60/3 \
@@ -184,8 +186,8 @@ def measure(n: int, seconds: float, drive: float, folder: str, domain: int,
                     for k in range(n):
                         publish(k)
                     next_all = now + 0.1
-                # wait for a goal until the next arrival or pose round is due (a fixed short
-                # poll cost this script a quarter of the machine at 64 robots)
+                # wait for a goal until the next arrival or pose round is due, not in fixed
+                # 2 ms polls (each one a wait set of this node's 128 endpoints)
                 due = min([next_all, end] + [t for t in arrive_at if t is not None])
                 executor.spin_once(timeout_sec=max(0.0, due - time.perf_counter()))
         spin(20.0)                                  # start-up, discovery, first passes
