@@ -76,7 +76,8 @@ def yaw_quaternion(dx: float, dy: float) -> tuple[float, float]:
 
 
 class FleetBridge(Node):
-    """See the module docstring."""
+    """See the module docstring. Its DC readers are on the helper node `dc_readers`: an
+    executor spinning the bridge must spin that node too (main() adds both)."""
 
     def __init__(self, **kwargs):
         super().__init__('fleet_bridge', **kwargs)

@@ -393,6 +393,7 @@ def test_status_splits_the_latency_of_first_answers_from_answers_after_a_refusal
                                            'cell_size': CELL})
     status = Status(ros)
     node = ros.node
+    info = cv.make_info((16, 8), CELL, ORIGIN)        # the facility's game grid
     cells = {0: (3, 3), 1: (10, 3)}
     # what each robot's policy answers from a cell (r0: a move, a hold, a move; r1: two moves)
     plans = {0: {(3, 3): (4, 3), (5, 3): None}, 1: {(10, 3): (11, 3), (11, 3): (12, 3),
@@ -411,8 +412,7 @@ def test_status_splits_the_latency_of_first_answers_from_answers_after_a_refusal
             odom[k].publish(msg)
 
     def on_goal(k, msg):            # the robot is there at once
-        cells[k] = (int((msg.pose.position.x - ORIGIN[0]) // CELL),
-                    int((msg.pose.position.y - ORIGIN[1]) // CELL))
+        cells[k] = cv.point_to_cell(msg.pose.position.x, msg.pose.position.y, info)
         publish_poses()
 
     def on_asking(msg):
@@ -422,18 +422,15 @@ def test_status_splits_the_latency_of_first_answers_from_answers_after_a_refusal
     def on_state(msg):
         stamp = cv.stamp_to_ns(msg.header.stamp)
         for k in sorted(asked.pop(stamp, ())):
-            x = int((msg.poses[k].position.x - ORIGIN[0]) // CELL)
-            y = int((msg.poses[k].position.y - ORIGIN[1]) // CELL)
+            x, y = cv.point_to_cell(msg.poses[k].position.x, msg.poses[k].position.y, info)
             if k == 0 and (x, y) == (4, 3):
                 target = (4, 3) if not held else (5, 3)      # hold once, then move on
                 held.append(stamp)
             else:
                 target = plans[k].get((x, y))
             if target is not None:
-                answers[k].publish(cv.goal_to_msg(target, msg_info, msg.header.stamp))
+                answers[k].publish(cv.goal_to_msg(target, info, msg.header.stamp))
 
-    from sfda_ros.ros.conversions import make_info
-    msg_info = make_info((16, 8), CELL, ORIGIN, 0)
     for k in range(2):
         node.create_subscription(PoseStamped, f'/r{k}/goal_pose',
                                  lambda msg, k=k: on_goal(k, msg), qos.STATE)
