@@ -137,20 +137,19 @@ class ModelBrain:
         self.adc_factor = self.net.adc_scale / team_adc_scale(self.config, n_agents)
         self.team_size = n_agents
 
-    def inputs(self, agent: int, walls, objects, positions, dc, adc):
+    def inputs(self, agent: int, walls, objects, positions, dc, adc, with_view: bool = True):
         """numpy (local view (1, 1, C, R, R), position (1, 1, 2), DC, ADC (1, 1, X, Y) or None,
         seen memory (1, 1, X, Y) or None, walls (1, 1, X, Y) float or None (model.map_stream)).
-        Called once per decision: it advances the memory."""
+        Called once per decision: it advances the memory. with_view False: the local view is
+        None (TeamBatch builds the views of a state's agents in one call)."""
         if self.needs_adc and self.adc_factor != 1.0:
             adc = adc * np.float32(self.adc_factor)
-        from sfda_ros.core.observation import local_views
-        game = self.config.game
-        view = local_views(walls, objects[None], positions[None], game.view_size,
-                           game.agent_channels, observers=[agent])          # (1, 1, C, R, R)
+        view = self.local_view(walls, objects, positions, [agent]) if with_view else None
         memory = None
         if self.net.has_memory and (self.seen is None or
                                     self.seen.shape[2:] != tuple(np.shape(walls))):
             from sfda_ros.core.observation import SeenMemory
+            game = self.config.game
             self.seen = SeenMemory(1, 1, np.shape(walls), game.view_size)  # this map's cells
         if self.seen is not None:
             self.seen.update(positions[agent][None, None])
@@ -160,6 +159,13 @@ class ModelBrain:
                np.asarray(walls, np.float32)[None, None] if self.net.has_map else None)
         self.last_inputs = out[1:]
         return out
+
+    def local_view(self, walls, objects, positions, agents) -> np.ndarray:
+        """(1, M, C, R, R) local views of `agents` (M ids) in one state (core.observation)."""
+        from sfda_ros.core.observation import local_views
+        game = self.config.game
+        return local_views(walls, objects[None], positions[None], game.view_size,
+                           game.agent_channels, observers=agents)
 
     def saliency_maps(self) -> dict:
         """{stream: (X, Y) float32 in [0, 1]} for the last decision's inputs: where each
@@ -208,7 +214,8 @@ class TeamBatch:
     over a batch of just the agents that decide (the B axis): the cost follows the deciding
     agents, not the team size.
 
-    Each agent keeps its own tau generator, so the actions are those of the separate nodes.
+    Each agent keeps its own tau generator and draws from it when it decides, so the actions
+    are those of the separate nodes.
     A node that has not answered within `flush_after` s of the first one of a state (waiting for
     its DC, say) is left out of that batch and acts on its own later.
     """
@@ -222,7 +229,7 @@ class TeamBatch:
         self.flush_after = flush_after
         self.cache = None           # of the ensemble; members in node order
         self.shared = False         # one network for every member (the B axis)
-        self.pending = {}           # agent -> (node, stamp, inputs, positions, avoid)
+        self.pending = {}           # agent -> (node, stamp, inputs, positions, avoid, objects)
         self.stamp = None
         self.cancel_timer = None
 
@@ -257,9 +264,10 @@ class TeamBatch:
         if self.stamp is not None and stamp != self.stamp:
             self.decide()                       # a new state: finish the previous batch
         self.stamp = stamp
-        inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc)
+        inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc,
+                                   with_view=False)
         avoid = node.brain.avoid(node.agent, positions, dc, adc, objects)
-        self.pending[node.agent] = (node, stamp, inputs, positions, avoid)
+        self.pending[node.agent] = (node, stamp, inputs, positions, avoid, objects)
         if len(self.pending) == len(self.nodes):
             self.decide()
         elif self.cancel_timer is None:
@@ -276,21 +284,29 @@ class TeamBatch:
         import torch
         from sfda_ros.core.iqn import greedy_actions
         pending, self.pending, self.stamp = self.pending, {}, None
+        views = self.local_views(pending)
         if self.shared:
-            self.decide_shared(pending)
+            self.decide_shared(pending, views)
             return
         template = next(iter(pending.values()))[2]
         stacked = [[] for _ in template]        # view, position, DC, ADC, memory, walls
         taus = []
         avoid = torch.zeros(len(self.nodes), 1, len(ACTION_DELTAS), dtype=torch.bool)
+        view_like = next(iter(views.values()))
         for g, node in enumerate(self.nodes):
             entry = pending.get(node.agent)
             if entry and entry[4] is not None:
                 avoid[g] = entry[4][0]
-            for column, value, like in zip(stacked, entry[2] if entry else template, template):
-                column.append(value if entry or like is None else np.zeros_like(like))
-            node_taus = node.brain.taus()       # drawn for absent members too: one per state
-            taus.append(node_taus if entry else torch.zeros_like(node_taus))
+            if entry:
+                inputs = (views[node.agent],) + entry[2][1:]
+            else:                               # zeros in the slots of an absent member
+                inputs = tuple(None if like is None else np.zeros_like(like)
+                               for like in (view_like,) + template[1:])
+            for column, value in zip(stacked, inputs):
+                column.append(value)
+            # a member that does not decide on this state draws no taus (as a separate node)
+            taus.append(node.brain.taus() if entry else torch.zeros(
+                1, 1, node.brain.n_taus, device=node.brain.device))
         view, position, dc, adc, memory, walls = (
             None if column[0] is None else np.concatenate(column) for column in stacked)
         quantiles = self.cache(view, position, dc, adc, torch.cat(taus),
@@ -302,19 +318,32 @@ class TeamBatch:
                 node.brain.record(actions[g])
                 node.publish_action(entry[1], entry[3], actions[g])
 
-    def decide_shared(self, pending: dict) -> None:
+    def local_views(self, pending: dict) -> dict:
+        """{agent: (1, 1, C, R, R)} local views of the pending members: one call per state
+        the members share (the same walls, objects and positions arrays: share_state converts
+        a state once), instead of one per member."""
+        groups = {}
+        for agent, (node, _stamp, _inputs, positions, _avoid, objects) in pending.items():
+            key = (id(node.walls), id(objects), id(positions))
+            groups.setdefault(key, []).append(agent)
+        views = {}
+        for agents in groups.values():
+            node, _stamp, _inputs, positions, _avoid, objects = pending[agents[0]]
+            block = node.brain.local_view(node.walls, objects, positions, agents)
+            for k, agent in enumerate(agents):
+                views[agent] = block[:, k:k + 1]
+        return views
+
+    def decide_shared(self, pending: dict, views: dict) -> None:
         """One network, the deciding agents as its batch: inputs (1, k, ...) in node order."""
         import torch
         from sfda_ros.core.iqn import greedy_actions
-        deciding, taus = [], []
-        for node in self.nodes:
-            node_taus = node.brain.taus()       # one per state for every member, as above
-            if node.agent in pending:
-                deciding.append(pending[node.agent])
-                taus.append(node_taus)
-        view, position, dc, adc, memory, walls = (
+        deciding = [pending[node.agent] for node in self.nodes if node.agent in pending]
+        taus = [entry[0].brain.taus() for entry in deciding]   # the deciders' draws only
+        view = np.concatenate([views[entry[0].agent] for entry in deciding], axis=1)
+        position, dc, adc, memory, walls = (
             None if column[0] is None else np.concatenate(column, axis=1)
-            for column in zip(*(entry[2] for entry in deciding)))
+            for column in zip(*(entry[2][1:] for entry in deciding)))
         avoid = torch.zeros(1, len(deciding), len(ACTION_DELTAS), dtype=torch.bool)
         for b, entry in enumerate(deciding):
             if entry[4] is not None:
@@ -322,7 +351,8 @@ class TeamBatch:
         quantiles = self.cache(view, position, dc, adc, torch.cat(taus, dim=1),
                                memory, walls)                              # (1, k, T, A)
         actions = greedy_actions(quantiles, avoid)[0].tolist()
-        for (node, stamp, _inputs, positions, _avoid), action in zip(deciding, actions):
+        for entry, action in zip(deciding, actions):
+            node, stamp, positions = entry[0], entry[1], entry[3]
             node.brain.record(action)
             node.publish_action(stamp, positions, action)
 

@@ -8,7 +8,8 @@ and says so once.
 A pair is used once: the two halves of a re-sent state give one `Resend`, not two.
 A state that a decision request (`on_asked`: fleet_bridge's /fleet/asking) says this agent is
 not asked to answer is skipped; states without a request (the sim's) are answered by every
-agent.
+agent. Once requests come, a state whose request has not come yet is held until it does (DDS
+does not order one topic's messages with another's).
 The policy node (sfda_ros.ros.policy_node) converts messages, calls the event methods with the
 wall time (`now`, monotonic seconds) and carries out the outputs: `Decide` (run the brain,
 publish the goal), `Resend` (publish the last goal again) and `Log` lines. Every case - a
@@ -29,6 +30,9 @@ MAX_RUNS = 8
 """Sim runs remembered (their last answered stamp); older ones are forgotten."""
 MAX_REQUESTS = 16
 """Decision requests remembered (by stamp); a state comes right after its request."""
+MAX_HALVES = 8
+"""Unpaired halves of states kept per topic (by stamp): under load an executor may take the
+next state's /objects before this one's /agents/poses."""
 
 
 @dataclass(frozen=True)
@@ -70,14 +74,15 @@ class PolicyProtocol:
         self.map_at = None          # when /map arrived: dc_wait counts from here
         self.dc = None              # (X, Y) bool
         self.adc = None             # (X, Y) float32
-        self.objects = None         # (stamp_ns, (X, Y) bool, run)
-        self.poses = None           # (stamp_ns, (N, 2) int)
+        self.objects = collections.OrderedDict()    # stamp_ns -> ((X, Y) bool, run)
+        self.poses = collections.OrderedDict()      # stamp_ns -> (N, 2) int
         # Last state answered, per sim run (the sim's start time): a restarted sim is a
         # new run and starts at stamp 0 again, and a foreign message with a far-future stamp
         # only advances its own entry.
         self.last_answered = collections.OrderedDict()
         self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions)
         self.asked = collections.OrderedDict()   # stamp_ns -> agents asked to decide
+        self.unrequested = collections.OrderedDict()    # stamp_ns -> a state before its request
         self.said = set()
 
     # -- latched inputs --------------------------------------------------------------------
@@ -98,29 +103,40 @@ class PolicyProtocol:
 
     def on_objects(self, stamp_ns: int, objects: np.ndarray, run, now: float) -> list:
         """A state's objects (X, Y); `run` names the sim run (conversions.run_of)."""
-        self.objects = (stamp_ns, objects, run)
-        return self.try_act(now)
+        return self.on_half(self.objects, stamp_ns, (objects, run), now)
 
     def on_poses(self, stamp_ns: int, positions: np.ndarray, now: float) -> list:
         """A state's positions (N, 2)."""
-        self.poses = (stamp_ns, positions)
-        return self.try_act(now)
+        return self.on_half(self.poses, stamp_ns, positions, now)
 
-    def on_asked(self, stamp_ns: int, agents) -> list:
-        """A decision request: the agents asked to decide on the state stamped `stamp_ns`."""
+    def on_half(self, halves: collections.OrderedDict, stamp_ns: int, value,
+                now: float) -> list:
+        """Keep one half of the state stamped `stamp_ns`; act once both halves are in. The
+        halves of older states still unpaired then are dropped (they would be stale)."""
+        halves[stamp_ns] = value
+        halves.move_to_end(stamp_ns)
+        while len(halves) > MAX_HALVES:
+            halves.popitem(last=False)
+        if stamp_ns not in self.objects or stamp_ns not in self.poses:
+            return []                               # the other half of the state is coming
+        (objects, run), positions = self.objects.pop(stamp_ns), self.poses.pop(stamp_ns)
+        for kept in (self.objects, self.poses):     # each pair is used once
+            for older in [s for s in kept if s < stamp_ns]:
+                del kept[older]
+        return self.try_act(stamp_ns, objects, positions, run, now)
+
+    def on_asked(self, stamp_ns: int, agents, now: float) -> list:
+        """A decision request: the agents asked to decide on the state stamped `stamp_ns`. A
+        state that came before it (held) is taken up now."""
         self.asked[int(stamp_ns)] = frozenset(int(a) for a in agents)
         while len(self.asked) > MAX_REQUESTS:
             self.asked.popitem(last=False)
-        return []
+        held = self.unrequested.pop(int(stamp_ns), None)
+        return [] if held is None else self.try_act(int(stamp_ns), *held, now)
 
-    def try_act(self, now: float) -> list:
-        if self.objects is None or self.poses is None or self.shape is None:
+    def try_act(self, stamp: int, objects, positions, run, now: float) -> list:
+        if self.shape is None:
             return []
-        stamp, positions = self.poses
-        if stamp != self.objects[0]:
-            return []                               # the other half of the state is coming
-        objects, run = self.objects[1], self.objects[2]
-        self.objects = self.poses = None            # each pair is used once
         last = self.last_answered.get(run, -1)
         if stamp < last:
             return limited(self.counters, 'stale_state', (
@@ -130,6 +146,13 @@ class PolicyProtocol:
             self.counters['goal_resent'] += 1
             return [Resend(stamp)]
         asked = self.asked.get(stamp)
+        if asked is None and self.asked:
+            # requests come (fleet_bridge), this one not yet: topics are not ordered with each
+            # other, so hold the state until its request says whether this agent is asked
+            self.unrequested[stamp] = (objects, positions, run)
+            while len(self.unrequested) > MAX_HALVES:
+                self.unrequested.popitem(last=False)
+            return []
         if asked is not None and self.agent not in asked:
             self.counters['not_asked'] += 1       # the robot is driving: no decision wanted
             return []

@@ -354,14 +354,35 @@ def pose_array_to_positions(msg: PoseArray, info: MapMetaData,
     """(N, 2) int64 cells of an /agents/poses message; each pose must lie inside the grid."""
     if n_agents is not None and len(msg.poses) != n_agents:
         raise ConversionError(f'/agents/poses has {len(msg.poses)} poses: expected {n_agents}')
-    out = np.empty((len(msg.poses), 2), dtype=np.int64)
-    for i, pose in enumerate(msg.poses):
-        x, y = point_to_cell(pose.position.x, pose.position.y, info)
-        if not (0 <= x < info.width and 0 <= y < info.height):
-            raise ConversionError(f'/agents/poses[{i}] at cell ({x}, {y}): outside the '
-                                  f'{info.width} x {info.height} map')
-        out[i] = (x, y)
-    return out
+    xy = np.array([(pose.position.x, pose.position.y) for pose in msg.poses],
+                  dtype=np.float64).reshape(-1, 2)
+    return points_to_positions(xy, info)
+
+
+def points_to_positions(xy: np.ndarray, info: MapMetaData) -> np.ndarray:
+    """(N, 2) int64 cells of the map-frame points xy (N, 2) of /agents/poses (its poses read
+    from their bytes: ros/cdr.py), as point_to_cell computes them; each must lie inside the
+    grid."""
+    xy = np.asarray(xy, dtype=np.float64)
+    finite = np.isfinite(xy).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise ConversionError(f'/agents/poses[{i}]: point ({xy[i, 0]!r}, {xy[i, 1]!r}) is '
+                              'not finite')
+    origin = np.array([info.origin.position.x, info.origin.position.y])
+    cells = np.floor((xy - origin) / info.resolution).astype(np.int64)
+    inside = ((cells >= 0) & (cells < (info.width, info.height))).all(axis=1)
+    if not inside.all():
+        i = int(np.argmin(inside))
+        raise ConversionError(f'/agents/poses[{i}] at cell ({cells[i, 0]}, {cells[i, 1]}): '
+                              f'outside the {info.width} x {info.height} map')
+    return cells
+
+
+def positions_to_points(positions: np.ndarray, info: MapMetaData) -> np.ndarray:
+    """(N, 2) float64 map-frame centres of the cells positions (N, 2), as cell_to_point."""
+    origin = np.array([info.origin.position.x, info.origin.position.y])
+    return origin + (np.asarray(positions, dtype=np.float64) + 0.5) * info.resolution
 
 
 def goal_to_msg(cell: Iterable[int], info: MapMetaData, stamp: Time,

@@ -48,7 +48,7 @@ from sfda_ros.core.world import load_world, WorldError
 from sfda_ros.msg import DecisionRequest, FleetStatus, RobotStatus
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
-from sfda_ros.ros.cdr import pose_from_cdr, UnknownEncoding
+from sfda_ros.ros.cdr import pose_array_to_cdr, pose_from_cdr, UnknownEncoding
 from sfda_ros.ros.intake import accept_dc, report_unknown_agents, subscribe_any_durability
 from sfda_ros.ros.logs import log_limited
 from sfda_ros.ros.parameters import check, declare, ParameterError
@@ -110,7 +110,7 @@ class FleetBridge(Node):
         self.pub_poses = self.create_publisher(PoseArray, 'agents/poses', qos.STATE)
         self.pub_status = self.create_publisher(FleetStatus, 'fleet/status', qos.STATE)
         self.pub_asking = self.create_publisher(DecisionRequest, cv.ASKING_TOPIC.lstrip('/'),
-                                                qos.STATE)
+                                                qos.REQUESTS)
         # QoS warnings on the first robot's endpoints only (qos.endpoint_events: each handler
         # costs every wake-up of the executor)
         self.pub_goal = [self.create_publisher(PoseStamped, r.goal_topic, qos.STATE,
@@ -333,8 +333,10 @@ class FleetBridge(Node):
         self.pub_asking.publish(cv.decision_request_msg(stamp_ns, self.tracker.waiting(now)))
         self.pub_objects.publish(cv.objects_to_msg(self.tracker.objects, self.info, stamp,
                                                    self.frame))
-        self.pub_poses.publish(cv.positions_to_pose_array(self.tracker.positions(), self.info,
-                                                          stamp, self.frame))
+        # the PoseArray's bytes written at once (ros/cdr.py), not a Python Pose per robot
+        self.pub_poses.publish(pose_array_to_cdr(
+            stamp.sec, stamp.nanosec, self.frame,
+            cv.positions_to_points(self.tracker.positions(), self.info)))
         self.tracker.on_state(stamp_ns, now)
         self.counters['states'] += 1
 

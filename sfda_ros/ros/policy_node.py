@@ -23,6 +23,7 @@ rule.
 from __future__ import annotations
 
 import argparse
+import collections
 import functools
 import os
 import sys
@@ -30,10 +31,12 @@ import time
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 
 from sfda_ros.core.baselines import SCRIPTED_POLICIES
 from sfda_ros.core.brains import checkpoint_brain, ModelBrain, ScriptedBrain, TeamBatch
@@ -42,11 +45,13 @@ from sfda_ros.core.config import GameConfig
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.guards import Execution, NODE_EXECUTION
-from sfda_ros.core.policy_protocol import Decide, PolicyProtocol, Resend
+from sfda_ros.core.policy_protocol import Decide, MAX_HALVES, MAX_REQUESTS, PolicyProtocol
+from sfda_ros.core.policy_protocol import Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.msg import DecisionRequest
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
+from sfda_ros.ros.cdr import pose_array_from_cdr, UnknownEncoding
 from sfda_ros.ros.conversions import ASKING_TOPIC
 from sfda_ros.ros.intake import (accept_dc, agent_id_from_namespace, convert_or_log,
                                  subscribe_any_durability, take_up_backlog)
@@ -160,7 +165,7 @@ class PolicyNode(Node):
                                  event_callbacks=events)
         if subscribe_state:
             # the request first: an executor takes what is ready in the order of creation
-            self.create_subscription(DecisionRequest, ASKING_TOPIC, self.on_asked, qos.STATE)
+            self.create_subscription(DecisionRequest, ASKING_TOPIC, self.on_asked, qos.REQUESTS)
             self.create_subscription(OccupancyGrid, '/objects', self.on_objects, qos.STATE)
             self.create_subscription(PoseArray, '/agents/poses', self.on_poses, qos.STATE)
         self.wait_timer = self.create_timer(0.1, self.on_wait_timer)
@@ -305,32 +310,35 @@ class PolicyNode(Node):
 
     # -- state -----------------------------------------------------------------------------
 
-    def on_objects(self, msg: OccupancyGrid, converted=None) -> None:
-        """A state's objects; `converted`: (objects,) already converted against an info of
-        the same grid (share_state converts once for the composed nodes)."""
+    def on_objects(self, msg: OccupancyGrid) -> None:
+        """A state's objects (this node's own subscription)."""
         if self.info is None:
             return
-        objects = converted[0] if converted is not None else convert_or_log(
-            self, 'bad_state', '/objects', cv.msg_to_objects, msg, self.info)
-        if objects is None:
-            return
-        self.emit(self.protocol.on_objects(cv.stamp_to_ns(msg.header.stamp), objects,
-                                           cv.run_of(msg.info), time.monotonic()))
+        objects = convert_or_log(self, 'bad_state', '/objects', cv.msg_to_objects, msg,
+                                 self.info)
+        if objects is not None:
+            self.take_objects(cv.stamp_to_ns(msg.header.stamp), objects, cv.run_of(msg.info))
 
-    def on_poses(self, msg: PoseArray, converted=None) -> None:
-        """A state's poses; `converted` as in on_objects."""
+    def take_objects(self, stamp_ns: int, objects, run) -> None:
+        """A state's objects (X, Y) bool, converted for this node's grid; `run`: the sim run."""
+        self.emit(self.protocol.on_objects(stamp_ns, objects, run, time.monotonic()))
+
+    def on_poses(self, msg: PoseArray) -> None:
+        """A state's poses (this node's own subscription)."""
         if self.info is None:
             return
-        positions = converted[0] if converted is not None else convert_or_log(
-            self, 'bad_state', '/agents/poses', cv.pose_array_to_positions, msg, self.info)
-        if positions is None:
-            return
-        self.emit(self.protocol.on_poses(cv.stamp_to_ns(msg.header.stamp), positions,
-                                         time.monotonic()))
+        positions = convert_or_log(self, 'bad_state', '/agents/poses',
+                                   cv.pose_array_to_positions, msg, self.info)
+        if positions is not None:
+            self.take_poses(cv.stamp_to_ns(msg.header.stamp), positions)
+
+    def take_poses(self, stamp_ns: int, positions) -> None:
+        """A state's positions (N, 2), converted for this node's grid."""
+        self.emit(self.protocol.on_poses(stamp_ns, positions, time.monotonic()))
 
     def on_asked(self, msg) -> None:
         """fleet_bridge's decision request: which agents the next state asks."""
-        self.emit(self.protocol.on_asked(*cv.msg_to_decision_request(msg)))
+        self.emit(self.protocol.on_asked(*cv.msg_to_decision_request(msg), time.monotonic()))
 
     def on_wait_timer(self) -> None:
         now = time.monotonic()
@@ -377,42 +385,80 @@ def grid_key(info):
 
 def share_state(nodes) -> None:
     """One /objects, /agents/poses and /fleet/asking subscription (on the first node) feeding
-    every composed node: each state is taken and deserialised once per process instead of once
-    per node (with 16 agents that was most of a state's CPU: rclpy takes and builds every
-    Pose), and converted to arrays once for the nodes that share a grid (with 64 robots the
-    per-node conversion of the poses was the next cost). Once every node has taken a state,
-    the team batch decides at once: the nodes not asked, or still waiting for their DC, are
-    not waited for."""
+    every composed node: each state is taken once per process instead of once per node (with
+    16 agents that was most of a state's CPU: rclpy takes and builds every Pose), /agents/poses
+    read from its bytes (ros/cdr.py: no Python Pose per robot), and converted to arrays once
+    for the nodes that share a grid. A state with a decision request goes to the nodes it asks
+    only, so it costs the process its deciding agents, not the team; a state without one (the
+    sim's: no request ever came) goes to every node, and once requests come a state that comes
+    before its request is held until it does. Once the nodes have taken a state, the team
+    batch decides at once: the nodes still waiting for their DC are not waited for."""
     host = nodes[0]
+    by_agent = {node.agent: node for node in nodes}
+    requests = collections.OrderedDict()        # stamp ns -> the composed nodes it asks
+    held = collections.OrderedDict()            # (stamp ns, topic) -> a half before its request
 
-    def deliver(msg, handler, convert, what):
+    def deliver(stamp, what, convert, receivers):
+        """convert(info): the half for a node of that grid (ConversionError: one line)."""
         converted = {}
-        for node in nodes:
+        for node in receivers:
             if node.info is None:
                 continue
             key = grid_key(node.info)
             if key not in converted:
-                value = convert_or_log(node, 'bad_state', what, convert, msg, node.info)
-                converted[key] = (value,) if value is not None else None
+                converted[key] = convert_or_log(node, 'bad_state', what, convert, node.info)
             if converted[key] is not None:
-                handler(node)(msg, converted[key])
+                if what == '/objects':
+                    node.take_objects(stamp, *converted[key])
+                else:
+                    node.take_poses(stamp, converted[key])
         if host.batch is not None:
             host.batch.decide()
 
+    def on_half(stamp, what, convert):
+        if stamp in requests or not requests:           # no request ever: the sim's states
+            deliver(stamp, what, convert, requests.get(stamp, nodes))
+            return
+        # the bridge's, before its request (topics are not ordered with each other): held
+        held[(stamp, what)] = convert
+        while len(held) > 2 * MAX_HALVES:
+            held.popitem(last=False)
+
+    def on_objects(msg):
+        on_half(cv.stamp_to_ns(msg.header.stamp), '/objects',
+                lambda info: (cv.msg_to_objects(msg, info), cv.run_of(msg.info)))
+
+    def on_raw_poses(data):
+        try:
+            try:
+                sec, nanosec, _frame, xy = pose_array_from_cdr(data)
+            except UnknownEncoding:
+                msg = deserialize_message(data, PoseArray)
+                sec, nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+                xy = np.array([(p.position.x, p.position.y) for p in msg.poses],
+                              dtype=np.float64).reshape(-1, 2)
+        except Exception as exc:  # noqa: BLE001 - unreadable bytes: one line, not a dead node
+            log_limited(host, 'bad_state', f'rejected /agents/poses: unreadable ({exc})')
+            return
+        on_half(sec * 1_000_000_000 + nanosec, '/agents/poses',
+                lambda info: cv.points_to_positions(xy, info))
+
     def on_asked(msg):
-        for node in nodes:
+        stamp, agents = cv.msg_to_decision_request(msg)
+        asked = [by_agent[a] for a in sorted(agents) if a in by_agent]
+        requests[stamp] = asked
+        while len(requests) > MAX_REQUESTS:
+            requests.popitem(last=False)
+        for node in asked:
             node.on_asked(msg)
+        for what in ('/objects', '/agents/poses'):
+            convert = held.pop((stamp, what), None)
+            if convert is not None:
+                deliver(stamp, what, convert, asked)
     # the request first: an executor takes what is ready in the order of creation
-    host.create_subscription(DecisionRequest, ASKING_TOPIC, on_asked, qos.STATE)
-    host.create_subscription(
-        OccupancyGrid, '/objects',
-        lambda msg: deliver(msg, lambda n: n.on_objects, cv.msg_to_objects, '/objects'),
-        qos.STATE)
-    host.create_subscription(
-        PoseArray, '/agents/poses',
-        lambda msg: deliver(msg, lambda n: n.on_poses, cv.pose_array_to_positions,
-                            '/agents/poses'),
-        qos.STATE)
+    host.create_subscription(DecisionRequest, ASKING_TOPIC, on_asked, qos.REQUESTS)
+    host.create_subscription(OccupancyGrid, '/objects', on_objects, qos.STATE)
+    host.create_subscription(PoseArray, '/agents/poses', on_raw_poses, qos.STATE, raw=True)
 
 
 def main(args=None):

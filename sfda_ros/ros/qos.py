@@ -31,6 +31,16 @@ STATE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# /fleet/asking: the decision requests, one just before each state. Deeper than the states: a
+# reader that falls behind loses old states, and then their requests last (with the states'
+# depth, a state whose request was lost was answered by every agent, the sim's case).
+REQUESTS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=32,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # /sim/episode: summaries are rare; the last 100 stay available to a reader that joins late
 # (transient local), so a slow discovery never loses an episode.
 EPISODE = QoSProfile(

@@ -143,9 +143,11 @@ def test_team_batch_leaves_a_late_member_out_and_runs_on_its_timer():
     (delay, run), = timers
     assert delay == 0.02
     run()
-    want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(2)]
-    assert [node.action for node in members] == want + [None]
+    want = [solo[i].act(i, WORLD.walls, objects, positions, dc, adc) for i in range(3)]
+    assert [node.action for node in members] == want[:2] + [None]
     assert timers == []                        # cancelled once it ran
+    # the late member then acts alone, as its separate twin: the batch drew no taus for it
+    assert members[2].brain.act(2, WORLD.walls, objects, positions, dc, adc) == want[2]
 
 
 def test_team_batch_refuses_mixed_brains():
@@ -283,10 +285,9 @@ def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, me
         want = [solo[i].act(i, WORLD.walls, objects, positions, dcs[i], adcs[i])
                 for i in range(len(members))]
         assert [node.action for node in members] == want
-        if len(members) < 4:        # the late one acts alone; the batch drew its taus too
+        if len(members) < 4:        # the late one acts alone, as a separate node would
             late = batched[3]
             late.action = late.brain.act(3, WORLD.walls, objects, positions, dcs[3], adcs[3])
-            solo[3].taus()
             assert late.action == solo[3].act(3, WORLD.walls, objects, positions, dcs[3],
                                               adcs[3])
             want.append(late.action)

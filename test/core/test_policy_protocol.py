@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sfda_ros.core.policy_protocol import Decide, MAX_RUNS, PolicyProtocol, Resend
+from sfda_ros.core.policy_protocol import Decide, MAX_HALVES, MAX_RUNS, PolicyProtocol, Resend
 from sfda_ros.core.protocol import Log
 
 SHAPE = (9, 7)
@@ -44,6 +44,24 @@ def test_a_state_is_decided_once_both_halves_with_the_same_stamp_are_in():
     assert 'first state' in logs(out)[0]
     decide = [o for o in out if isinstance(o, Decide)][0]
     assert decide.dc.all() and decide.positions is POSITIONS
+
+
+def test_halves_of_two_states_taken_interleaved_still_pair():
+    """Under load an executor takes /objects of the next state before /agents/poses of this
+    one: both states are decided, each once, and a late half of an older one is stale."""
+    policy = ready()
+    assert policy.on_objects(100, OBJECTS, SIM_A, 0.0) == []
+    assert policy.on_objects(200, OBJECTS, SIM_A, 0.0) == []
+    assert decisions(policy.on_poses(100, POSITIONS, 0.0)) == [100]
+    assert decisions(policy.on_poses(200, POSITIONS, 0.0)) == [200]
+    assert policy.on_objects(300, OBJECTS, SIM_A, 0.0) == []
+    assert policy.on_objects(400, OBJECTS, SIM_A, 0.0) == []
+    assert decisions(policy.on_poses(400, POSITIONS, 0.0)) == [400]
+    assert policy.on_poses(300, POSITIONS, 0.0) == []     # its objects went with state 400
+    assert list(policy.poses) == [300] and not policy.objects
+    for stamp in range(1000, 1000 + MAX_HALVES):          # halves never paired age out
+        policy.on_poses(stamp, POSITIONS, 0.0)
+    assert 300 not in policy.poses and len(policy.poses) == MAX_HALVES
 
 
 def test_nothing_is_decided_before_the_map():
@@ -140,13 +158,27 @@ def test_an_agent_outside_the_team_is_reported_rate_limited_and_never_decides():
 
 def test_a_state_the_request_does_not_ask_this_agent_for_is_skipped():
     """fleet_bridge's /fleet/asking: agent 1 is asked about state 100, agent 0 is not; a
-    state without a request (the sim's) is decided by every agent."""
+    state without a request (the sim's: no request ever came) is decided by every agent."""
+    assert decisions(state(ready(agent=0), 50)) == [50]      # the sim's states
     zero, one = ready(agent=0), ready(agent=1)
     for policy in (zero, one):
-        assert policy.on_asked(100, [1]) == []
+        assert policy.on_asked(100, [1], 0.0) == []
     assert decisions(state(zero, 100)) == []
     assert zero.counters['not_asked'] == 1
     assert decisions(state(one, 100)) == [100]
-    assert decisions(state(zero, 200)) == [200]             # no request for 200
-    zero.on_asked(300, [0, 1])
+    zero.on_asked(300, [0, 1], 0.0)
     assert decisions(state(zero, 300)) == [300]
+
+
+def test_once_requests_come_a_state_before_its_request_waits_for_it():
+    """Topics are not ordered with each other: the state stamped 200 comes before its
+    request. It is held, then decided when the request asks this agent, or dropped when it
+    does not."""
+    zero = ready(agent=0)
+    zero.on_asked(100, [0], 0.0)
+    assert decisions(state(zero, 100)) == [100]
+    assert decisions(state(zero, 200)) == []                  # held: no request yet
+    assert decisions(zero.on_asked(200, [0, 1], 0.1)) == [200]
+    assert decisions(state(zero, 300)) == []
+    assert zero.on_asked(300, [1], 0.2) == [] and zero.counters['not_asked'] == 1
+    assert not zero.unrequested

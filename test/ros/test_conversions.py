@@ -152,6 +152,26 @@ def test_pose_array_cell_centres_and_back():
         cv.pose_array_to_positions(msg, inf)
 
 
+def test_points_to_positions_is_point_to_cell_for_every_point():
+    """The vectorized cells of /agents/poses read from its bytes are point_to_cell's, on cell
+    edges and with an origin that is no multiple of the resolution too."""
+    inf = info(resolution=0.3, origin=(-1.1, 0.7))
+    rng = np.random.default_rng(0)
+    xy = np.concatenate([rng.uniform(-1.1, 13.0, (200, 2)),
+                         cv.positions_to_points(rng.integers(0, 24, (50, 2)), inf) - 0.15,
+                         [[-1.1, 0.7], [13.3999, 0.7 + 0.3 * 24 - 1e-9]]])
+    want = np.array([cv.point_to_cell(x, y, inf) for x, y in xy])
+    inside = ((want >= 0) & (want < (inf.width, inf.height))).all(axis=1)
+    np.testing.assert_array_equal(cv.points_to_positions(xy[inside], inf), want[inside])
+    centres = cv.positions_to_points([[3, 4], [0, 0]], inf)
+    assert centres.tolist() == [list(cv.cell_to_point(3, 4, inf)),
+                                list(cv.cell_to_point(0, 0, inf))]
+    with pytest.raises(cv.ConversionError, match=r'poses\[1\] at cell .*outside'):
+        cv.points_to_positions(np.array([[0.0, 1.0], [50.0, 1.0]]), inf)
+    with pytest.raises(cv.ConversionError, match=r'poses\[0\].*not finite'):
+        cv.points_to_positions(np.array([[np.nan, 1.0]]), inf)
+
+
 def test_goal_round_trip_and_frame_check():
     inf = info(resolution=2.0, origin=(1.0, 1.0))
     stamp = cv.ns_to_stamp(cv.step_to_ns(7, 0.1))

@@ -2,6 +2,7 @@
 
 import json
 
+from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import pytest
@@ -365,3 +366,52 @@ def test_publish_saliency_gives_a_map_per_stream_stamped_like_the_goal(ros):
         grid = cv.msg_to_grid(maps[s][0])
         assert grid.shape == SHAPE and grid.min() >= 0 and grid.max() == 100, s
         assert cv.stamp_to_ns(maps[s][0].header.stamp) in goal_stamps, s
+
+
+def test_composed_policies_answer_only_the_asked_agents_and_wait_for_a_late_request(ros):
+    """/fleet/asking and a state travel on different topics, which DDS does not order with
+    each other: a state that comes before its request waits for it; then only the agents it
+    asks answer, whichever came first. The poses are read from their bytes (ros/cdr.py)."""
+    from geometry_msgs.msg import PoseStamped
+    from sfda_ros.msg import DecisionRequest
+    node = ros.node
+    info = cv.make_info(SHAPE)
+    node.create_publisher(OccupancyGrid, '/map', qos.LATCHED).publish(
+        cv.walls_to_msg(WORLD.walls, info))
+    dcs = [node.create_publisher(OccupancyGrid, f'/agent_{k}/dc', qos.LATCHED)
+           for k in range(3)]
+    for pub in dcs:
+        pub.publish(cv.dc_to_msg(np.ones(SHAPE, bool), info))
+    answers = []
+    for k in range(3):
+        node.create_subscription(
+            PoseStamped, f'/agent_{k}/goal_pose',
+            lambda msg, k=k: answers.append((k, cv.stamp_to_ns(msg.header.stamp))), qos.STATE)
+    asking = node.create_publisher(DecisionRequest, cv.ASKING_TOPIC, qos.REQUESTS)
+    objects = node.create_publisher(OccupancyGrid, '/objects', qos.STATE)
+    poses = node.create_publisher(PoseArray, '/agents/poses', qos.STATE)
+    policies = ros.start('policy_node', extra=['--agents', '0,1,2'], params={'policy': 'greedy'})
+    assert ros.spin_until(lambda: all(p.get_subscription_count() for p in
+                                      (asking, objects, poses, *dcs)), 30), policies.output()
+    assert policies.wait_for_output('/map', 20), policies.output()
+    run_info = cv.copy_info(info)
+    positions = WORLD.start_cells[:3]
+
+    def state(stamp_ns):
+        stamp = cv.ns_to_stamp(stamp_ns)
+        objects.publish(cv.objects_to_msg(np.zeros(SHAPE, bool), run_info, stamp))
+        poses.publish(cv.positions_to_pose_array(positions, info, stamp))
+
+    asking.publish(cv.decision_request_msg(1_000, [0, 1, 2]))      # requests come from now on
+    state(1_000)
+    assert ros.spin_until(lambda: len(answers) == 3, 30), (answers, policies.output())
+    state(2_000)                                 # before its request: held, nobody answers
+    ros.spin_for(0.5)
+    assert len(answers) == 3, answers
+    asking.publish(cv.decision_request_msg(2_000, [1]))
+    assert ros.spin_until(lambda: (1, 2_000) in answers, 20), (answers, policies.output())
+    asking.publish(cv.decision_request_msg(3_000, [0, 2]))         # the request first
+    state(3_000)
+    assert ros.spin_until(lambda: {(0, 3_000), (2, 3_000)} <= set(answers), 20), answers
+    ros.spin_for(0.3)
+    assert sorted(answers[3:]) == [(0, 3_000), (1, 2_000), (2, 3_000)], answers
