@@ -8,7 +8,7 @@ and says so once.
 A pair is used once: the two halves of a re-sent state give one `Resend`, not two.
 A state that a decision request (`on_asked`: fleet_bridge's /fleet/asking) says this agent is
 not asked to answer is skipped; states without a request (the sim's) are answered by every
-agent. Once requests come, a state whose request has not come yet is held until it does (DDS
+agent. While requests come, a state whose request has not come yet is held until it does (DDS
 does not order one topic's messages with another's).
 The policy node (sfda_ros.ros.policy_node) converts messages, calls the event methods with the
 wall time (`now`, monotonic seconds) and carries out the outputs: `Decide` (run the brain,
@@ -30,6 +30,10 @@ MAX_RUNS = 8
 """Sim runs remembered (their last answered stamp); older ones are forgotten."""
 MAX_REQUESTS = 16
 """Decision requests remembered (by stamp); a state comes right after its request."""
+REQUESTS_FRESH_S = 2.0
+"""A state without its request is held for it only while requests came within this many
+seconds (fleet_bridge sends one before every state; the sim sends none, so a bridge given way
+to a sim does not leave the policies holding every state)."""
 MAX_HALVES = 8
 """Unpaired halves of states kept per topic (by stamp): under load an executor may take the
 next state's /objects before this one's /agents/poses."""
@@ -83,6 +87,7 @@ class PolicyProtocol:
         self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions)
         self.asked = collections.OrderedDict()   # stamp_ns -> agents asked to decide
         self.unrequested = collections.OrderedDict()    # stamp_ns -> a state before its request
+        self.request_at = -float('inf')        # when the last decision request came
         self.said = set()
 
     # -- latched inputs --------------------------------------------------------------------
@@ -129,6 +134,7 @@ class PolicyProtocol:
         """A decision request: the agents asked to decide on the state stamped `stamp_ns`. A
         state that came before it (held) is taken up now."""
         self.asked[int(stamp_ns)] = frozenset(int(a) for a in agents)
+        self.request_at = now
         while len(self.asked) > MAX_REQUESTS:
             self.asked.popitem(last=False)
         held = self.unrequested.pop(int(stamp_ns), None)
@@ -146,7 +152,7 @@ class PolicyProtocol:
             self.counters['goal_resent'] += 1
             return [Resend(stamp)]
         asked = self.asked.get(stamp)
-        if asked is None and self.asked:
+        if asked is None and now - self.request_at <= REQUESTS_FRESH_S:
             # requests come (fleet_bridge), this one not yet: topics are not ordered with each
             # other, so hold the state until its request says whether this agent is asked
             self.unrequested[stamp] = (objects, positions, run)
@@ -156,6 +162,8 @@ class PolicyProtocol:
         if asked is not None and self.agent not in asked:
             self.counters['not_asked'] += 1       # the robot is driving: no decision wanted
             return []
+        for older in [s for s in self.unrequested if s < stamp]:
+            del self.unrequested[older]             # its request would find it stale
         out = []
         if not self.last_answered:
             out.append(Log('info', f'first state ({stamp * 1e-9:.3f} s) received'))

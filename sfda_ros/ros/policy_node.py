@@ -46,7 +46,7 @@ from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
 from sfda_ros.core.guards import Execution, NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, MAX_HALVES, MAX_REQUESTS, PolicyProtocol
-from sfda_ros.core.policy_protocol import Resend
+from sfda_ros.core.policy_protocol import REQUESTS_FRESH_S, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
 from sfda_ros.msg import DecisionRequest
 from sfda_ros.ros import conversions as cv
@@ -390,13 +390,15 @@ def share_state(nodes) -> None:
     read from its bytes (ros/cdr.py: no Python Pose per robot), and converted to arrays once
     for the nodes that share a grid. A state with a decision request goes to the nodes it asks
     only, so it costs the process its deciding agents, not the team; a state without one (the
-    sim's: no request ever came) goes to every node, and once requests come a state that comes
-    before its request is held until it does. Once the nodes have taken a state, the team
-    batch decides at once: the nodes still waiting for their DC are not waited for."""
+    sim's: no request came in the last REQUESTS_FRESH_S) goes to every node, and while requests
+    come a state that comes before its request is held until it does. Once the nodes have
+    taken a state, the team batch decides at once: the nodes still waiting for their DC are not
+    waited for."""
     host = nodes[0]
     by_agent = {node.agent: node for node in nodes}
     requests = collections.OrderedDict()        # stamp ns -> the composed nodes it asks
     held = collections.OrderedDict()            # (stamp ns, topic) -> a half before its request
+    request_at = [-float('inf')]                # when the last request came (monotonic s)
 
     def deliver(stamp, what, convert, receivers):
         """convert(info): the half for a node of that grid (ConversionError: one line)."""
@@ -416,8 +418,8 @@ def share_state(nodes) -> None:
             host.batch.decide()
 
     def on_half(stamp, what, convert):
-        if stamp in requests or not requests:           # no request ever: the sim's states
-            deliver(stamp, what, convert, requests.get(stamp, nodes))
+        if stamp in requests or time.monotonic() - request_at[0] > REQUESTS_FRESH_S:
+            deliver(stamp, what, convert, requests.get(stamp, nodes))   # no request: the sim's
             return
         # the bridge's, before its request (topics are not ordered with each other): held
         held[(stamp, what)] = convert
@@ -445,6 +447,7 @@ def share_state(nodes) -> None:
 
     def on_asked(msg):
         stamp, agents = cv.msg_to_decision_request(msg)
+        request_at[0] = time.monotonic()
         asked = [by_agent[a] for a in sorted(agents) if a in by_agent]
         requests[stamp] = asked
         while len(requests) > MAX_REQUESTS:

@@ -3,6 +3,7 @@
 import numpy as np
 
 from sfda_ros.core.policy_protocol import Decide, MAX_HALVES, MAX_RUNS, PolicyProtocol, Resend
+from sfda_ros.core.policy_protocol import REQUESTS_FRESH_S
 from sfda_ros.core.protocol import Log
 
 SHAPE = (9, 7)
@@ -177,8 +178,10 @@ def test_once_requests_come_a_state_before_its_request_waits_for_it():
     zero = ready(agent=0)
     zero.on_asked(100, [0], 0.0)
     assert decisions(state(zero, 100)) == [100]
-    assert decisions(state(zero, 200)) == []                  # held: no request yet
+    assert decisions(state(zero, 200, now=0.1)) == []         # held: no request yet
     assert decisions(zero.on_asked(200, [0, 1], 0.1)) == [200]
-    assert decisions(state(zero, 300)) == []
+    assert decisions(state(zero, 300, now=0.2)) == []
     assert zero.on_asked(300, [1], 0.2) == [] and zero.counters['not_asked'] == 1
     assert not zero.unrequested
+    # the requests stop (a sim in the bridge's place): after REQUESTS_FRESH_S states go on
+    assert decisions(state(zero, 400, now=0.2 + REQUESTS_FRESH_S + 0.1)) == [400]

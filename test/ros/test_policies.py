@@ -393,7 +393,8 @@ def test_composed_policies_answer_only_the_asked_agents_and_wait_for_a_late_requ
     policies = ros.start('policy_node', extra=['--agents', '0,1,2'], params={'policy': 'greedy'})
     assert ros.spin_until(lambda: all(p.get_subscription_count() for p in
                                       (asking, objects, poses, *dcs)), 30), policies.output()
-    assert policies.wait_for_output('/map', 20), policies.output()
+    assert ros.spin_until(lambda: policies.output().count('/map 49 x 25 received') == 3,
+                          20), policies.output()         # every node has its map
     run_info = cv.copy_info(info)
     positions = WORLD.start_cells[:3]
 
@@ -402,7 +403,10 @@ def test_composed_policies_answer_only_the_asked_agents_and_wait_for_a_late_requ
         objects.publish(cv.objects_to_msg(np.zeros(SHAPE, bool), run_info, stamp))
         poses.publish(cv.positions_to_pose_array(positions, info, stamp))
 
-    asking.publish(cv.decision_request_msg(1_000, [0, 1, 2]))      # requests come from now on
+    # requests come from now on, as from the bridge (one before every state; here also an
+    # empty one every 0.2 s, so they keep coming however slowly the test runs)
+    node.create_timer(0.2, lambda: asking.publish(cv.decision_request_msg(1, [])))
+    asking.publish(cv.decision_request_msg(1_000, [0, 1, 2]))
     state(1_000)
     assert ros.spin_until(lambda: len(answers) == 3, 30), (answers, policies.output())
     state(2_000)                                 # before its request: held, nobody answers
