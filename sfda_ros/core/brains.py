@@ -72,10 +72,9 @@ class ModelBrain:
 
     def __init__(self, net, config, seed: int, device: str):
         import torch
-        from sfda_ros.core.model import ConditionalCache
         self.torch = torch
         self.net = net.to(device).eval()
-        self.cache = ConditionalCache(self.net)
+        self._cache = None
         self.config = config
         self.device = device
         self.needs_adc = net.kind == 'sfda7'
@@ -89,6 +88,19 @@ class ModelBrain:
         self.guards = None          # core.guards.Guards of this agent, when any is enabled
         self.seen = None            # core.observation.SeenMemory (networks with a memory)
         self.last_inputs = None     # (position, DC, ADC, memory, walls) of the last decision
+
+    @property
+    def cache(self):
+        """The network's ConditionalCache, built at its first use: composed nodes decide in
+        TeamBatch's, and building one (a table of every cell) took 0.12 s a node at start-up."""
+        if self._cache is None:
+            from sfda_ros.core.model import ConditionalCache
+            self._cache = ConditionalCache(self.net)
+        return self._cache
+
+    @cache.setter
+    def cache(self, cache) -> None:
+        self._cache = cache
 
     def enable_loop_guard(self, memory: int) -> None:
         self.set_execution(dataclasses.replace(self.execution, loop_guard=True,
@@ -246,8 +258,8 @@ class TeamBatch:
         from sfda_ros.core.model import ConditionalCache, SfdaNet
         first = brains[0].net
         states = [b.net.state_dict() for b in brains]
-        self.shared = all(all(torch.equal(s[k], states[0][k]) for k in states[0])
-                          for s in states[1:])
+        self.shared = all(b.net is first for b in brains) or all(
+            all(torch.equal(s[k], states[0][k]) for k in states[0]) for s in states[1:])
         if self.shared:
             self.cache = ConditionalCache(first)
             return True
@@ -370,6 +382,11 @@ def untrained_brain(kind: str, n_agents: int, grid_shape, agent: int, seed: int,
     return ModelBrain(net, config, seed + agent, device)
 
 
+LOADED: dict = {}
+"""(real path, mtime, size, device) -> load_policy's (config, nets): the brains of one file in a
+process (128 composed nodes) share its networks, which a brain only reads."""
+
+
 def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
     """The network of a checkpoint for `agent`; CheckpointError names the file and the problem."""
     if not path:
@@ -377,14 +394,18 @@ def checkpoint_brain(path: str, agent: int, grid_shape, seed: int, device: str):
                               'shipped policy in models/')
     if not os.path.isfile(path):
         raise CheckpointError(f'checkpoint {path!r} does not exist')
-    from sfda_ros.core.checkpoint import load_policy
-    try:
-        config, nets = load_policy(path, device)
-    except CheckpointError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any loader failure is reported with the file
-        raise CheckpointError(f'checkpoint {path!r} cannot be loaded: '
-                              f'{type(exc).__name__}: {exc}') from exc
+    stat = os.stat(path)
+    key = (os.path.realpath(path), stat.st_mtime_ns, stat.st_size, device)
+    if key not in LOADED:       # composed nodes share one file's networks (read-only)
+        from sfda_ros.core.checkpoint import load_policy
+        try:
+            LOADED[key] = load_policy(path, device)
+        except CheckpointError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any loader failure is reported with the file
+            raise CheckpointError(f'checkpoint {path!r} cannot be loaded: '
+                                  f'{type(exc).__name__}: {exc}') from exc
+    config, nets = LOADED[key]
     if config.learner.shared_params:
         net = nets[0]                   # one network for every agent, of any team size
     elif agent < len(nets):

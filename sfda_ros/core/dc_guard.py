@@ -136,16 +136,29 @@ def connected_area(area: np.ndarray, walls: np.ndarray) -> np.ndarray:
     return out
 
 
+MAPS_CACHED = 8
+"""Maps whose distance fields are kept (FIELDS)."""
+FIELDS: OrderedDict = OrderedDict()
+"""(map shape, packed walls) -> the distance fields of its DCs, shared by every DCGuard on that
+map in the process: 128 composed policies on one map with 5 DC shapes search 5 fields, not
+640 (docs/FLEET.md)."""
+
+
 class DCGuard:
     """Moves an instructed agent may not take (module docstring).
 
     walls: (X, Y) bool of the map. Distance fields (None for an entire DC) are cached per DC
-    (the last CACHE_SIZE).
+    (the last CACHE_SIZE), shared by the guards on the same map (FIELDS).
     """
 
     def __init__(self, walls: np.ndarray):
         self.walls = np.asarray(walls, dtype=bool)
-        self.cache = OrderedDict()
+        key = (self.walls.shape, np.packbits(self.walls).tobytes())
+        if key not in FIELDS:
+            FIELDS[key] = OrderedDict()
+            while len(FIELDS) > MAPS_CACHED:
+                FIELDS.popitem(last=False)
+        self.cache = FIELDS[key]
         self.guarded = 0            # agent-steps on which the guard forbade a move
 
     def distances(self, dc: np.ndarray) -> np.ndarray | None:

@@ -142,7 +142,8 @@ class RobotState:
     goal: tuple[int, int] | None = None     # the cell it is driving to
     goal_time: float = 0.0                  # when that goal was sent
     awaiting_since: float | None = None     # wants a decision since then (None: it has a goal)
-    covered_by: int | None = None           # stamp of the first state published while awaiting
+    covered_by: int | None = None           # stamp of the first state that asked it while awaiting
+    asked_at: float = -math.inf             # when a state last asked it
     hold_until: float = -math.inf           # after a hold / blocked answer: ask again then
     stale: bool = False
     collected: int = 0
@@ -180,8 +181,9 @@ class FleetTracker:
     The node feeds it poses (as game cells), task cells, DCs, the stamps of the states it
     publishes and the goals the policies answer with; it says which goal to forward to which
     robot. A robot needs a decision when it has no goal, reached its goal (its pose is in the
-    goal cell) or its goal timed out; a state is published for it once, and the first answer
-    for a state published after it began waiting is forwarded. A robot whose pose is older than
+    goal cell) or its goal timed out; a state asks it once (`due`, the decision request), again
+    only after `resend` s without an answer, and the first answer to a state that asked it
+    since it began waiting is forwarded. A robot whose pose is older than
     `pose_timeout` is stale: skipped (no decision, no wait) until it reports again; it keeps its
     last cell in the published state, where the others see it. A goal onto a wall, another
     robot's cell or goal, or a hold, is not forwarded (the game's rule: that move does not
@@ -198,7 +200,7 @@ class FleetTracker:
         self.objects = np.zeros(self.shape, dtype=bool)
         self.dcs = np.ones((self.n,) + self.shape, dtype=bool)
         self.last_state: tuple[int, float] | None = None     # (stamp, time published)
-        self.in_flight: set[int] = set()     # agents the last state asked, not answered yet
+        self.in_flight: set[int] = set()     # agents asked and not answered yet
         self.unreported = self.n             # robots with no pose yet (a cell is never lost)
 
     # -- inputs ------------------------------------------------------------------------------
@@ -274,30 +276,42 @@ class FleetTracker:
         return [a for a, r in enumerate(self.robots) if not r.stale and
                 r.awaiting_since is not None and now >= r.hold_until]
 
+    def due(self, now: float, resend: float) -> list[int]:
+        """Waiting agents the next state asks: those no state asked since they began waiting,
+        and those asked `resend` s ago or more with no answer taken (a lost message, a
+        restarted policy). A robot whose answer is on its way is not asked again: with 128
+        robots the answers came later than a state's wait for them, and every state asked
+        them all again (2026-12-22: 17,000 answers to old states in 20 s)."""
+        return [a for a in self.waiting(now) if self.robots[a].covered_by is None or
+                now - self.robots[a].asked_at >= resend]
+
     def wants_state(self, now: float, resend: float, in_flight_wait: float = 0.1) -> bool:
-        """Publish a state now? For a waiting robot no state covers yet - once the robots of
-        the last state have their answers (or `in_flight_wait` s passed): every state costs
-        each policy a forward pass, so robots that arrive meanwhile share the next one - or to
-        re-ask the waiting ones every `resend` s (a lost message, a restarted policy)."""
+        """Publish a state now? For a robot no state asked yet - once the robots asked before
+        have their answers (or `in_flight_wait` s passed since the last state): every state
+        costs each policy a forward pass, so robots that arrive meanwhile share the next one -
+        or to ask again a robot `due` after `resend` s."""
         if not self.ready:
             return False
-        waiting = self.waiting(now)
-        since = math.inf if self.last_state is None else now - self.last_state[1]
-        if any(self.robots[a].covered_by is None for a in waiting):
-            self.in_flight &= set(waiting)
+        due = self.due(now, resend)
+        if any(self.robots[a].covered_by is None for a in due):
+            since = math.inf if self.last_state is None else now - self.last_state[1]
+            self.in_flight &= set(self.waiting(now))
             return not self.in_flight or since >= in_flight_wait
-        return bool(waiting) and since >= resend
+        return bool(due)
 
     def positions(self):
         """(N, 2) int cells of every robot (its last known cell)."""
         return np.array([r.cell for r in self.robots], dtype=np.int64)
 
-    def on_state(self, stamp: int, now: float) -> None:
+    def on_state(self, stamp: int, now: float, asked) -> None:
+        """A state stamped `stamp` was published at `now`, asking the agents `asked` (due)."""
         self.last_state = (stamp, now)
-        self.in_flight = set(self.waiting(now))
-        for agent in self.in_flight:
-            if self.robots[agent].covered_by is None:
-                self.robots[agent].covered_by = stamp
+        self.in_flight |= set(asked)
+        for agent in asked:
+            robot = self.robots[agent]
+            robot.asked_at = now
+            if robot.covered_by is None:
+                robot.covered_by = stamp
 
     def on_goal(self, agent: int, stamp: int, cell: tuple[int, int],
                 now: float) -> GoalVerdict:

@@ -325,19 +325,20 @@ class FleetBridge(Node):
             return
         if not (force or self.tracker.wants_state(now, self.p['resend_period'])):
             return
+        asked = self.tracker.due(now, self.p['resend_period'])
         stamp_ns = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = stamp_ns
         stamp = cv.ns_to_stamp(stamp_ns)
         # first the agents asked to decide: the others' policies skip this state, so a state
-        # costs the policies (and this bridge, in answers) the waiting robots only
-        self.pub_asking.publish(cv.decision_request_msg(stamp_ns, self.tracker.waiting(now)))
+        # costs the policies (and this bridge, in answers) the robots it asks only
+        self.pub_asking.publish(cv.decision_request_msg(stamp_ns, asked))
         self.pub_objects.publish(cv.objects_to_msg(self.tracker.objects, self.info, stamp,
                                                    self.frame))
         # the PoseArray's bytes written at once (ros/cdr.py), not a Python Pose per robot
         self.pub_poses.publish(pose_array_to_cdr(
             stamp.sec, stamp.nanosec, self.frame,
             cv.positions_to_points(self.tracker.positions(), self.info)))
-        self.tracker.on_state(stamp_ns, now)
+        self.tracker.on_state(stamp_ns, now, asked)
         self.counters['states'] += 1
 
     def publish_status(self) -> None:

@@ -294,6 +294,30 @@ def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, me
         game.step(np.array([want]))
 
 
+def test_composed_brains_of_one_file_share_its_network_and_build_no_cache_of_their_own(
+        tmp_path):
+    """128 composed nodes loaded the file and built a ConditionalCache each (0.16 s a node):
+    now the file is read once per process, and a brain's cache is built at its first own use;
+    a rewritten file is read again."""
+    model = {'kind': 'sfda7'}
+    config = Config.from_dict({'game': {'n_agents': 4, 'agent_channels': 'self_others'},
+                               'learner': {'shared_params': True}, 'model': model})
+    path = str(tmp_path / 'shared.pt')
+    save_checkpoint(path, config, build_model(config, SHAPE, 4, n_members=1))
+    nodes = [_FakeNode(i, checkpoint_brain(path, i, SHAPE, i, 'cpu')) for i in range(3)]
+    assert all(node.brain.net is nodes[0].brain.net for node in nodes)
+    batch = TeamBatch(nodes, start_timer=lambda delay, run: (lambda: None))
+    game = Game(WORLD, GameConfig(n_agents=3), 1, 0)
+    dc, adc = np.ones(SHAPE, bool), np.zeros(SHAPE, np.float32)
+    for node in nodes:
+        node.brain.fit_team(3, path)
+        assert batch.submit(node, 0, game.objects[0], game.positions[0], dc, adc)
+    assert batch.shared and all(node.action is not None for node in nodes)
+    assert all(node.brain._cache is None for node in nodes)
+    save_checkpoint(path, config, build_model(config, SHAPE, 4, n_members=1))
+    assert checkpoint_brain(path, 0, SHAPE, 0, 'cpu').net is not nodes[0].brain.net
+
+
 def test_a_map_independent_checkpoint_serves_any_map_and_a_fixed_one_refuses():
     brain = checkpoint_brain('models/sfda7_anymap.pt', 0, (40, 24), 0, 'cpu')
     assert brain.net.map_independent and brain.net.grid_shape == (50, 25)

@@ -50,11 +50,26 @@ def test_entire_or_unreachable_dcs_constrain_nothing():
     assert avoid.shape == (1, 2, 4) and not avoid.any()
 
 
-def test_distance_fields_are_cached_per_dc():
+def test_distance_fields_are_cached_per_dc_and_shared_by_the_guards_of_a_map():
+    from sfda_ros.core import dc_guard
     guard = DCGuard(TINY.walls)
+    guard.cache.clear()
     dc = rect_dc(TINY.shape, 1, 1, 2, 5)
     guard.avoid(np.array([[6, 2], [6, 3]]), np.stack([dc, dc.copy()]))
     assert len(guard.cache) == 1
+    other = DCGuard(TINY.walls.copy())                  # another agent's guard, the same map
+    assert other.cache is guard.cache
+    searched = []
+    real = dc_guard.distance_to_dc
+    dc_guard.distance_to_dc = lambda *args: searched.append(1) or real(*args)
+    try:
+        other.avoid(np.array([[6, 2]]), dc[None].copy())
+    finally:
+        dc_guard.distance_to_dc = real
+    assert searched == []                                # the field came from the first guard
+    walls = TINY.walls.copy()
+    walls[3, 3] = not walls[3, 3]
+    assert DCGuard(walls).cache is not guard.cache       # another map: its own fields
 
 
 # Two rooms joined by a door in the middle of the wall at x = 4; a DC drawn as the bottom row

@@ -65,15 +65,17 @@ def test_tracker_asks_once_per_robot_and_forwards_the_answer_to_a_newer_state():
     assert not t.ready and not t.wants_state(0.0, 0.5)      # every robot must report first
     t.on_pose(1, (4, 2), now=0.0)
     assert t.ready and t.waiting(0.0) == [0, 1] and t.wants_state(0.0, 0.5)
-    t.on_state(100, now=0.0)
+    assert t.due(0.0, 0.5) == [0, 1]
+    t.on_state(100, now=0.0, asked=[0, 1])
     assert not t.wants_state(0.1, 0.5)                      # covered, not yet resent
-    assert t.wants_state(0.6, 0.5)                          # re-ask after resend_period
+    assert t.wants_state(0.6, 0.5) and t.due(0.6, 0.5) == [0, 1]   # re-ask after resend
     assert t.on_goal(0, 99, (2, 1), now=0.1) == 'old_state'
     assert t.on_goal(0, 100, (2, 1), now=0.1) is GoalVerdict.FORWARD
     assert t.on_goal(0, 100, (2, 1), now=0.1) == 'not_waiting'
     assert t.robots[0].goal == (2, 1) and t.waiting(0.1) == [1]
     assert t.on_pose(0, (2, 1), now=0.3) == [PoseEvent.REACHED]
     assert t.waiting(0.3) == [0, 1] and t.wants_state(0.3, 0.5)
+    assert t.due(0.3, 0.5) == [0]          # robot 1's answer to state 100 is on its way
 
 
 def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
@@ -83,18 +85,18 @@ def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
     t.set_dc(1, np.zeros((6, 4), dtype=bool))          # robot 1 earns nowhere
     t.on_pose(0, (1, 1), 0.0)
     t.on_pose(1, (3, 1), 0.0)
-    t.on_state(1, 0.0)
+    t.on_state(1, 0.0, t.due(0.0, 0.5))
     assert t.on_goal(0, 1, (1, 1), 0.0) == 'hold'            # its own cell: ask again later
     assert t.waiting(0.1) == [1] and t.waiting(0.25) == [0, 1]
     assert t.on_goal(1, 1, (2, 1), 0.0) == 'forward'
-    t.on_state(2, 0.3)
+    t.on_state(2, 0.3, t.due(0.3, 0.5))
     assert t.on_goal(0, 2, (2, 1), 0.3) == 'blocked'         # robot 1's goal cell
-    t.on_state(3, 0.6)
+    t.on_state(3, 0.6, t.due(0.6, 0.5))
     assert t.on_goal(0, 3, (0, 1), 0.6) == 'wall'
     assert t.on_pose(1, (2, 1), 0.4) == ['collected', 'reached']   # outside its DC
     assert t.robots[1].collected == 1 and t.robots[1].collected_in_dc == 0
     assert not t.objects.any()
-    t.on_state(4, 0.5)
+    t.on_state(4, 0.5, t.due(0.5, 0.5))
     assert t.on_goal(1, 4, (2, 2), 0.5) == 'forward'
     assert t.tick(0.6, pose_timeout=1.0, goal_timeout=5.0) == []
     # robot 0 keeps reporting, robot 1 goes silent: stale at 1.5 s; its goal is dropped.
@@ -103,10 +105,36 @@ def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
     assert t.robots[1].stale and t.robots[1].goal is None and t.waiting(1.5) == [0]
     assert t.on_goal(1, 5, (3, 2), 1.5) == 'stale_robot'
     assert t.on_pose(1, (2, 2), 1.6) == ['back'] and 1 in t.waiting(1.6)
-    t.on_state(6, 1.6)
+    t.on_state(6, 1.6, t.due(1.6, 0.5))
     assert t.on_goal(0, 6, (1, 2), 1.6) == 'forward'
     assert t.tick(7.0, pose_timeout=100.0, goal_timeout=5.0) == [(0, 'timeout')]
     assert t.robots[0].timeouts == 1 and 0 in t.waiting(7.0)
+
+
+def test_a_robot_whose_answer_is_on_its_way_is_not_asked_again_until_resend():
+    """Robot 2's answer to state 1 is late: the state for robot 0, which reached its goal
+    meanwhile, waits in_flight_wait for it, then asks robot 0 alone; robot 2 is asked again
+    only resend s after state 1, and its late answer to state 1 is still taken."""
+    t = tracker(3)
+    for agent, cell in enumerate([(1, 1), (4, 2), (1, 2)]):
+        t.on_pose(agent, cell, now=0.0)
+    t.on_state(1, 0.0, t.due(0.0, 0.5))
+    assert t.on_goal(0, 1, (2, 1), now=0.01) is GoalVerdict.FORWARD
+    assert t.on_goal(1, 1, (3, 2), now=0.01) is GoalVerdict.FORWARD
+    assert t.on_pose(0, (2, 1), now=0.02) == [PoseEvent.REACHED]
+    assert not t.wants_state(0.05, 0.5)                 # robot 2's answer is awaited
+    assert t.wants_state(0.11, 0.5) and t.due(0.11, 0.5) == [0]
+    t.on_state(2, 0.11, [0])
+    assert not t.wants_state(0.2, 0.5)
+    assert t.on_goal(2, 1, (2, 2), now=0.2) is GoalVerdict.FORWARD   # state 1's late answer
+    assert t.on_goal(0, 2, (3, 1), now=0.2) is GoalVerdict.FORWARD
+    assert t.on_pose(1, (3, 2), now=0.3) == [PoseEvent.REACHED]
+    t.on_state(3, 0.3, t.due(0.3, 0.5))                 # robot 1 asked; its answer is lost
+    assert t.due(0.79, 0.5) == [] and not t.wants_state(0.79, 0.5)
+    assert t.wants_state(0.8, 0.5) and t.due(0.8, 0.5) == [1]
+    t.on_state(4, 0.8, [1])
+    assert t.on_goal(1, 3, (4, 2), now=0.81) is GoalVerdict.FORWARD   # the first answer wins
+    assert t.on_goal(1, 4, (4, 1), now=0.82) == 'not_waiting'
 
 
 def test_the_walkthrough_fleet_file_loads():
