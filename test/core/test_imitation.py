@@ -518,6 +518,18 @@ def test_the_training_doc_compliant_command_runs(tmp_path):
     assert config.imitation.teacher == 'local_adc_scout'
 
 
+def test_the_training_doc_more_maps_command_runs(tmp_path):
+    """docs/TRAINING.md, "More maps": the command as written (from the compliant candidate),
+    one short round on two maps."""
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
+                if li.strip().startswith('imitate ') and 'procedural_maps=60' in li)
+    config = run_doc_imitate(line, tmp_path / 'maps',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='candidates/sfda7_anymap_compliant_r30.pt')
+    assert config.imitation.compliant_labels is True
+    assert config.train.init_from.endswith('sfda7_anymap_compliant_r30.pt')
+
+
 def test_the_training_doc_reward_command_runs(tmp_path):
     """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
     weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""
