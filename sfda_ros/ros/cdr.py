@@ -52,6 +52,17 @@ def _align(offset: int, size: int) -> int:
     return offset + (-body % size)
 
 
+def _encapsulation(data, body: int, what: str) -> tuple[str, int]:
+    """(struct byte order, float64 alignment) of serialized bytes at least `body` bytes past
+    the encapsulation header; CdrError if shorter, UnknownEncoding for another encoding."""
+    if len(data) < HEADER + body:
+        raise CdrError(f'{len(data)} bytes: too short for {what}')
+    kind = (data[0] << 8) | data[1]
+    if kind not in ENCAPSULATIONS:
+        raise UnknownEncoding(f'encapsulation 0x{kind:04x}')
+    return ENCAPSULATIONS[kind]
+
+
 def _string(data, offset: int, order: str) -> tuple[str, int]:
     """(the CDR string at `offset` (4-aligned), the offset after it)."""
     offset = _align(offset, 4)
@@ -76,12 +87,7 @@ def pose_from_cdr(data, child_frame: bool) -> tuple[str, float, float]:
         UnknownEncoding: an encapsulation other than plain XCDR1 / XCDR2.
         CdrError: bytes too short for the message, or a malformed string.
     """
-    if len(data) < HEADER + 12:
-        raise CdrError(f'{len(data)} bytes: too short for a pose message')
-    kind = (data[0] << 8) | data[1]
-    if kind not in ENCAPSULATIONS:
-        raise UnknownEncoding(f'encapsulation 0x{kind:04x}')
-    order, float_align = ENCAPSULATIONS[kind]
+    order, float_align = _encapsulation(data, 12, 'a pose message')
     try:
         frame_id, offset = _string(data, HEADER + 8, order)      # after stamp (8 bytes)
         if child_frame:
@@ -123,12 +129,7 @@ def pose_array_from_cdr(data) -> tuple[int, int, str, np.ndarray]:
         UnknownEncoding: an encapsulation other than plain XCDR1 / XCDR2.
         CdrError: bytes too short for the poses they announce, or a malformed string.
     """
-    if len(data) < HEADER + 16:
-        raise CdrError(f'{len(data)} bytes: too short for a PoseArray')
-    kind = (data[0] << 8) | data[1]
-    if kind not in ENCAPSULATIONS:
-        raise UnknownEncoding(f'encapsulation 0x{kind:04x}')
-    order, float_align = ENCAPSULATIONS[kind]
+    order, float_align = _encapsulation(data, 16, 'a PoseArray')
     try:
         sec, nanosec = struct.unpack_from(order + 'iI', data, HEADER)
         frame_id, offset = _string(data, HEADER + 8, order)
