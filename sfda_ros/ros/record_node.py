@@ -18,6 +18,10 @@ recorder are in the file, and volatile ones too (a `dc` command's DC).
   `wait_for_recorder` holds state 0 until then, so the recording starts with the first state.
   (A reader matched does not yet mean the writer has matched it back: DDS exchanges the two
   sides' endpoint data separately; without the settle a loaded machine lost the first goal.)
+- The DCs and ADCs do not hold /record/ready (`dc` may give them later, or nobody): the line
+  `every agent's DC and ADC is in the recording` says, once, when the first of each arrived.
+  A loaded machine may discover the manager seconds after the sim (a lost discovery
+  announcement waits for the next one); stop a recording that must hold them after the line.
 - Without the `mcap` package (a distro install): one line naming what to pip install, exit 2.
 """
 
@@ -104,6 +108,9 @@ class RecordNode(Node):
         self.path = path
         self.subscriptions_made = []
         self.per_step = []           # the readers of /objects, /agents/poses and the goals
+        # the DC / ADC topics not yet in the file (the line when the last one comes)
+        self.channels_awaited = {topic for topic, _type, _latched in self.topics
+                                 if topic.endswith(('/dc', '/adc'))}
         for topic, msg_type, latched in self.topics:
             made = self._subscribe(topic, msg_type, latched)
             self.subscriptions_made += made
@@ -140,6 +147,7 @@ class RecordNode(Node):
                 channel = self.writer.add_channel(topic, name, self.schemas[name], qos_yaml)
                 self.writer.write(channel, data, received,
                                   info.get('source_timestamp') or received)
+                self.note_recorded(topic)
             except RecordingError as exc:
                 self.get_logger().error(f'{exc}; the recording stops here, the system plays '
                                         'on')
@@ -151,6 +159,13 @@ class RecordNode(Node):
                                                  live_qos=qos.RECORD_LIVE))
         return [self.create_subscription(msg_type, topic, on_message, qos.RECORD_LIVE,
                                          raw=True)]
+
+    def note_recorded(self, topic: str) -> None:
+        """Say once when every agent's DC and ADC has a message in the file."""
+        if topic in self.channels_awaited:
+            self.channels_awaited.discard(topic)
+            if not self.channels_awaited:
+                self.get_logger().info("every agent's DC and ADC is in the recording")
 
     def stop_subscriptions(self) -> None:
         # the readiness check reads the per-step readers: a recording that stops before it is

@@ -42,6 +42,10 @@ def test_a_recorded_run_has_every_message_and_replays_to_the_sims_figures(ros, t
     recorder = start_recorder(ros, path)
     sim = play(ros)[0]
     assert sim.popen.wait(timeout=120) == 0, sim.output()
+    # the DCs do not hold the sim's state 0 (a loaded CI machine once discovered the manager
+    # after the whole run: a lost announcement waits for the next, seconds later)
+    assert recorder.wait_for_output("every agent's DC and ADC is in the recording", 60), \
+        recorder.output()
     assert recorder.stop(signal.SIGINT, 20) == 0, recorder.output()
     assert 'messages written' in recorder.output()
 
