@@ -360,12 +360,21 @@ def test_publish_saliency_gives_a_map_per_stream_stamped_like_the_goal(ros):
     ros.start('manager_node')
     ros.start('policy_node', extra=['--agents', '0,1,2,3'],
               params={'policy': 'untrained_sfda7', 'publish_saliency': True})
-    assert ros.spin_until(lambda: all(len(m) >= 3 for m in maps.values()), 90), ros.logs()
-    goal_stamps = {cv.stamp_to_ns(g.header.stamp) for g in goals}
+    # this reader may also match the goal writer a decision or two after the saliency ones
+    # (CI on Jazzy: the first map 1.0 s, the first goal 1.1 s): compare where both arrived
+    stamp = lambda msg: cv.stamp_to_ns(msg.header.stamp)  # noqa: E731
+
+    def paired():
+        goal_stamps = {stamp(g) for g in goals}
+        return all(sum(stamp(m) in goal_stamps for m in maps[s]) >= 3 for s in streams)
+    assert ros.spin_until(paired, 90), ros.logs()
+    goal_stamps = {stamp(g) for g in goals}
+    first, last = min(goal_stamps), max(goal_stamps)
     for s in streams:
-        grid = cv.msg_to_grid(maps[s][0])
+        both = [m for m in maps[s] if first <= stamp(m) <= last]
+        assert all(stamp(m) in goal_stamps for m in both), s
+        grid = cv.msg_to_grid(both[0])
         assert grid.shape == SHAPE and grid.min() >= 0 and grid.max() == 100, s
-        assert cv.stamp_to_ns(maps[s][0].header.stamp) in goal_stamps, s
 
 
 def test_composed_policies_answer_only_the_asked_agents_and_wait_for_a_late_request(ros):
