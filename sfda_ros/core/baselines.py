@@ -26,6 +26,13 @@ They keep one waypoint and the time each cell was last in view: a memory the net
   it would have there (its area, outside the current view), and its score is
   gain / (path length + 1). It re-plans every step, so its choice depends only on when it saw
   each cell: the ages the networks' seen memory holds too (as decay ** age).
+- local_adc_team_scout: local_adc_scout in a team. Its memory also counts as seen the cells
+  in a teammate's view where its ADC is above 0 (another agent's DC covers them, so that
+  agent may have taken what was there; where the ADC is 0 only this agent works); and it
+  leaves an object of its area to a teammate in its own view who is strictly nearer to it
+  (Chebyshev), where the ADC is above 0. The networks with `model.memory: team` hold the same
+  memory (core.observation.SeenMemory with the team's positions). It reads every agent's
+  position, which the state carries (the sim's and the fleet bridge's).
 
 Every policy is batched over B x N; `act(walls, objects, positions, dcs, adcs)` takes the
 full arrays and the local scripts read from them only what their view holds.
@@ -38,9 +45,10 @@ import numpy as np
 from sfda_ros.core.game import ACTION_DELTAS
 
 FULL_STATE_POLICIES = ('random', 'greedy', 'adc_greedy')
-ADC_POLICIES = ('adc_greedy', 'local_adc_greedy', 'local_adc_scout')
+ADC_POLICIES = ('adc_greedy', 'local_adc_greedy', 'local_adc_scout', 'local_adc_team_scout')
 """The scripts that read the ADC."""
-LOCAL_POLICIES = ('local_greedy', 'local_adc_greedy', 'local_scout', 'local_adc_scout')
+LOCAL_POLICIES = ('local_greedy', 'local_adc_greedy', 'local_scout', 'local_adc_scout',
+                  'local_adc_team_scout')
 SCRIPTED_POLICIES = FULL_STATE_POLICIES + LOCAL_POLICIES
 _UNREACHED = np.iinfo(np.int32).max
 SCOUT_REFILL_STEPS = 100.0
@@ -188,8 +196,9 @@ def window_sums(values: np.ndarray, radius: int) -> np.ndarray:
 
 
 class LocalScriptedPolicy:
-    """local_greedy / local_adc_greedy / local_scout / local_adc_scout (module docstring): the
-    networks' information plus a memory of what each agent saw when, and one waypoint per agent.
+    """local_greedy / local_adc_greedy / local_scout / local_adc_scout / local_adc_team_scout
+    (module docstring): the networks' information plus a memory of what each agent saw when,
+    and one waypoint per agent.
 
     The memory is per (environment, agent) and is started afresh by `reset()`, by a change of
     the batch shape, or for one agent when its position is not its last one or a neighbour of
@@ -206,6 +215,7 @@ class LocalScriptedPolicy:
         self.name = name
         self.uses_adc = name.startswith('local_adc_')
         self.scouts = name.endswith('_scout')
+        self.team = name == 'local_adc_team_scout'
         self.refill_steps = float(refill_steps)
         self.rng = np.random.default_rng(seed)
         self.radius = view_size // 2
@@ -217,7 +227,10 @@ class LocalScriptedPolicy:
         self.last_position = None    # (B, N, 2)
         self.t = 0
 
-    def _remember(self, positions: np.ndarray, shape: tuple[int, int]) -> None:
+    def _remember(self, positions: np.ndarray, shape: tuple[int, int],
+                  shared: np.ndarray | None = None) -> None:
+        """Advance the memory by one step; shared (B, N, X, Y) bool (team scout): where a
+        teammate's view counts as the agent's own."""
         lead = positions.shape[:2]
         if self.last_seen is None or self.last_seen.shape != lead + shape:
             self.last_seen = np.full(lead + shape, -1, dtype=np.int64)
@@ -229,6 +242,9 @@ class LocalScriptedPolicy:
         self.last_position = positions.copy()
         self.t += 1
         window = self._window(positions, shape)
+        if shared is not None:
+            seen_by_others = (window.sum(axis=1, keepdims=True) - window) > 0  # (B, N, X, Y)
+            window = window | (seen_by_others & shared)
         self.last_seen[window] = self.t
 
     def _window(self, positions: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -285,10 +301,15 @@ class LocalScriptedPolicy:
         dcs = np.asarray(dcs, dtype=bool)
         n_envs, n_agents, _ = positions.shape
         shape = walls.shape
-        self._remember(positions, shape)
+        shared = None
+        if self.team:
+            shared = np.asarray(adcs) > 0                                     # (B, N, X, Y)
+        self._remember(positions, shape, shared)
         window = self._window(positions, shape)                                # (B, N, X, Y)
         areas = self.work_areas(walls, dcs, adcs)
         seen = np.asarray(objects, dtype=bool)[:, None] & window & areas
+        if self.team:
+            seen &= ~(self._nearer_teammate(positions, shape) & shared)
         has_object = seen.any(axis=(-2, -1))
         waypoints = self._waypoints(walls, positions, areas, window, ~has_object)
         targets = seen.copy()
@@ -311,6 +332,19 @@ class LocalScriptedPolicy:
         cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
         cost[~inside] = _UNREACHED
         return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS)), has_object
+
+    def _nearer_teammate(self, positions: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """(B, N, X, Y) bool: the cells a teammate in the agent's view is strictly nearer to
+        (Chebyshev distance) than the agent."""
+        xs = np.arange(shape[0])[None, None, :, None]
+        ys = np.arange(shape[1])[None, None, None, :]
+        reach = np.maximum(np.abs(xs - positions[..., 0, None, None]),
+                           np.abs(ys - positions[..., 1, None, None]))          # (B, N, X, Y)
+        gap = np.abs(positions[:, :, None] - positions[:, None, :]).max(-1)   # (B, N, N)
+        in_view = (gap <= self.radius) & ~np.eye(positions.shape[1], dtype=bool)
+        # nearest[b, i] = min over teammates j in i's view of reach[b, j]
+        masked = np.where(in_view[..., None, None], reach[:, None], np.iinfo(np.int64).max)
+        return masked.min(axis=2) < reach
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or

@@ -162,9 +162,10 @@ class ModelBrain:
                                     self.seen.shape[2:] != tuple(np.shape(walls))):
             from sfda_ros.core.observation import SeenMemory
             game = self.config.game
-            self.seen = SeenMemory(1, 1, np.shape(walls), game.view_size)  # this map's cells
+            self.seen = SeenMemory(1, 1, np.shape(walls), game.view_size,   # this map's cells
+                                   team=self.net.config.memory == 'team')
         if self.seen is not None:
-            self.seen.update(positions[agent][None, None])
+            self.seen.update(positions[agent][None, None], positions[None], adc[None, None])
             memory = self.seen.planes(self.net.config.memory_decay)
         out = (view, positions[agent][None, None], dc[None, None],
                adc[None, None] if self.needs_adc else None, memory,

@@ -18,7 +18,9 @@ cell of the area seen least recently, a waypoint kept until reached): a walk the
 follow from its own seen memory. `hybrid_scout` / `hybrid_adc_scout` explore as local_scout /
 local_adc_scout instead (core/baselines.py), which re-plan every step from what was seen when,
 so their labels are a function of the student's own inputs. `local_scout` / `local_adc_scout`
-label every state with that script alone (the student's information only).
+label every state with that script alone (the student's information only), and
+`local_adc_team_scout` with the scout that also reads its teammates' positions (the teacher
+of a student with `model.memory: team`, which keeps the same memory).
 """
 
 from __future__ import annotations
@@ -70,8 +72,9 @@ class HybridTeacher:
 
 
 class LocalTeacher:
-    """A local script (local_scout, local_adc_scout) as the teacher: its plan's step costs.
-    `reset()` at every episode start, one `first_step_costs` per step (it keeps a memory)."""
+    """A local script (local_scout, local_adc_scout, local_adc_team_scout) as the teacher: its
+    plan's step costs. `reset()` at every episode start, one `first_step_costs` per step (it
+    keeps a memory)."""
 
     def __init__(self, name: str, seed: int = 0, view_size: int = 7):
         self.name = name
@@ -90,7 +93,7 @@ def make_teacher(name: str, seed: int = 0, view_size: int = 7):
     """A teacher by name (TEACHERS); `reset()` it at every episode start."""
     if name.startswith('hybrid_'):
         return HybridTeacher(name, seed, view_size)
-    if name in ('local_scout', 'local_adc_scout'):
+    if name in ('local_scout', 'local_adc_scout', 'local_adc_team_scout'):
         return LocalTeacher(name, seed, view_size)
     if name not in TEACHERS:
         raise ValueError(f'unknown teacher {name!r}; expected one of {list(TEACHERS)}')

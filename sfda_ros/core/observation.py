@@ -7,9 +7,10 @@
 - positional matrix: (..., X, Y), 1 at the agent's cell (built where it is needed; replay and
   messages carry the position instead).
 - DC and ADC planes: (B, N, X, Y).
-- seen memory (networks with model.memory 'seen'; beyond the paper): (B, N, X, Y), for each
-  cell decay ** (steps since it was last in the agent's local view), 0 if never; kept by
-  `SeenMemory` from the agent's own positions alone, so any node can keep it.
+- seen memory (networks with model.memory 'seen' or 'team'; beyond the paper): (B, N, X, Y),
+  for each cell decay ** (steps since it was last in the agent's local view), 0 if never; kept
+  by `SeenMemory` from the agent's own positions alone ('seen'), or also from its teammates'
+  views where its ADC is above 0 ('team': the state carries every agent's position).
 """
 
 from __future__ import annotations
@@ -131,19 +132,35 @@ class SeenMemory:
     `update(positions)` once per decision: every age grows by one (saturating at NEVER_SEEN)
     and the cells of the view around the agent's position become 0. An agent whose position is
     neither its last one nor a neighbour of it (a new episode, a restarted sim) starts afresh.
+    The team's memory (`team=True`, model.memory 'team') also takes the team's positions and
+    the agents' ADCs: the cells of a teammate's view where the agent's ADC is above 0 become 0
+    as well.
     """
 
-    def __init__(self, n_envs: int, n_agents: int, shape: tuple[int, int], view_size: int = 7):
+    def __init__(self, n_envs: int, n_agents: int, shape: tuple[int, int], view_size: int = 7,
+                 team: bool = False):
         self.shape = (int(n_envs), int(n_agents)) + tuple(int(s) for s in shape)
         self.radius = view_size // 2
+        self.team = bool(team)
         self.reset()
 
     def reset(self) -> None:
         self.ages = np.full(self.shape, NEVER_SEEN, dtype=np.uint8)
         self.last_positions = None
 
-    def update(self, positions: np.ndarray) -> np.ndarray:
-        """positions (B, N, 2) int -> the ages after this step, (B, N, X, Y) uint8 (a view)."""
+    def update(self, positions: np.ndarray, team: np.ndarray | None = None,
+               adcs: np.ndarray | None = None) -> np.ndarray:
+        """The ages after this step, (B, N, X, Y) uint8 (a view).
+
+        Args:
+            positions: (B, N, 2) int, the agents whose memory this is.
+            team: (B, M, 2) int, every agent's position in the same environments (the agents
+                themselves among them or not: their own view is 0 anyway). Read by the team's
+                memory only, as `adcs`.
+            adcs: (B, N, X, Y), the agents' ADCs (any scale: only > 0 is read).
+        """
+        if self.team and (team is None or adcs is None):
+            raise ValueError("the team's memory needs the team's positions and the ADCs")
         positions = np.asarray(positions, dtype=np.int64)
         if self.last_positions is not None:
             jumped = np.abs(positions - self.last_positions).sum(-1) > 1
@@ -152,6 +169,13 @@ class SeenMemory:
         self.ages[self.ages < NEVER_SEEN] += 1
         x_size, y_size = self.shape[2:]
         r = self.radius
+        if self.team:
+            team = np.asarray(team, dtype=np.int64)
+            in_view = np.zeros((self.shape[0],) + self.shape[2:], dtype=bool)     # (B, X, Y)
+            for b, m in np.ndindex(*team.shape[:2]):
+                x, y = team[b, m]
+                in_view[b, max(0, x - r):x + r + 1, max(0, y - r):y + r + 1] = True
+            self.ages[in_view[:, None] & (np.asarray(adcs) > 0)] = 0
         for b, n in np.ndindex(*self.shape[:2]):
             x, y = positions[b, n]
             self.ages[b, n, max(0, x - r):x + r + 1, max(0, y - r):y + r + 1] = 0

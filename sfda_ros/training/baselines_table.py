@@ -74,6 +74,10 @@ What each script sees and does (`sfda_ros/core/baselines.py`):
 - `local_scout`, `local_adc_scout` (the same information): the nearest object of its area in
   view, else the cell whose view promises the most new objects per step of travel (a cell
   refills with chance 1 - exp(-age / 100) since it was last seen), re-planned every step.
+- `local_adc_team_scout` (the same, and every agent's position): `local_adc_scout` in a team.
+  A cell counts as seen also when it was in a teammate's view where the agent's ADC is above 0
+  (another agent's DC covers it), and an object of its area in view is left to a teammate in
+  view that is strictly nearer to it, where the ADC is above 0.
 """
 
 

@@ -13,7 +13,9 @@ rollout per player; each player's figures are the mean +- standard error over th
 - `network alone`: the loop guard only, no area guard (what the network itself does);
 - `local_adc_greedy`: the script with the network's information (core.baselines);
 - `local_adc_scout`: the same information, the better explorer (core.baselines);
-- `adc_greedy`: the full-state script (the teacher).
+- `adc_greedy`: the full-state script (the teacher);
+- `local_adc_team_scout` (played only when named in --players): the scout in a team, which
+  also reads its teammates' positions (core.baselines; the teacher of `model.memory: team`).
 Two diagnostic players, played only when named in --players, split a gap between the network
 and `local_adc_scout` into where it lies: `scout in view, network exploring` takes the scout's
 move where an object of the agent's area is in its view and the network's (alone) elsewhere;
@@ -50,6 +52,8 @@ NETWORK_ALONE = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=Fa
 OTHER_GAP = f"default, gap guard {'off' if NODE_EXECUTION.gap_guard else 'on'}"
 PLAYERS = ('default', OTHER_GAP, 'network alone', 'local_adc_greedy', 'local_adc_scout',
            'adc_greedy')
+MORE_PLAYERS = ('local_adc_team_scout',)
+"""Players `--players` may name beside the default ones."""
 SPLIT_PLAYERS = {'scout in view, network exploring': True,
                  'network in view, scout exploring': False}
 """Diagnostic player -> whether the scout moves where an object of the area is in view."""
@@ -161,7 +165,7 @@ def main(argv=None) -> int:
                         help=f'repeatable (default: {", ".join(FAMILIES)})')
     parser.add_argument('--seeds', type=int, nargs='+', default=list(HELD_OUT_SEEDS))
     parser.add_argument('--players', nargs='+', default=list(PLAYERS),
-                        choices=PLAYERS + tuple(SPLIT_PLAYERS))
+                        choices=PLAYERS + MORE_PLAYERS + tuple(SPLIT_PLAYERS))
     parser.add_argument('--episodes-per-seed', type=int, default=16)
     parser.add_argument('--n-envs', type=int, default=16)
     parser.add_argument('--map', action='append', default=None,

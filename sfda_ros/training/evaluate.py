@@ -76,8 +76,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
         if net.has_memory:
             if seen is None or game.t == 0:
                 seen = SeenMemory(*game.positions.shape[:2], game.world.shape,
-                                  game.config.view_size)
-            seen.update(game.positions)
+                                  game.config.view_size, team=net.config.memory == 'team')
+            seen.update(game.positions, game.positions, game.adcs)
             memory = seen.planes(net.config.memory_decay)
         obs = game.observe()
         dc_ids = dc_table.ids(game.dcs)                 # DCs may change between calls

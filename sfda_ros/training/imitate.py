@@ -199,7 +199,8 @@ class ImitationTrainer:
         adc = Planes(slot.adc_table.tensor(self.device), adc_ids)
         guards = Guards(STUDENT_EXECUTION if self.config.imitation.loop_guard
                         else PAPER_EXECUTION, b, n, game.walls)
-        seen = SeenMemory(b, n, game.world.shape, game.config.view_size) \
+        seen = SeenMemory(b, n, game.world.shape, game.config.view_size,
+                          team=self.config.model.memory == 'team') \
             if self.net.has_memory else None
         decay = self.config.model.memory_decay
         figures = {k: np.zeros(b) for k in ('objects', 'reward', 'in_dc', 'collisions')}
@@ -208,7 +209,8 @@ class ImitationTrainer:
         steps_left = game.config.episode_steps
         while not game.done:
             obs = game.observe(np.uint8)
-            ages = seen.update(game.positions) if seen is not None else None
+            ages = seen.update(game.positions, game.positions, game.adcs) \
+                if seen is not None else None
             best = teacher_labels(self.teacher, game.walls, game.objects, game.positions,
                                   game.dcs, game.adcs,
                                   self.config.imitation.compliant_labels)      # (B, N, A)
@@ -239,7 +241,8 @@ class ImitationTrainer:
             self.state.samples += b * n
         if transitions:     # the episode's last states: the successors of its last moves
             obs = game.observe(np.uint8)
-            ages = seen.update(game.positions) if seen is not None else None
+            ages = seen.update(game.positions, game.positions, game.adcs) \
+                if seen is not None else None
             slot.dataset.add(obs.local_view, obs.positions, dc_ids, adc_ids,
                              np.full((b, n), UNLABELLED, np.uint8), ages, to_end=0)
         figures['agree'], figures['labelled'] = agree, labelled

@@ -397,7 +397,8 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
     The source may be independent learners with the paper's per-agent view while `config`
     trains one shared network on the N-independent 'self_others' view: its weights are
     adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
-    the per-agent ones). Everything else (model, team size) must match; CheckpointError if not.
+    the per-agent ones). A memory may go from 'seen' to 'team' or back (the same weights).
+    Everything else (model, team size) must match; CheckpointError if not.
     """
     data = load_checkpoint(path, device)
     source = data['config_object']
@@ -419,7 +420,11 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
             raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
                 from exc
         return data
-    if source.model != config.model or source.game.n_agents != config.game.n_agents:
+    source_model = source.model
+    if {source_model.memory, config.model.memory} == {'seen', 'team'}:
+        # the same weights
+        source_model = dataclasses.replace(source_model, memory=config.model.memory)
+    if source_model != config.model or source.game.n_agents != config.game.n_agents:
         raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
                               'from this config')
     weights = data['weights']

@@ -200,3 +200,43 @@ def test_local_scripts_collect_far_more_than_random_and_stay_in_their_dc():
             outside += (result.collected & ~result.collected_in_dc).sum()
         # (an object on the way to the DC is picked up in passing, as greedy does)
         assert reward.mean() > 120 and outside <= 0.01 * total, (name, reward, outside)
+
+
+def test_the_team_scout_leaves_an_object_to_a_nearer_teammate_where_others_work():
+    """Both agents work the whole map (each one's ADC is 1 everywhere): the one farther from
+    the only object in view leaves it to the other; with the teammate's DC elsewhere (ADC 0
+    there) it goes for it, as local_adc_scout always does."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=2, n_objects=0), n_envs=1, seed=0)
+    place(game, [(10, 12), (13, 12)], objects=[(12, 12)])   # agent 1 is one cell from it
+    assert _one_step('local_adc_scout', game)[0, 0] == 3
+    for seed in range(4):
+        policy = make_scripted_policy('local_adc_team_scout', seed=seed)
+        cost, sees = policy.plan(game.walls, game.objects, game.positions, game.dcs,
+                                 game.adcs)
+        assert not sees[0, 0] and sees[0, 1]                # agent 0 left it to agent 1
+    lower = named_dc('lower', world.shape)
+    dcs = np.stack([named_dc('entire', world.shape), lower])[None]
+    game.set_dcs(dcs)
+    adcs = aggregate_adc(dcs)
+    assert adcs[0, 0, 12, 12] == 0                         # the object is outside agent 1's DC
+    policy = make_scripted_policy('local_adc_team_scout', seed=0)
+    _, sees = policy.plan(game.walls, game.objects, game.positions, game.dcs, adcs)
+    assert sees[0, 0]
+
+
+def test_the_team_scouts_memory_counts_a_teammates_view_where_the_adc_is_above_0():
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=2, n_objects=0), n_envs=1, seed=0)
+    place(game, [(5, 5), (40, 18)])
+    dcs = np.stack([named_dc('entire', world.shape), named_dc('upper', world.shape)])[None]
+    game.set_dcs(dcs)
+    adcs = aggregate_adc(dcs)                              # agent 0's: 1 in the upper half
+    for name, seen_there in (('local_adc_scout', False), ('local_adc_team_scout', True)):
+        policy = make_scripted_policy(name, seed=0)
+        policy.plan(game.walls, game.objects, game.positions, game.dcs, adcs)
+        assert (policy.last_seen[0, 0, 40, 18] == policy.t) == seen_there   # agent 1's cell
+    place(game, [(5, 5), (40, 6)])                         # agent 1 in the lower half (ADC 0)
+    policy = make_scripted_policy('local_adc_team_scout', seed=0)
+    policy.plan(game.walls, game.objects, game.positions, game.dcs, adcs)
+    assert policy.last_seen[0, 0, 40, 6] == -1 and policy.last_seen[0, 1, 40, 6] == policy.t

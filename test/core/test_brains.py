@@ -221,9 +221,9 @@ def test_model_brain_with_the_gap_guard_sends_the_free_agent_to_the_open_quadran
     assert all(inside[first:]) and brains[0].guards.areas.guarded > 0
 
 
-def memory_brain(agent, seed=0):
+def memory_brain(agent, seed=0, memory='seen'):
     config = Config.from_dict({'game': {'agent_channels': 'self_others'},
-                               'model': {'memory': 'seen'}, 'learner': {'shared_params': True}})
+                               'model': {'memory': memory}, 'learner': {'shared_params': True}})
     torch.manual_seed(seed)
     return ModelBrain(build_model(config, SHAPE, 4), config, seed + agent, 'cpu')
 
@@ -241,6 +241,29 @@ def test_a_brain_with_a_memory_keeps_it_and_batches_as_separate_nodes():
     np.testing.assert_array_equal(solo[2].seen.ages, batched[2].brain.seen.ages)
 
 
+def test_a_brain_with_the_teams_memory_keeps_what_evaluation_and_training_keep():
+    """model.memory 'team': the node's memory of agent 1 (its ADC, every agent's position
+    from the state) is core.observation.SeenMemory's with the team (as evaluate and imitate
+    keep it), and holds cells that only its teammates saw."""
+    from sfda_ros.core.observation import SeenMemory
+    brain = memory_brain(1, memory='team')
+    game = Game(WORLD, GameConfig(), 1, 0)
+    dcs = np.stack([named_dc(n, SHAPE) for n in ('entire', 'half0', 'half1', 'entire')])[None]
+    game.set_dcs(dcs)
+    reference = SeenMemory(1, 4, SHAPE, team=True)
+    own = SeenMemory(1, 4, SHAPE)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        positions = game.positions[0].copy()
+        brain.act(1, WORLD.walls, game.objects[0].copy(), positions, dcs[0, 1],
+                  game.adcs[0, 1])
+        reference.update(game.positions, game.positions, game.adcs)
+        own.update(game.positions)
+        np.testing.assert_array_equal(brain.seen.ages[0, 0], reference.ages[0, 1])
+        game.step(rng.integers(4, size=(1, 4)))
+    assert (reference.ages[0, 1] < own.ages[0, 1]).sum() > 49
+
+
 def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     """gap_guard off: a policy node with an sfDA6 network waits for no ADC and passes None."""
     brain = checkpoint_brain(str(write_checkpoint(tmp_path / 'sfda6.pt', 'sfda6')), 0, SHAPE,
@@ -253,7 +276,7 @@ def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     assert action in range(4)
 
 
-@pytest.mark.parametrize('memory', [None, 'seen'])
+@pytest.mark.parametrize('memory', [None, 'seen', 'team'])
 def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, memory):
     """A shared-parameter checkpoint: the batch is one network over the B axis (each agent its
     own DC, ADC, memory and tau stream) and gives the actions of separate nodes; with a late

@@ -242,11 +242,14 @@ def _weights(path):
 
 
 @pytest.mark.parametrize('memory, local_planes, td_weight',
-                         [('', False, 0.0), ('seen', True, 0.0), ('seen', True, 0.5)])
+                         [('', False, 0.0), ('seen', True, 0.0), ('seen', True, 0.5),
+                          ('team', True, 0.0)])
 def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
     extra = QUICK + [f'model.memory={memory}', f'model.local_planes={local_planes}',
                      'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5',
                      f'imitation.td_weight={td_weight}']
+    if memory == 'team':        # the team's memory and the teacher that keeps the same one
+        extra.append('imitation.teacher=local_adc_team_scout')
     sets = sum((['--set', o] for o in extra), [])
     whole = tmp_path / 'whole'
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(whole)] + sets +
@@ -270,6 +273,27 @@ def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
         assert cpu[0] > 0 and all(x <= y for x, y in zip(cpu, cpu[1:]))
         counters = load_checkpoint(resumed / 'last.pt')['training']['counters']
         assert counters['cpu_s'] == pytest.approx(cpu[-1], abs=0.06) and counters['cpu_s'] > cpu[1]
+
+
+def test_a_seen_memory_student_starts_a_team_memory_one_with_its_weights(tmp_path, capsys):
+    """model.memory 'seen' and 'team' share their weights: a checkpoint of one starts the
+    other (no updates: the weights come through unchanged); no memory at all is refused."""
+    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1']), [])
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
+                sets) == 0
+    source = str(tmp_path / 'seen' / 'last.pt')
+    team = sets + ['--set', 'model.memory=team', '--set', f'train.init_from={source}', '--set',
+                   'imitation.teacher=local_adc_team_scout', '--set',
+                   'imitation.updates_per_round=0']
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'team')] +
+                team) == 0
+    a, b = _weights(source), _weights(tmp_path / 'team' / 'last.pt')
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert load_checkpoint(tmp_path / 'team' / 'last.pt')['config_object'].model.memory == \
+        'team'
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'none')] +
+                team + ['--set', 'model.memory=']) == 2
+    assert 'differs from this config' in capsys.readouterr().err
 
 
 def test_bad_command_lines_exit_2(tmp_path, capsys):

@@ -81,6 +81,24 @@ def test_seen_memory_ages_every_cell_since_it_was_in_view():
     assert memory.ages[0, 1, 8, 5] == NEVER_SEEN and memory.ages.max() == NEVER_SEEN
 
 
+def test_the_teams_memory_also_counts_a_teammates_view_where_the_adc_is_above_0():
+    positions = np.array([[[2, 2], [15, 5]]])
+    adcs = np.zeros((1, 2, 20, 10))
+    adcs[0, 0, 10:] = 1                       # agent 0: another DC covers x >= 10
+    own = SeenMemory(1, 2, (20, 10), view_size=3)
+    team = SeenMemory(1, 2, (20, 10), view_size=3, team=True)
+    own.update(positions)
+    team.update(positions, positions, adcs)
+    assert own.ages[0, 0, 15, 5] == NEVER_SEEN and team.ages[0, 0, 15, 5] == 0
+    assert (team.ages[0, 0] == 0).sum() == 9 + 9     # its view and the teammate's
+    assert (team.ages[0, 1] == own.ages[0, 1]).all()  # agent 1's ADC is 0: its own view only
+    moved = np.array([[[2, 3], [5, 5]]])      # agent 1 jumps to x = 5, where agent 0's ADC is 0
+    team.update(moved, moved, adcs)
+    assert team.ages[0, 0, 5, 5] == NEVER_SEEN and team.ages[0, 0, 15, 5] == 1
+    with pytest.raises(ValueError, match="team's positions"):
+        team.update(moved)
+
+
 @pytest.mark.parametrize('agent_channels', ['per_agent', 'self_others'])
 def test_the_views_of_some_observers_equal_those_slices_of_every_view(agent_channels):
     rng = np.random.default_rng(3)
