@@ -52,8 +52,16 @@ $(INSTALL)/setup.bash: $(STAMP) CMakeLists.txt package.xml $(shell find sfda_ros
 
 build: $(INSTALL)/setup.bash
 
+# every test: the ROS-free core's in a second process beside the rest (the core's are CPU-bound,
+# the ROS ones wait on processes and DDS much of the time); the core's output follows the rest's
 test: build
-	$(ENV) && $(PY) -m pytest test -q -p no:cacheprovider
+	@core_log=$$(mktemp); \
+	$(PY) -m pytest test/core -q -p no:cacheprovider > $$core_log 2>&1 & core=$$!; \
+	$(ENV) && $(PY) -m pytest test -q -p no:cacheprovider --ignore=test/core; rest=$$?; \
+	wait $$core; core_rc=$$?; \
+	echo "----- test/core (run beside the rest): exit $$core_rc"; cat $$core_log; rm -f $$core_log; \
+	echo "make test: test/core exit $$core_rc, the rest exit $$rest"; \
+	[ $$rest -eq 0 ] && [ $$core_rc -eq 0 ]
 
 test-core: venv
 	$(PY) -m pytest test/core -q -p no:cacheprovider

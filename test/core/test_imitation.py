@@ -554,6 +554,18 @@ def test_the_training_doc_more_maps_command_runs(tmp_path):
     assert config.train.init_from.endswith('sfda7_anymap_compliant_r30.pt')
 
 
+def test_the_training_doc_team_memory_command_runs(tmp_path):
+    """docs/TRAINING.md, "A team's memory": the command as written (from the shipped
+    map-independent weights, whose memory is 'seen'), one short round on two maps."""
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
+                if li.strip().startswith('imitate ') and 'model.memory=team' in li)
+    config = run_doc_imitate(line, tmp_path / 'team',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='sfda7_anymap.pt')
+    assert config.model.memory == 'team'
+    assert config.imitation.teacher == 'local_adc_team_scout'
+
+
 def test_the_training_doc_reward_command_runs(tmp_path):
     """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
     weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""
