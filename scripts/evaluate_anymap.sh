@@ -3,7 +3,8 @@
 # models/sfda7_anymap.pt on maps it never trained on, one of each procedural kind (held-out
 # seeds: hall 1004, corridors 1002, rooms 1007, aisles 1009) and the example facility of
 # docs/FLEET.md at 0.5 m cells, as the policy node plays it and alone, beside the script that
-# sees what it sees (and the better-exploring local_adc_scout: scouts.md); paper_biased,
+# sees what it sees (and the better-exploring local_adc_scout: scouts.md, and the scout in a
+# team, local_adc_team_scout: team_scouts.md); paper_biased,
 # three_quadrants and uninstructed (nobody instructed); evaluation seeds 101-104. Two
 # processes, about 50 minutes on this CPU.
 #   scripts/evaluate_anymap.sh [MODEL]            (default models/sfda7_anymap.pt)
@@ -33,4 +34,6 @@ on_every_map() {
 on_every_map compare default 'network alone' local_adc_greedy
 # The better explorer with the same information (core.baselines local_adc_scout), same cases.
 on_every_map scouts local_adc_scout
+# The scout in a team (local_adc_team_scout: it reads its teammates' positions too).
+on_every_map team_scouts local_adc_team_scout
 "$PY" benchmarks/bench_anymap.py --checkpoint "$model" | tee "$out/bench_anymap.txt"
