@@ -342,9 +342,11 @@ class LocalScriptedPolicy:
                            np.abs(ys - positions[..., 1, None, None]))          # (B, N, X, Y)
         gap = np.abs(positions[:, :, None] - positions[:, None, :]).max(-1)   # (B, N, N)
         in_view = (gap <= self.radius) & ~np.eye(positions.shape[1], dtype=bool)
-        # nearest[b, i] = min over teammates j in i's view of reach[b, j]
-        masked = np.where(in_view[..., None, None], reach[:, None], np.iinfo(np.int64).max)
-        return masked.min(axis=2) < reach
+        nearest = np.full(reach.shape, np.iinfo(reach.dtype).max, dtype=reach.dtype)
+        for j in range(positions.shape[1]):         # teammate j, for the agents that see it
+            nearest = np.minimum(nearest, np.where(in_view[:, :, j, None, None],
+                                                   reach[:, j, None], nearest))
+        return nearest < reach
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or
