@@ -83,11 +83,13 @@ def test_lockstep_equals_core_game_separate_processes(ros):
         assert 0 < got['wall_s']
 
 
-@pytest.mark.parametrize('policy', ['adc_greedy', 'local_adc_greedy', 'local_adc_scout'])
+@pytest.mark.parametrize('policy', ['adc_greedy', 'local_adc_greedy', 'local_adc_scout',
+                                    'local_adc_team_scout'])
 def test_lockstep_equals_core_game_composed(ros, policy):
     """The same with the 4 policies composed in one process on paper_biased: the full-state
-    adc_greedy, and local_adc_greedy and local_adc_scout, whose memory each node keeps for its
-    own agent (and starts afresh when its agent is put back on its start cell)."""
+    adc_greedy, and local_adc_greedy, local_adc_scout and local_adc_team_scout, whose memory
+    each node keeps for its own agent (and starts afresh when its agent is put back on its
+    start cell; the team scout's from its own ADC and the state's positions)."""
     collect = []
     ros.node.create_subscription(String, '/sim/episode',
                                  lambda m: collect.append(json.loads(m.data)), qos.EPISODE)
