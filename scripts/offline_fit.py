@@ -29,7 +29,7 @@ sys.path.insert(0, ROOT)
 from sfda_ros.core.checkpoint import load_checkpoint  # noqa: E402
 from sfda_ros.core.imitation import imitation_loss, LabelledStates, unpack_labels  # noqa: E402
 from sfda_ros.core.model import build_model, N_ACTIONS  # noqa: E402
-from sfda_ros.core.observation import n_local_channels  # noqa: E402
+from sfda_ros.core.observation import memory_planes_shape, n_local_channels  # noqa: E402
 from sfda_ros.core.replay import PlaneTable  # noqa: E402
 from sfda_ros.core.world import load_world  # noqa: E402
 from sfda_ros.training.imitate import GRAD_CLIP, map_teams, student_quantiles  # noqa: E402
@@ -88,7 +88,8 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     dataset = LabelledStates(int(aggregate['dataset']['size']), net.n_local_channels,
-                             g.view_size, world.shape if net.has_memory else None)
+                             g.view_size, memory_planes_shape(net.config.memory, world.shape)
+                             if net.has_memory else None)
     dataset.load_state_dict(aggregate['dataset'])
     dataset.oldest_first()
     sizes, per_size = map_teams(config, 1, 0)

@@ -160,10 +160,9 @@ class ModelBrain:
         memory = None
         if self.net.has_memory and (self.seen is None or
                                     self.seen.shape[2:] != tuple(np.shape(walls))):
-            from sfda_ros.core.observation import SeenMemory
-            game = self.config.game
-            self.seen = SeenMemory(1, 1, np.shape(walls), game.view_size,   # this map's cells
-                                   team=self.net.config.memory == 'team')
+            from sfda_ros.core.observation import make_memory
+            self.seen = make_memory(self.net.config.memory, 1, 1, np.shape(walls),  # this map
+                                    self.config.game.view_size)
         if self.seen is not None:
             self.seen.update(positions[agent][None, None], positions[None], adc[None, None])
             memory = self.seen.planes(self.net.config.memory_decay)

@@ -88,7 +88,10 @@ class ModelConfig:
     in its view), the memory a memoryless network lacks for exploring its area. 'team': the
     same stream over the team's seen memory (a cell also counts as seen when it was in a
     teammate's view where the agent's ADC is above 0, as local_adc_team_scout keeps it; it
-    needs every agent's position each decision). 'seen' and 'team' share their weights."""
+    needs every agent's position each decision). 'seen' and 'team' share their weights.
+    'both': the 'seen' stream and, beside it, a 'team' stream over the team's memory (the
+    memory planes are (..., 2, X, Y): own, team); a 'seen' checkpoint starts it with the team
+    stream's phi rows at zero, so it first plays as the 'seen' network does."""
     local_planes: bool = False
     """Beyond the paper: the 7 x 7 windows of the DC, the ADC (and the seen memory) around the
     agent join its local view as channels, so the local encoder sees which cells in view are
@@ -191,7 +194,7 @@ class TrainConfig:
     """Write the replay buffer next to each checkpoint (replay.pt) so a resume is exact."""
 
 
-MEMORIES = ('', 'seen', 'team')
+MEMORIES = ('', 'seen', 'team', 'both')
 """model.memory's choices."""
 TEACHERS = ('greedy', 'adc_greedy', 'hybrid_greedy', 'hybrid_adc_greedy', 'hybrid_scout',
             'hybrid_adc_scout', 'local_scout', 'local_adc_scout', 'local_adc_team_scout')
@@ -301,9 +304,9 @@ class Config:
              m.local_patch, 'a divisor of game.view_size'),
             (m.n_cosines >= 1, 'model.n_cosines', m.n_cosines, '>= 1'),
             (m.adc_scale >= 0, 'model.adc_scale', m.adc_scale, '>= 0'),
-            (m.memory in MEMORIES, 'model.memory', m.memory, "'', 'seen' or 'team'"),
-            (m.memory != 'team' or m.kind == 'sfda7', 'model.memory', m.memory,
-             "'' or 'seen' for sfda6 ('team' reads the ADC)"),
+            (m.memory in MEMORIES, 'model.memory', m.memory, "'', 'seen', 'team' or 'both'"),
+            (m.memory not in ('team', 'both') or m.kind == 'sfda7', 'model.memory', m.memory,
+             "'' or 'seen' for sfda6 (the team's memory reads the ADC)"),
             (0 < m.memory_decay < 1, 'model.memory_decay', m.memory_decay, 'in (0, 1)'),
             (m.working_grid == () or (len(m.working_grid) == 2 and all(
                 isinstance(v, int) and v >= m.cond_patch for v in m.working_grid)),

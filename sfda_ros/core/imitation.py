@@ -204,7 +204,8 @@ class LabelledStates:
 
     Per sample: the local view (C, R, R) uint8, the position (2,) int16, DC and ADC ids (int32
     rows of the trainer's plane tables), the teacher's best moves as a uint8 bit mask and, for
-    a student with a memory, its seen-memory ages (X, Y) uint8 (core.observation.SeenMemory).
+    a student with a memory, its seen-memory ages (X, Y) uint8 (core.observation.SeenMemory;
+    (2, X, Y) for model.memory 'both', core.observation.memory_planes_shape).
 
     With transitions (reward fine-tuning) every agent-state is kept, labelled or not, with the
     move taken (uint8), its reward (float32), `stride` (int32: how many slots on the same
@@ -215,7 +216,7 @@ class LabelledStates:
     """
 
     def __init__(self, capacity: int, n_channels: int, view_size: int,
-                 memory_shape: tuple[int, int] | None = None, transitions: bool = False):
+                 memory_shape: tuple[int, ...] | None = None, transitions: bool = False):
         self.capacity = int(capacity)
         self.memory = None if memory_shape is None else \
             np.zeros((capacity,) + tuple(memory_shape), np.uint8)

@@ -11,7 +11,8 @@ Structure (paper notation)::
 
 sfDA7-X is sfDA6-X plus the ADC stream; nothing else differs (phi's input grows with it).
 Beyond the paper, model.memory 'seen' adds one more stream of the same kind over the agent's
-seen memory (core.observation.SeenMemory), given densely: it changes every step; and
+seen memory (core.observation.SeenMemory), given densely: it changes every step ('both' adds
+a 'team' stream over the team's memory beside it, last); and
 model.local_planes appends the R x R windows of the DC, ADC and memory planes around the agent
 to its local view (the local encoder then sees which cells in view lie in its DC).
 model.working_grid makes a network map-independent: the conditional planes of a map of any
@@ -72,8 +73,10 @@ class EncodedPlanes(NamedTuple):
 def stream_names(kind: str, memory: str = '', map_stream: bool = False) -> tuple[str, ...]:
     """Conditional streams of a model kind: sfda6 (position, dc), sfda7 (+ adc); a model
     with a memory (model.memory) has a 'memory' stream, then one with model.map_stream a
-    'map' stream, last."""
-    extra = (('memory',) if memory else ()) + (('map',) if map_stream else ())
+    'map' stream, then one with memory 'both' a 'team' stream, last (each one added later in
+    the project's history comes after the others, so its phi rows are the last ones)."""
+    extra = (('memory',) if memory else ()) + (('map',) if map_stream else ()) + \
+        (('team',) if memory == 'both' else ())
     if kind == 'sfda6':
         return ('position', 'dc') + extra
     if kind == 'sfda7':
@@ -307,12 +310,13 @@ class SfdaNet(nn.Module):
         self.streams_order = stream_names(config.kind, config.memory, config.map_stream)
         self.has_memory = 'memory' in self.streams_order
         self.has_map = 'map' in self.streams_order
+        self.has_team_stream = 'team' in self.streams_order
         self.map_independent = bool(config.working_grid)
         if self.map_independent:
             self.grid_shape = tuple(int(v) for v in config.working_grid)
-        # local_planes: the windows of the DC (, ADC, memory) planes join the local channels
+        # local_planes: the windows of the DC (, ADC, own memory) planes join the local channels
         self.local_plane_names = tuple(n for n in self.streams_order
-                                       if n not in ('position', 'map')) \
+                                       if n not in ('position', 'map', 'team')) \
             if config.local_planes else ()
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
@@ -394,7 +398,8 @@ class SfdaNet(nn.Module):
 
         positions are cells of the map the planes were drawn on; a map-independent network
         (model.working_grid) resamples them and the planes to its grid.
-        memory: (G, B, X, Y) seen-memory planes, for a model with model.memory only.
+        memory: (G, B, X, Y) seen-memory planes, for a model with model.memory only ('both':
+            (G, B, 2, X, Y), own then team).
         walls: (G, B, X, Y) or Planes of the map's walls, for a model with model.map_stream.
         """
         vectors = []
@@ -420,14 +425,28 @@ class SfdaNet(nn.Module):
         if self.has_memory:
             if memory is None:
                 raise ValueError('a model with model.memory needs the memory planes')
-            v, saliency['memory'] = self._stream('memory', memory, want_saliency)
+            own, team = self.split_memory(memory)
+            v, saliency['memory'] = self._stream('memory', own, want_saliency)
             vectors.append(v)
         if self.has_map:
             if walls is None:
                 raise ValueError('a model with model.map_stream needs the wall planes')
             v, saliency['map'] = self._stream('map', walls, want_saliency)
             vectors.append(v)
+        if self.has_team_stream:
+            v, saliency['team'] = self._stream('team', team, want_saliency)
+            vectors.append(v)
         return torch.cat(vectors, dim=-1), saliency
+
+    def split_memory(self, memory: torch.Tensor):
+        """The memory planes -> (own (G, B, X, Y), team (G, B, X, Y) or None): a 'both'
+        model's are (G, B, 2, X, Y); any other's are the own memory alone."""
+        if not self.has_team_stream:
+            return memory, None
+        if memory.dim() != 5 or memory.shape[2] != 2:
+            raise ValueError("model.memory 'both' needs (G, B, 2, X, Y) memory planes, not "
+                             f'{tuple(memory.shape)}')
+        return memory[:, :, 0], memory[:, :, 1]
 
     def embed_state(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
                     want_saliency: bool = False, memory: torch.Tensor | None = None,
@@ -460,11 +479,13 @@ class SfdaNet(nn.Module):
         and memory planes around each position appended as channels (model.local_planes);
         cells off the map read 0. Unchanged without local_planes.
 
-        dc / adc: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y).
+        dc / adc: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y) ('both': (G, B, 2,
+        X, Y), whose own memory is the one windowed).
         """
         if not self.local_plane_names:
             return local_view
-        given = {'dc': dc, 'adc': adc, 'memory': memory}
+        given = {'dc': dc, 'adc': adc,
+                 'memory': None if memory is None else self.split_memory(memory)[0]}
         r = self.view_size
         half = r // 2
         pos = positions.long()
@@ -610,12 +631,16 @@ class ConditionalCache:
                 raise ValueError('a model with model.memory needs the memory planes')
             with torch.inference_mode():
                 planes = torch.as_tensor(memory, dtype=torch.float32, device=self.device)
-                parts.append(self.net._stream('memory', planes, False)[0])
+                own, team = self.net.split_memory(planes)
+                parts.append(self.net._stream('memory', own, False)[0])
         if self.net.has_map:
             if walls is None:
                 raise ValueError('a model with model.map_stream needs the wall planes')
             parts.append(torch.stack([torch.stack([self._plane_vector('map', m, walls[m, k])
                                                    for k in range(b)]) for m in range(g)]))
+        if self.net.has_team_stream:
+            with torch.inference_mode():
+                parts.append(self.net._stream('team', team, False)[0])
         return torch.cat(parts, dim=-1)
 
     def __call__(self, local_view, positions, dc, adc, taus: torch.Tensor,
@@ -691,24 +716,42 @@ def adapt_weights(weights: dict[str, torch.Tensor], source_channels: str, source
 def map_independent_start(weights: dict[str, torch.Tensor],
                           target: SfdaNet) -> dict[str, torch.Tensor]:
     """Weights of a fixed-map SfdaNet to start a map-independent one (model.working_grid) of
-    the same streams, widths and token counts, plus a new map stream (model.map_stream).
+    the same streams, widths and token counts, plus a new map stream (model.map_stream):
+    start_with_new_streams for the map stream, if the target has one."""
+    return start_with_new_streams(weights, target, ('map',) if target.has_map else ())
 
-    Every tensor of the source is taken as it is; the map stream keeps the target's fresh
+
+def start_with_new_streams(weights: dict[str, torch.Tensor], target: SfdaNet,
+                           new_streams: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """Weights of an SfdaNet to start `target`, which has the same streams, widths and token
+    counts plus the conditional streams `new_streams` (e.g. 'map' for model.map_stream, 'team'
+    for a 'seen' memory going to 'both').
+
+    Every tensor of the source is taken as it is; a new stream keeps the target's fresh
     initialisation and phi's rows for it start at zero, so the started network first acts as
-    the source does on its own map (the map stream's output is ignored until it learns).
+    the source does (a new stream's output is ignored until it learns).
     Returns a state dict that target.load_state_dict accepts; ValueError if a shape differs.
     """
+    width = stream_width(target.config)
+    old = [name for name in target.streams_order if name not in new_streams]
     out = {}
     for name, want in target.state_dict().items():
-        if name.startswith('streams.map.'):
+        if any(name.startswith(f'streams.{stream}.') for stream in new_streams):
             out[name] = want.clone()
             continue
         have = weights.get(name)
         if have is None:
             raise ValueError(f'{name}: missing from the source weights')
-        if name == 'phi.weight' and target.has_map and have.shape[1] < want.shape[1]:
-            have = torch.cat([have, torch.zeros(have.shape[0], want.shape[1] - have.shape[1],
-                                                have.shape[2], dtype=have.dtype)], dim=1)
+        if name == 'phi.weight' and new_streams and have.shape[1] == width * len(old):
+            rows = []                     # phi's input rows, stream by stream (G, C_m, d)
+            for stream in target.streams_order:
+                if stream in new_streams:
+                    rows.append(torch.zeros(have.shape[0], width, have.shape[2],
+                                            dtype=have.dtype))
+                else:
+                    k = old.index(stream)
+                    rows.append(have[:, k * width:(k + 1) * width])
+            have = torch.cat(rows, dim=1)
         if have.shape != want.shape:
             raise ValueError(f'{name}: {tuple(have.shape)} does not fit {tuple(want.shape)}')
         out[name] = have.clone()

@@ -10,7 +10,8 @@
 - seen memory (networks with model.memory 'seen' or 'team'; beyond the paper): (B, N, X, Y),
   for each cell decay ** (steps since it was last in the agent's local view), 0 if never; kept
   by `SeenMemory` from the agent's own positions alone ('seen'), or also from its teammates'
-  views where its ADC is above 0 ('team': the state carries every agent's position).
+  views where its ADC is above 0 ('team': the state carries every agent's position); with
+  'both', (B, N, 2, X, Y): the own memory, then the team's (`MemoryPair`).
 """
 
 from __future__ import annotations
@@ -184,3 +185,53 @@ class SeenMemory:
     def planes(self, decay: float) -> np.ndarray:
         """(B, N, X, Y) float32 network input (seen_planes)."""
         return seen_planes(self.ages, decay)
+
+
+class MemoryPair:
+    """model.memory 'both': an agent's own seen memory and the team's, side by side.
+
+    The same interface as SeenMemory; `update` and `planes` return (B, N, 2, X, Y): [..., 0,
+    :, :] the own memory (SeenMemory), [..., 1, :, :] the team's (SeenMemory with team=True).
+    """
+
+    def __init__(self, n_envs: int, n_agents: int, shape: tuple[int, int],
+                 view_size: int = 7):
+        self.own = SeenMemory(n_envs, n_agents, shape, view_size)
+        self.team = SeenMemory(n_envs, n_agents, shape, view_size, team=True)
+        self.shape = self.own.shape
+        """(B, N, X, Y): the shape of one of the two memories."""
+        self.ages = np.stack([self.own.ages, self.team.ages], axis=2)
+
+    def reset(self) -> None:
+        self.own.reset()
+        self.team.reset()
+        self.ages = np.stack([self.own.ages, self.team.ages], axis=2)
+
+    def update(self, positions: np.ndarray, team: np.ndarray | None = None,
+               adcs: np.ndarray | None = None) -> np.ndarray:
+        """The ages after this step, (B, N, 2, X, Y) uint8; arguments as SeenMemory.update."""
+        own = self.own.update(positions)
+        self.ages = np.stack([own, self.team.update(positions, team, adcs)], axis=2)
+        return self.ages
+
+    def planes(self, decay: float) -> np.ndarray:
+        """(B, N, 2, X, Y) float32 network input (seen_planes)."""
+        return seen_planes(self.ages, decay)
+
+
+def make_memory(kind: str, n_envs: int, n_agents: int, shape: tuple[int, int],
+                view_size: int = 7) -> SeenMemory | MemoryPair | None:
+    """The memory a model.memory of `kind` keeps ('seen', 'team' or 'both'); None for ''."""
+    if not kind:
+        return None
+    if kind == 'both':
+        return MemoryPair(n_envs, n_agents, shape, view_size)
+    if kind not in ('seen', 'team'):
+        raise ValueError(f"model.memory {kind!r}: expected '', 'seen', 'team' or 'both'")
+    return SeenMemory(n_envs, n_agents, shape, view_size, team=kind == 'team')
+
+
+def memory_planes_shape(kind: str, shape: tuple[int, int]) -> tuple[int, ...]:
+    """The (..., X, Y) trailing shape of one agent's memory ages: (X, Y), or (2, X, Y) for
+    'both'."""
+    return ((2,) if kind == 'both' else ()) + tuple(int(s) for s in shape)

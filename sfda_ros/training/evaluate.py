@@ -36,7 +36,7 @@ from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
 from sfda_ros.core.guards import Execution, Guards
 from sfda_ros.core.model import Planes
-from sfda_ros.core.observation import SeenMemory
+from sfda_ros.core.observation import make_memory
 from sfda_ros.core.plots import save_heatmaps
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.rollout import RolloutStats, run_episodes
@@ -75,8 +75,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
         memory = None
         if net.has_memory:
             if seen is None or game.t == 0:
-                seen = SeenMemory(*game.positions.shape[:2], game.world.shape,
-                                  game.config.view_size, team=net.config.memory == 'team')
+                seen = make_memory(net.config.memory, *game.positions.shape[:2],
+                                   game.world.shape, game.config.view_size)
             seen.update(game.positions, game.positions, game.adcs)
             memory = seen.planes(net.config.memory_decay)
         obs = game.observe()

@@ -52,7 +52,7 @@ from sfda_ros.core.imitation import (imitation_loss, LabelledStates, make_teache
                                      pack_labels, teacher_labels, UNLABELLED, unpack_labels)
 from sfda_ros.core.iqn import greedy_actions, iqn_target, quantile_huber_loss, select_taken
 from sfda_ros.core.model import build_model, N_ACTIONS, Planes
-from sfda_ros.core.observation import n_local_channels, SeenMemory
+from sfda_ros.core.observation import make_memory, memory_planes_shape, n_local_channels
 from sfda_ros.core.replay import PlaneTable
 from sfda_ros.core.world import load_world
 from sfda_ros.training.train import (parse_args, RunState, save_periodic, take_up_run,
@@ -155,7 +155,9 @@ class ImitationTrainer:
                               DCSampler(t.dc_sampler, t.dc_set, world.object_area, n,
                                         t.dc_open_share)))
             dataset = LabelledStates(im.dataset_capacity // len(worlds), self.n_channels,
-                                     g.view_size, world.shape if self.net.has_memory else None,
+                                     g.view_size,
+                                     memory_planes_shape(self.config.model.memory, world.shape)
+                                     if self.net.has_memory else None,
                                      transitions=im.td_weight > 0)
             self.slots.append(MapSlot(
                 world, games, dataset, PlaneTable(world.shape), PlaneTable(world.shape),
@@ -199,9 +201,8 @@ class ImitationTrainer:
         adc = Planes(slot.adc_table.tensor(self.device), adc_ids)
         guards = Guards(STUDENT_EXECUTION if self.config.imitation.loop_guard
                         else PAPER_EXECUTION, b, n, game.walls)
-        seen = SeenMemory(b, n, game.world.shape, game.config.view_size,
-                          team=self.config.model.memory == 'team') \
-            if self.net.has_memory else None
+        seen = make_memory(self.config.model.memory, b, n, game.world.shape,
+                           game.config.view_size)
         decay = self.config.model.memory_decay
         figures = {k: np.zeros(b) for k in ('objects', 'reward', 'in_dc', 'collisions')}
         agree = labelled = 0

@@ -264,6 +264,27 @@ def test_a_brain_with_the_teams_memory_keeps_what_evaluation_and_training_keep()
     assert (reference.ages[0, 1] < own.ages[0, 1]).sum() > 49
 
 
+def test_a_brain_with_both_memories_keeps_the_own_and_the_teams():
+    """model.memory 'both': the node keeps core.observation.MemoryPair's memory, as evaluate
+    and imitate do (own, then the team's)."""
+    from sfda_ros.core.observation import MemoryPair
+    brain = memory_brain(1, memory='both')
+    game = Game(WORLD, GameConfig(), 1, 0)
+    dcs = np.stack([named_dc(n, SHAPE) for n in ('entire', 'half0', 'half1', 'entire')])[None]
+    game.set_dcs(dcs)
+    reference = MemoryPair(1, 4, SHAPE)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        positions = game.positions[0].copy()
+        action = brain.act(1, WORLD.walls, game.objects[0].copy(), positions, dcs[0, 1],
+                           game.adcs[0, 1])
+        assert action in range(4)
+        reference.update(game.positions, game.positions, game.adcs)
+        np.testing.assert_array_equal(brain.seen.ages[0, 0], reference.ages[0, 1])
+        game.step(rng.integers(4, size=(1, 4)))
+    assert (reference.ages[0, 1, 1] < reference.ages[0, 1, 0]).sum() > 49
+
+
 def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     """gap_guard off: a policy node with an sfDA6 network waits for no ADC and passes None."""
     brain = checkpoint_brain(str(write_checkpoint(tmp_path / 'sfda6.pt', 'sfda6')), 0, SHAPE,
@@ -276,7 +297,7 @@ def test_an_sfda6_brain_with_only_the_dc_guard_acts_without_an_adc(tmp_path):
     assert action in range(4)
 
 
-@pytest.mark.parametrize('memory', [None, 'seen', 'team'])
+@pytest.mark.parametrize('memory', [None, 'seen', 'team', 'both'])
 def test_shared_weights_run_as_one_network_over_the_deciding_agents(tmp_path, memory):
     """A shared-parameter checkpoint: the batch is one network over the B axis (each agent its
     own DC, ADC, memory and tau stream) and gives the actions of separate nodes; with a late

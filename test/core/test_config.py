@@ -32,7 +32,8 @@ def test_round_trip_and_overrides(tmp_path):
     ('game: [1, 2]', 'must be a mapping'),
     ('game: {view_size: 6}', 'odd integer'),
     ('model: {memory: all}', "model.memory = 'all'"),
-    ('model: {kind: sfda6, memory: team}', "'team' reads the ADC"),
+    ('model: {kind: sfda6, memory: team}', "team's memory reads the ADC"),
+    ('model: {kind: sfda6, memory: both}', "team's memory reads the ADC"),
     ('{ broken', 'not valid YAML'),
 ])
 def test_broken_configs_name_the_problem(tmp_path, text, message):

@@ -243,12 +243,12 @@ def _weights(path):
 
 @pytest.mark.parametrize('memory, local_planes, td_weight',
                          [('', False, 0.0), ('seen', True, 0.0), ('seen', True, 0.5),
-                          ('team', True, 0.0)])
+                          ('team', True, 0.0), ('both', True, 0.0)])
 def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
     extra = QUICK + [f'model.memory={memory}', f'model.local_planes={local_planes}',
                      'imitation.team_sizes=[2, 3]', 'imitation.beta_decay=0.5',
                      f'imitation.td_weight={td_weight}']
-    if memory == 'team':        # the team's memory and the teacher that keeps the same one
+    if memory in ('team', 'both'):  # the team's memory and the teacher that keeps the same one
         extra.append('imitation.teacher=local_adc_team_scout')
     sets = sum((['--set', o] for o in extra), [])
     whole = tmp_path / 'whole'
@@ -294,6 +294,31 @@ def test_a_seen_memory_student_starts_a_team_memory_one_with_its_weights(tmp_pat
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'none')] +
                 team + ['--set', 'model.memory=']) == 2
     assert 'differs from this config' in capsys.readouterr().err
+
+
+def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsys):
+    """model.memory 'seen' -> 'both': every weight comes through, the team stream's phi rows
+    start at zero (no updates: the checkpoint shows what the start gave). The stream width
+    must stay: without model.cond_dim a fifth stream narrows them all, which is refused."""
+    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1',
+                                               'model.cond_dim=4']), [])
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
+                sets) == 0
+    source = str(tmp_path / 'seen' / 'last.pt')
+    both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
+                   'imitation.teacher=local_adc_team_scout', '--set',
+                   'imitation.updates_per_round=0']
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'both')] +
+                both) == 0
+    a, b = _weights(source), _weights(tmp_path / 'both' / 'last.pt')
+    assert {k for k in b if not k.startswith('streams.team.')} == set(a)
+    assert all(torch.equal(a[k], b[k]) for k in a if k != 'phi.weight')
+    width = a['phi.weight'].shape[1]
+    assert torch.equal(b['phi.weight'][:, :width], a['phi.weight'])
+    assert not b['phi.weight'][:, width:].any() and b['phi.weight'].shape[1] > width
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'narrow')] +
+                both + ['--set', 'model.cond_dim=0']) == 2
+    assert 'the stream width must stay' in capsys.readouterr().err
 
 
 def test_bad_command_lines_exit_2(tmp_path, capsys):
@@ -563,6 +588,18 @@ def test_the_training_doc_team_memory_command_runs(tmp_path):
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
                              shipped='sfda7_anymap.pt')
     assert config.model.memory == 'team'
+    assert config.imitation.teacher == 'local_adc_team_scout'
+
+
+def test_the_training_doc_two_memories_command_runs(tmp_path):
+    """docs/TRAINING.md, "Two memories": the command as written (from the shipped
+    map-independent weights, whose memory is 'seen': a new team stream), one short round."""
+    line = next(li.strip() for li in doc_lines('TRAINING.md')
+                if li.strip().startswith('imitate ') and 'model.memory=both' in li)
+    config = run_doc_imitate(line, tmp_path / 'both',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='sfda7_anymap.pt')
+    assert config.model.memory == 'both'
     assert config.imitation.teacher == 'local_adc_team_scout'
 
 

@@ -409,6 +409,44 @@ def test_a_map_independent_start_first_plays_as_its_source():
         map_independent_start(wider.state_dict(), target)     # another token count
 
 
+def both_net(members=1):
+    """anymap_net with model.memory 'both' (the same seed: the same weights where they meet)."""
+    torch.manual_seed(0)
+    config = ModelConfig(kind='sfda7', memory='both', local_planes=True, working_grid=(20, 10),
+                         map_stream=True, cond_dim=16)
+    return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
+
+
+def test_a_team_stream_started_from_a_seen_network_first_plays_as_it_and_is_read():
+    from sfda_ros.core.model import start_with_new_streams
+    source, target = anymap_net(members=2), both_net(members=2)
+    assert target.streams_order == ('position', 'dc', 'adc', 'memory', 'map', 'team')
+    assert target.local_plane_names == source.local_plane_names     # own memory windowed
+    target.load_state_dict(start_with_new_streams(source.state_dict(), target, ('team',)))
+    view, pos, dc, adc, own, walls, taus = map_inputs((24, 12), g=2)
+    team = torch.rand(own.shape, generator=torch.Generator().manual_seed(3))
+    pair = torch.stack([own, team], dim=2)                       # (G, B, 2, X, Y)
+    with torch.inference_mode():
+        want = source(view, pos, dc, adc, taus, memory=own, walls=walls)
+        got = target(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        with pytest.raises(ValueError, match=r"'both' needs \(G, B, 2, X, Y\)"):
+            target(view, pos, dc, adc, taus, memory=own, walls=walls)
+    assert torch.allclose(got, want, atol=1e-5)          # the team stream starts ignored
+    cached = ConditionalCache(target)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
+                                      pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, got, atol=1e-5)
+    with torch.no_grad():                                # once phi reads it, it counts
+        target.phi.weight[:, -16:] = torch.randn(2, 16, 64, generator=torch.Generator()
+                                                 .manual_seed(4))
+        moved = target(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        other = target(view, pos, dc, adc, taus, memory=torch.stack([own, 1 - team], 2),
+                       walls=walls)
+    assert not torch.allclose(moved, other)
+    cached = ConditionalCache(target)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
+                                      pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, moved, atol=1e-5)
+
+
 def test_a_map_independent_brain_acts_and_maps_saliency_on_its_map():
     from sfda_ros.core.brains import ModelBrain
     from sfda_ros.core.dc import aggregate_adc, named_dc

@@ -4,7 +4,8 @@ import pytest
 
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.game import Game
-from sfda_ros.core.observation import (local_views, n_local_channels, NEVER_SEEN,
+from sfda_ros.core.observation import (local_views, make_memory, memory_planes_shape,
+                                       MemoryPair, n_local_channels, NEVER_SEEN,
                                        positional_matrix, SeenMemory)
 from sfda_ros.core.world import load_world
 
@@ -109,3 +110,32 @@ def test_the_views_of_some_observers_equal_those_slices_of_every_view(agent_chan
     for observers in ([3], [0, 5], [4, 1, 2]):
         some = local_views(walls, objects, positions, 5, agent_channels, observers=observers)
         assert np.array_equal(some, every[:, observers])
+
+
+def test_a_memory_pair_keeps_the_own_memory_and_the_teams_side_by_side():
+    """model.memory 'both': (B, N, 2, X, Y), [:, :, 0] as SeenMemory, [:, :, 1] as the team's."""
+    positions = np.array([[[2, 2], [15, 5]]])
+    adcs = np.zeros((1, 2, 20, 10))
+    adcs[0, 0, 10:] = 1
+    pair = make_memory('both', 1, 2, (20, 10), view_size=3)
+    own = make_memory('seen', 1, 2, (20, 10), view_size=3)
+    team = make_memory('team', 1, 2, (20, 10), view_size=3)
+    assert isinstance(pair, MemoryPair) and pair.shape == (1, 2, 20, 10)
+    assert make_memory('', 1, 2, (20, 10)) is None
+    with pytest.raises(ValueError, match="model.memory 'all'"):
+        make_memory('all', 1, 2, (20, 10))
+    for step in ([[2, 2], [15, 5]], [[3, 2], [14, 5]], [[9, 9], [14, 4]]):   # a jump at the end
+        step = np.array([step])
+        ages = pair.update(step, step, adcs)
+        assert ages.shape == (1, 2, 2, 20, 10)
+        np.testing.assert_array_equal(ages[:, :, 0], own.update(step))
+        np.testing.assert_array_equal(ages[:, :, 1], team.update(step, step, adcs))
+    assert (ages[0, 0, 0] != ages[0, 0, 1]).any()        # the teammate's view differs
+    planes = pair.planes(0.5)
+    np.testing.assert_array_equal(planes[:, :, 1], team.planes(0.5))
+    assert memory_planes_shape('both', (20, 10)) == (2, 20, 10)
+    assert memory_planes_shape('seen', (20, 10)) == (20, 10)
+    with pytest.raises(ValueError, match="team's positions"):
+        pair.update(positions)
+    pair.reset()
+    assert (pair.ages == NEVER_SEEN).all()
