@@ -309,7 +309,10 @@ class LocalScriptedPolicy:
         areas = self.work_areas(walls, dcs, adcs)
         seen = np.asarray(objects, dtype=bool)[:, None] & window & areas
         if self.team:
-            seen &= ~(self._nearer_teammate(positions, shape) & shared)
+            b, n, x, y = np.nonzero(seen)           # the objects in view: few cells
+            left = self._nearer_teammate(positions, b, n, np.stack([x, y], -1)) & \
+                shared[b, n, x, y]
+            seen[b[left], n[left], x[left], y[left]] = False
         has_object = seen.any(axis=(-2, -1))
         waypoints = self._waypoints(walls, positions, areas, window, ~has_object)
         targets = seen.copy()
@@ -333,20 +336,17 @@ class LocalScriptedPolicy:
         cost[~inside] = _UNREACHED
         return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS)), has_object
 
-    def _nearer_teammate(self, positions: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-        """(B, N, X, Y) bool: the cells a teammate in the agent's view is strictly nearer to
-        (Chebyshev distance) than the agent."""
-        xs = np.arange(shape[0])[None, None, :, None]
-        ys = np.arange(shape[1])[None, None, None, :]
-        reach = np.maximum(np.abs(xs - positions[..., 0, None, None]),
-                           np.abs(ys - positions[..., 1, None, None]))          # (B, N, X, Y)
-        gap = np.abs(positions[:, :, None] - positions[:, None, :]).max(-1)   # (B, N, N)
-        in_view = (gap <= self.radius) & ~np.eye(positions.shape[1], dtype=bool)
-        nearest = np.full(reach.shape, np.iinfo(reach.dtype).max, dtype=reach.dtype)
-        for j in range(positions.shape[1]):         # teammate j, for the agents that see it
-            nearest = np.minimum(nearest, np.where(in_view[:, :, j, None, None],
-                                                   reach[:, j, None], nearest))
-        return nearest < reach
+    def _nearer_teammate(self, positions: np.ndarray, b: np.ndarray, n: np.ndarray,
+                         cells: np.ndarray) -> np.ndarray:
+        """(M,) bool: whether a teammate in the view of agent n of environment b is strictly
+        nearer (Chebyshev distance) to the cell (M, 2) than the agent."""
+        mine = positions[b, n]                                                # (M, 2)
+        team = positions[b]                                                   # (M, N, 2)
+        own = np.abs(cells - mine).max(-1)                                    # (M,)
+        reach = np.abs(cells[:, None] - team).max(-1)                         # (M, N)
+        in_view = np.abs(team - mine[:, None]).max(-1) <= self.radius        # (M, N)
+        in_view[np.arange(len(b)), n] = False
+        return (in_view & (reach < own[:, None])).any(-1)
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or

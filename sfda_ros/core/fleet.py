@@ -282,7 +282,10 @@ class FleetTracker:
         restarted policy). A robot whose answer is on its way is not asked again: with 128
         robots the answers came later than a state's wait for them, and every state asked
         them all again (2026-12-22: 17,000 answers to old states in 20 s)."""
-        return [a for a in self.waiting(now) if self.robots[a].covered_by is None or
+        return self._due(self.waiting(now), now, resend)
+
+    def _due(self, waiting: list[int], now: float, resend: float) -> list[int]:
+        return [a for a in waiting if self.robots[a].covered_by is None or
                 now - self.robots[a].asked_at >= resend]
 
     def wants_state(self, now: float, resend: float, in_flight_wait: float = 0.1) -> bool:
@@ -290,14 +293,20 @@ class FleetTracker:
         have their answers (or `in_flight_wait` s passed since the last state): every state
         costs each policy a forward pass, so robots that arrive meanwhile share the next one -
         or to ask again a robot `due` after `resend` s."""
+        return bool(self.to_ask(now, resend, in_flight_wait))
+
+    def to_ask(self, now: float, resend: float, in_flight_wait: float = 0.1) -> list[int]:
+        """The agents a state published now asks (`due`), or [] when no state is wanted now
+        (`wants_state`): one scan of the fleet for both questions."""
         if not self.ready:
-            return False
-        due = self.due(now, resend)
+            return []
+        waiting = self.waiting(now)
+        due = self._due(waiting, now, resend)
         if any(self.robots[a].covered_by is None for a in due):
             since = math.inf if self.last_state is None else now - self.last_state[1]
-            self.in_flight &= set(self.waiting(now))
-            return not self.in_flight or since >= in_flight_wait
-        return bool(due)
+            self.in_flight &= set(waiting)
+            return due if not self.in_flight or since >= in_flight_wait else []
+        return due
 
     def positions(self):
         """(N, 2) int cells of every robot (its last known cell)."""

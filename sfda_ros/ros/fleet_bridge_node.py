@@ -323,9 +323,10 @@ class FleetBridge(Node):
         now = time.monotonic()
         if not self.tracker.ready:
             return
-        if not (force or self.tracker.wants_state(now, self.p['resend_period'])):
+        resend = self.p['resend_period']
+        asked = self.tracker.due(now, resend) if force else self.tracker.to_ask(now, resend)
+        if not (force or asked):
             return
-        asked = self.tracker.due(now, self.p['resend_period'])
         stamp_ns = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = stamp_ns
         stamp = cv.ns_to_stamp(stamp_ns)

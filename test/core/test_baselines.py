@@ -240,3 +240,30 @@ def test_the_team_scouts_memory_counts_a_teammates_view_where_the_adc_is_above_0
     policy = make_scripted_policy('local_adc_team_scout', seed=0)
     policy.plan(game.walls, game.objects, game.positions, game.dcs, adcs)
     assert policy.last_seen[0, 0, 40, 6] == -1 and policy.last_seen[0, 1, 40, 6] == policy.t
+
+
+def test_the_team_scouts_memory_is_the_one_a_team_memory_network_gets():
+    """The rule is kept twice: the script as step stamps (last_seen), the networks' input as
+    ages (core.observation.SeenMemory, team=True). Over a played game with mixed DCs, a jump
+    (a new start) included, age = t - last_seen wherever the cell was seen, NEVER_SEEN where
+    not."""
+    from sfda_ros.core.observation import NEVER_SEEN, SeenMemory
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=4), n_envs=2, seed=3)
+    dcs = np.stack([named_dc(n, world.shape) for n in ('entire', 'upper', 'lower', 'half0')])
+    game.set_dcs(np.broadcast_to(dcs, (2,) + dcs.shape).copy())
+    policy = make_scripted_policy('local_adc_team_scout', seed=0)
+    memory = SeenMemory(2, 4, world.shape, team=True)
+    own = SeenMemory(2, 4, world.shape)
+    for step in range(60):
+        if step == 30:
+            place(game, [(5, 5), (40, 18), (30, 6), (10, 20)])   # every agent jumps
+        actions = policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs)
+        ages = memory.update(game.positions, game.positions, game.adcs)
+        stamps = policy.last_seen
+        np.testing.assert_array_equal(ages == NEVER_SEEN, stamps < 0)
+        seen = stamps >= 0
+        np.testing.assert_array_equal(ages[seen], policy.t - stamps[seen])
+        own.update(game.positions)
+        game.step(actions)
+    assert (ages < NEVER_SEEN).sum() > (own.ages < NEVER_SEEN).sum() + 1000   # teammates'

@@ -76,6 +76,10 @@ def test_tracker_asks_once_per_robot_and_forwards_the_answer_to_a_newer_state():
     assert t.on_pose(0, (2, 1), now=0.3) == [PoseEvent.REACHED]
     assert t.waiting(0.3) == [0, 1] and t.wants_state(0.3, 0.5)
     assert t.due(0.3, 0.5) == [0]          # robot 1's answer to state 100 is on its way
+    assert t.to_ask(0.3, 0.5) == [0]       # both questions in one scan (the bridge's)
+    t.on_state(101, now=0.3, asked=[0])
+    assert t.to_ask(0.35, 0.5) == [] and not t.wants_state(0.35, 0.5)
+    assert t.to_ask(0.6, 0.5) == t.due(0.6, 0.5) == [1]     # robot 1 asked 0.6 s ago
 
 
 def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
