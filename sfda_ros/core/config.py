@@ -270,6 +270,10 @@ class ImitationConfig:
     procedural_maps: int = 0
     """Also play the procedural maps procedural/0 ... procedural/<this - 1> (core/procedural.py;
     seeds from 1000 on are held out for evaluation)."""
+    trainable: tuple = ()
+    """Parameter-name prefixes of the weights the updates change (e.g. ['streams.team',
+    'phi']: a new stream and its mixing layer, the rest frozen as started); () trains every
+    weight. Each prefix must name at least one parameter."""
 
 
 @dataclass(frozen=True)
@@ -353,6 +357,8 @@ class Config:
             (len(im.maps) + im.procedural_maps <= 1 or bool(m.working_grid), 'imitation.maps',
              im.maps, 'one map unless model.working_grid makes the student map-independent'),
             (im.lr_end >= 0, 'imitation.lr_end', im.lr_end, '>= 0'),
+            (all(isinstance(p, str) and p for p in im.trainable), 'imitation.trainable',
+             im.trainable, 'a list of parameter-name prefixes'),
             (im.loss in ('margin', 'ce'), 'imitation.loss', im.loss, "'margin' or 'ce'"),
             (im.margin > 0, 'imitation.margin', im.margin, '> 0'),
             (im.td_weight >= 0 and im.bc_weight >= 0 and im.td_weight + im.bc_weight > 0,

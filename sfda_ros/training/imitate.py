@@ -139,8 +139,8 @@ class ImitationTrainer:
         self.world = worlds[0]
         self.n_channels = n_local_channels(g.n_agents, g.agent_channels)
         self.net = build_model(config, self.world.shape, self.n_channels).to(self.device)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learner.lr,
-                                          eps=config.learner.adam_eps)
+        self.optimizer = torch.optim.Adam(trainable_parameters(self.net, im.trainable),
+                                          lr=config.learner.lr, eps=config.learner.adam_eps)
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(t.seed + 1)
         self.teacher = make_teacher(im.teacher, t.seed + 2, g.view_size)
@@ -524,6 +524,26 @@ class ImitationTrainer:
             print(f'warning: no dataset saved at round {self.state.round} next to {path}; '
                   'resuming with an empty aggregate (not an exact resume)', file=sys.stderr)
         trim_progress(self.run_dir, self.state.round, CSV_FIELDS)
+
+
+def trainable_parameters(net, prefixes: tuple) -> list:
+    """The parameters of `net` whose names start with one of `prefixes` (imitation.trainable;
+    () = all); the others stop taking gradients. CheckpointError for a prefix that names
+    none (a typo would otherwise freeze the whole network)."""
+    named = list(net.named_parameters())
+    if not prefixes:
+        return [p for _, p in named]
+    for prefix in prefixes:
+        if not any(name.startswith(prefix) for name, _ in named):
+            raise CheckpointError(f'imitation.trainable {prefix!r} names no parameter of this '
+                                  'network (its parameters start with: '
+                                  f"{sorted({n.split('.')[0] for n, _ in named})})")
+    chosen = []
+    for name, param in named:
+        param.requires_grad_(any(name.startswith(prefix) for prefix in prefixes))
+        if param.requires_grad:
+            chosen.append(param)
+    return chosen
 
 
 def main(argv=None) -> int:

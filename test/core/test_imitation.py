@@ -321,6 +321,32 @@ def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsy
     assert 'the stream width must stay' in capsys.readouterr().err
 
 
+def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
+    """imitation.trainable: the updates change the named weights only (here the new team
+    stream and phi, started from a 'seen' student); a prefix that names nothing exits 2."""
+    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1',
+                                               'model.cond_dim=4']), [])
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
+                sets) == 0
+    source = str(tmp_path / 'seen' / 'last.pt')
+    both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
+                   'imitation.teacher=local_adc_team_scout']
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'both')] +
+                both + ['--set', 'imitation.trainable=[streams.team, phi]']) == 0
+    a, b = _weights(source), _weights(tmp_path / 'both' / 'last.pt')
+    changed = {k for k in a if not torch.equal(a[k], b[k])}
+    assert changed and all(k.startswith('phi.') for k in changed)
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'start')] +
+                both + ['--set', 'imitation.updates_per_round=0']) == 0
+    start = _weights(tmp_path / 'start' / 'last.pt')          # the same seed: the same start
+    moved = {k for k in b if not torch.equal(b[k], start[k])}
+    assert any(k.startswith('streams.team.') for k in moved)
+    assert all(k.startswith(('streams.team.', 'phi.')) for k in moved)
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'typo')] +
+                both + ['--set', 'imitation.trainable=[stream.team]']) == 2
+    assert "imitation.trainable 'stream.team' names no parameter" in capsys.readouterr().err
+
+
 def test_bad_command_lines_exit_2(tmp_path, capsys):
     assert main(['--config', str(tmp_path / 'none.yaml'), '--run-dir', str(tmp_path)]) == 2
     assert 'does not exist' in capsys.readouterr().err
