@@ -627,6 +627,7 @@ def test_the_training_doc_two_memories_command_runs(tmp_path):
                              shipped='sfda7_anymap.pt')
     assert config.model.memory == 'both'
     assert config.imitation.teacher == 'local_adc_team_scout'
+    assert config.imitation.trainable == ('streams.team', 'phi')
 
 
 def test_the_training_doc_reward_command_runs(tmp_path):
