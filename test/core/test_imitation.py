@@ -275,13 +275,20 @@ def test_resume_equals_uninterrupted(tmp_path, memory, local_planes, td_weight):
         assert counters['cpu_s'] == pytest.approx(cpu[-1], abs=0.06) and counters['cpu_s'] > cpu[1]
 
 
+def seen_student(tmp_path, *extra):
+    """One round of a 'seen' memory student into tmp_path/seen: (its --set arguments, the
+    path of its last.pt)."""
+    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1'] +
+                list(extra)), [])
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
+                sets) == 0
+    return sets, str(tmp_path / 'seen' / 'last.pt')
+
+
 def test_a_seen_memory_student_starts_a_team_memory_one_with_its_weights(tmp_path, capsys):
     """model.memory 'seen' and 'team' share their weights: a checkpoint of one starts the
     other (no updates: the weights come through unchanged); no memory at all is refused."""
-    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1']), [])
-    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
-                sets) == 0
-    source = str(tmp_path / 'seen' / 'last.pt')
+    sets, source = seen_student(tmp_path)
     team = sets + ['--set', 'model.memory=team', '--set', f'train.init_from={source}', '--set',
                    'imitation.teacher=local_adc_team_scout', '--set',
                    'imitation.updates_per_round=0']
@@ -300,11 +307,7 @@ def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsy
     """model.memory 'seen' -> 'both': every weight comes through, the team stream's phi rows
     start at zero (no updates: the checkpoint shows what the start gave). The stream width
     must stay: without model.cond_dim a fifth stream narrows them all, which is refused."""
-    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1',
-                                               'model.cond_dim=4']), [])
-    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
-                sets) == 0
-    source = str(tmp_path / 'seen' / 'last.pt')
+    sets, source = seen_student(tmp_path, 'model.cond_dim=4')
     both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
                    'imitation.teacher=local_adc_team_scout', '--set',
                    'imitation.updates_per_round=0']
@@ -324,11 +327,7 @@ def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsy
 def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
     """imitation.trainable: the updates change the named weights only (here the new team
     stream and phi, started from a 'seen' student); a prefix that names nothing exits 2."""
-    sets = sum((['--set', o] for o in QUICK + ['model.memory=seen', 'imitation.rounds=1',
-                                               'model.cond_dim=4']), [])
-    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'seen')] +
-                sets) == 0
-    source = str(tmp_path / 'seen' / 'last.pt')
+    sets, source = seen_student(tmp_path, 'model.cond_dim=4')
     both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
                    'imitation.teacher=local_adc_team_scout']
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'both')] +

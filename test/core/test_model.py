@@ -337,9 +337,9 @@ def map_inputs(shape, g=1, b=3, seed=0):
     return local_view, positions, dc, adc, memory, walls, torch.rand(g, b, 4, generator=gen)
 
 
-def anymap_net(members=1):
+def anymap_net(members=1, memory='seen'):
     torch.manual_seed(0)
-    config = ModelConfig(kind='sfda7', memory='seen', local_planes=True, working_grid=(20, 10),
+    config = ModelConfig(kind='sfda7', memory=memory, local_planes=True, working_grid=(20, 10),
                          map_stream=True, cond_dim=16)
     return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
 
@@ -409,17 +409,9 @@ def test_a_map_independent_start_first_plays_as_its_source():
         map_independent_start(wider.state_dict(), target)     # another token count
 
 
-def both_net(members=1):
-    """anymap_net with model.memory 'both' (the same seed: the same weights where they meet)."""
-    torch.manual_seed(0)
-    config = ModelConfig(kind='sfda7', memory='both', local_planes=True, working_grid=(20, 10),
-                         map_stream=True, cond_dim=16)
-    return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
-
-
 def test_a_team_stream_started_from_a_seen_network_first_plays_as_it_and_is_read():
     from sfda_ros.core.model import start_with_new_streams
-    source, target = anymap_net(members=2), both_net(members=2)
+    source, target = anymap_net(members=2), anymap_net(members=2, memory='both')
     assert target.streams_order == ('position', 'dc', 'adc', 'memory', 'map', 'team')
     assert target.local_plane_names == source.local_plane_names     # own memory windowed
     target.load_state_dict(start_with_new_streams(source.state_dict(), target, ('team',)))
