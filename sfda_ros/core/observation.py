@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sfda_ros.core.config import MEMORIES
+
 
 @dataclass(frozen=True, eq=False)
 class Observation:
@@ -226,8 +228,8 @@ def make_memory(kind: str, n_envs: int, n_agents: int, shape: tuple[int, int],
         return None
     if kind == 'both':
         return MemoryPair(n_envs, n_agents, shape, view_size)
-    if kind not in ('seen', 'team'):
-        raise ValueError(f"model.memory {kind!r}: expected '', 'seen', 'team' or 'both'")
+    if kind not in MEMORIES:
+        raise ValueError(f'model.memory {kind!r}: expected one of {list(MEMORIES)}')
     return SeenMemory(n_envs, n_agents, shape, view_size, team=kind == 'team')
 
 

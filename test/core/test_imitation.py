@@ -285,13 +285,20 @@ def seen_student(tmp_path, *extra):
     return sets, str(tmp_path / 'seen' / 'last.pt')
 
 
+def started_from(sets, source, memory, *extra):
+    """--set arguments: `sets`, then a student with `memory` started from checkpoint
+    `source`, taught by the team scout (the memory's own teacher), then `extra`."""
+    return sets + sum((['--set', o] for o in [f'model.memory={memory}',
+                                              f'train.init_from={source}',
+                                              'imitation.teacher=local_adc_team_scout'] +
+                       list(extra)), [])
+
+
 def test_a_seen_memory_student_starts_a_team_memory_one_with_its_weights(tmp_path, capsys):
     """model.memory 'seen' and 'team' share their weights: a checkpoint of one starts the
     other (no updates: the weights come through unchanged); no memory at all is refused."""
     sets, source = seen_student(tmp_path)
-    team = sets + ['--set', 'model.memory=team', '--set', f'train.init_from={source}', '--set',
-                   'imitation.teacher=local_adc_team_scout', '--set',
-                   'imitation.updates_per_round=0']
+    team = started_from(sets, source, 'team', 'imitation.updates_per_round=0')
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'team')] +
                 team) == 0
     a, b = _weights(source), _weights(tmp_path / 'team' / 'last.pt')
@@ -308,9 +315,7 @@ def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsy
     start at zero (no updates: the checkpoint shows what the start gave). The stream width
     must stay: without model.cond_dim a fifth stream narrows them all, which is refused."""
     sets, source = seen_student(tmp_path, 'model.cond_dim=4')
-    both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
-                   'imitation.teacher=local_adc_team_scout', '--set',
-                   'imitation.updates_per_round=0']
+    both = started_from(sets, source, 'both', 'imitation.updates_per_round=0')
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'both')] +
                 both) == 0
     a, b = _weights(source), _weights(tmp_path / 'both' / 'last.pt')
@@ -328,8 +333,7 @@ def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
     """imitation.trainable: the updates change the named weights only (here the new team
     stream and phi, started from a 'seen' student); a prefix that names nothing exits 2."""
     sets, source = seen_student(tmp_path, 'model.cond_dim=4')
-    both = sets + ['--set', 'model.memory=both', '--set', f'train.init_from={source}', '--set',
-                   'imitation.teacher=local_adc_team_scout']
+    both = started_from(sets, source, 'both')
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'both')] +
                 both + ['--set', 'imitation.trainable=[streams.team, phi]']) == 0
     a, b = _weights(source), _weights(tmp_path / 'both' / 'last.pt')
@@ -546,6 +550,13 @@ def doc_lines(name):
         return stream.read().replace('\\\n', ' ').splitlines()
 
 
+def training_doc_command(fragment: str, start: str = 'imitate ') -> str:
+    """The first command line of docs/TRAINING.md that starts with `start` and holds
+    `fragment`."""
+    return next(li.strip() for li in doc_lines('TRAINING.md')
+                if li.strip().startswith(start) and fragment in li)
+
+
 def run_doc_imitate(line, run_dir, extra=(), shipped=None):
     """Run a doc's `imitate ...` line as written, but short (DOC_QUICK + extra) and into
     run_dir; shipped: the models/ file its train.init_from names, found from the repository
@@ -572,8 +583,7 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
 def test_the_training_doc_scout_command_runs(tmp_path):
     """docs/TRAINING.md, "Teachers": the scout fine-tuning command as written (from the
     shipped weights, with the scout's hybrid teacher), one short round."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate ') and 'hybrid_adc_scout' in li)
+    line = training_doc_command('hybrid_adc_scout')
     config = run_doc_imitate(line, tmp_path / 'scout', ['game.episode_steps=40'],
                              shipped='sfda7_teacher.pt')
     assert config.imitation.teacher == 'hybrid_adc_scout'
@@ -583,8 +593,7 @@ def test_the_training_doc_scout_command_runs(tmp_path):
 def test_the_training_doc_compliant_command_runs(tmp_path):
     """docs/TRAINING.md, "Compliant labels": the fine-tuning command as written (from the
     shipped map-independent weights), one short round on two maps."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate ') and 'compliant_labels=true' in li)
+    line = training_doc_command('compliant_labels=true')
     config = run_doc_imitate(line, tmp_path / 'compliant',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
                              shipped='sfda7_anymap.pt')
@@ -595,8 +604,7 @@ def test_the_training_doc_compliant_command_runs(tmp_path):
 def test_the_training_doc_more_maps_command_runs(tmp_path):
     """docs/TRAINING.md, "More maps": the command as written (from the compliant candidate),
     one short round on two maps."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate ') and 'procedural_maps=60' in li)
+    line = training_doc_command('procedural_maps=60')
     config = run_doc_imitate(line, tmp_path / 'maps',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
                              shipped='candidates/sfda7_anymap_compliant_r30.pt')
@@ -607,8 +615,7 @@ def test_the_training_doc_more_maps_command_runs(tmp_path):
 def test_the_training_doc_team_memory_command_runs(tmp_path):
     """docs/TRAINING.md, "A team's memory": the command as written (from the shipped
     map-independent weights, whose memory is 'seen'), one short round on two maps."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate ') and 'model.memory=team' in li)
+    line = training_doc_command('model.memory=team')
     config = run_doc_imitate(line, tmp_path / 'team',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
                              shipped='sfda7_anymap.pt')
@@ -619,8 +626,7 @@ def test_the_training_doc_team_memory_command_runs(tmp_path):
 def test_the_training_doc_two_memories_command_runs(tmp_path):
     """docs/TRAINING.md, "Two memories": the command as written (from the shipped
     map-independent weights, whose memory is 'seen': a new team stream), one short round."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate ') and 'model.memory=both' in li)
+    line = training_doc_command('model.memory=both')
     config = run_doc_imitate(line, tmp_path / 'both',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
                              shipped='sfda7_anymap.pt')
@@ -632,8 +638,7 @@ def test_the_training_doc_two_memories_command_runs(tmp_path):
 def test_the_training_doc_reward_command_runs(tmp_path):
     """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
     weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""
-    line = next(li.strip() for li in doc_lines('TRAINING.md')
-                if li.strip().startswith('imitate --config') and 'td_weight=1' in li)
+    line = training_doc_command('td_weight=1', 'imitate --config')
     config = run_doc_imitate(line, tmp_path / 'reward', ['game.episode_steps=40'],
                              shipped='sfda7_teacher.pt')
     assert (config.imitation.td_weight, config.imitation.bc_weight) == (1.0, 0.25)
