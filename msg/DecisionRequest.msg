@@ -4,3 +4,8 @@
 # decides every step) every agent decides.
 builtin_interfaces/Time stamp
 uint32[] agents
+# The goal cells of the robots driving (grid cells of the state, x and y of each). The bridge
+# refuses a goal onto one of them, onto a robot's cell or onto a wall (the robot then waits),
+# so a policy asked here does not pick one while another move is open.
+uint32[] reserved_x
+uint32[] reserved_y

@@ -7,8 +7,11 @@
   forward pass per state.
 - `checkpoint_brain` / `untrained_brain`: a ModelBrain from a checkpoint or with random weights.
 
-Every brain answers `act(agent, walls, objects, positions, dc, adc) -> action` with walls,
-objects, dc: (X, Y) bool, positions: (N, 2) int, adc: (X, Y) float32.
+Every brain answers `act(agent, walls, objects, positions, dc, adc, reserved=None) -> action`
+with walls, objects, dc: (X, Y) bool, positions: (N, 2) int, adc: (X, Y) float32; reserved:
+(K, 2) int, the cells a fleet_bridge's decision request reserved, or None (the sim's states). A
+model brain given them does not pick a move the bridge would refuse (core.guards.taken_moves)
+while another is open; a scripted one plans around the robots it sees and ignores them.
 
 torch and the model modules are imported where a model brain is built, not at module import:
 a policy node with a scripted baseline starts without loading torch.
@@ -44,7 +47,7 @@ class ScriptedBrain:
         self.name = name
         self.n_agents = None
 
-    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+    def act(self, agent: int, walls, objects, positions, dc, adc, reserved=None) -> int:
         n = len(positions)
         dcs = np.broadcast_to(dc, (1, n) + dc.shape)
         adcs = np.broadcast_to(adc, (1, n) + adc.shape)
@@ -125,14 +128,20 @@ class ModelBrain:
         walls = self.walls if self.walls is not None else np.zeros(self.net.grid_shape, bool)
         self.guards = Guards(execution, 1, 1, walls)
 
-    def avoid(self, agent: int, positions, dc, adc, objects=None):
+    def avoid(self, agent: int, positions, dc, adc, objects=None, reserved=None, walls=None):
         """(1, 1, A) bool tensor of the moves the guards forbid now, or None.
-        positions (N, 2); dc, adc, objects (X, Y) of this agent."""
+        positions (N, 2); dc, adc, objects, walls (X, Y) of this agent; reserved (K, 2) or
+        None: a fleet_bridge's request, whose refused moves (core.guards.taken_moves) on these
+        walls are avoided."""
+        taken = None
+        if reserved is not None and walls is not None:
+            from sfda_ros.core.guards import taken_moves
+            taken = taken_moves(agent, positions, walls, reserved)[None, None]
         if self.guards is None or not self.guards.active:
-            return None
+            return None if taken is None else self.torch.as_tensor(taken)
         here = positions[agent][None, None]                                  # (1, 1, 2)
         mask = self.guards.avoid(here, dc[None, None], None if adc is None else adc[None, None],
-                                 None if objects is None else objects[None])
+                                 None if objects is None else objects[None], taken)
         return None if mask is None else self.torch.as_tensor(mask)
 
     def record(self, action: int) -> None:
@@ -207,14 +216,14 @@ class ModelBrain:
         return self.torch.rand((1, 1, self.n_taus), generator=self.generator,
                                device=self.device)
 
-    def act(self, agent: int, walls, objects, positions, dc, adc) -> int:
+    def act(self, agent: int, walls, objects, positions, dc, adc, reserved=None) -> int:
         from sfda_ros.core.iqn import greedy_actions
         view, position, dc_in, adc_in, memory, wall_plane = self.inputs(
             agent, walls, objects, positions, dc, adc)
         quantiles = self.cache(view, position, dc_in, adc_in, self.taus(),
                                memory, wall_plane)                         # (1, 1, T, A)
-        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc,
-                                                          objects))[0, 0])
+        action = int(greedy_actions(quantiles, self.avoid(agent, positions, dc, adc, objects,
+                                                          reserved, walls))[0, 0])
         self.record(action)
         return action
 
@@ -269,8 +278,9 @@ class TeamBatch:
         self.cache = ConditionalCache(net.to(brains[0].device).eval())
         return True
 
-    def submit(self, node, stamp, objects, positions, dc, adc) -> bool:
-        """Queue one node's decision; False: the node must act on its own."""
+    def submit(self, node, stamp, objects, positions, dc, adc, reserved=None) -> bool:
+        """Queue one node's decision (reserved as ModelBrain.act); False: the node must act
+        on its own."""
         if not self.ready():
             return False
         if self.stamp is not None and stamp != self.stamp:
@@ -278,7 +288,7 @@ class TeamBatch:
         self.stamp = stamp
         inputs = node.brain.inputs(node.agent, node.walls, objects, positions, dc, adc,
                                    with_view=False)
-        avoid = node.brain.avoid(node.agent, positions, dc, adc, objects)
+        avoid = node.brain.avoid(node.agent, positions, dc, adc, objects, reserved, node.walls)
         self.pending[node.agent] = (node, stamp, inputs, positions, avoid, objects)
         if len(self.pending) == len(self.nodes):
             self.decide()

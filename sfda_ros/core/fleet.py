@@ -145,6 +145,7 @@ class RobotState:
     covered_by: int | None = None           # stamp of the first state that asked it while awaiting
     asked_at: float = -math.inf             # when a state last asked it
     hold_until: float = -math.inf           # after a hold / blocked answer: ask again then
+    blocked_on: tuple[int, int] | None = None   # the cell a blocked answer wanted
     stale: bool = False
     collected: int = 0
     collected_in_dc: int = 0
@@ -168,7 +169,8 @@ class GoalVerdict(str, enum.Enum):
 
     FORWARD = 'forward'            # send it to the robot
     HOLD = 'hold'                  # its own cell: the robot asks again after `retry`
-    BLOCKED = 'blocked'            # another robot's cell or goal: asks again after `retry`
+    BLOCKED = 'blocked'            # another robot's cell or goal: asks again after `retry`,
+    #                                or sooner when a robot arrives in or leaves that cell
     WALL = 'wall'                  # a wall: asks again after `retry`
     STALE_ROBOT = 'stale_robot'    # ignored: the robot reports no pose
     NOT_WAITING = 'not_waiting'    # ignored: the robot has a goal
@@ -187,7 +189,10 @@ class FleetTracker:
     `pose_timeout` is stale: skipped (no decision, no wait) until it reports again; it keeps its
     last cell in the published state, where the others see it. A goal onto a wall, another
     robot's cell or goal, or a hold, is not forwarded (the game's rule: that move does not
-    happen): the robot asks again after `retry` seconds.
+    happen): the robot asks again after `retry` seconds - or, after a blocked answer, as soon
+    as a robot's pose arrives in or leaves the cell it wanted (the robot it wanted to follow
+    got there, or the one in it moved on), whichever comes first: the next state shows what
+    changed, and the robot does not sit out the rest of the step.
     """
 
     def __init__(self, fleet: Fleet, walls, retry: float = 0.2):
@@ -202,6 +207,7 @@ class FleetTracker:
         self.last_state: tuple[int, float] | None = None     # (stamp, time published)
         self.in_flight: set[int] = set()     # agents asked and not answered yet
         self.unreported = self.n             # robots with no pose yet (a cell is never lost)
+        self.blocked_waiters: dict[tuple[int, int], set[int]] = {}   # cell -> agents blocked
 
     # -- inputs ------------------------------------------------------------------------------
     def inside(self, cell) -> bool:
@@ -215,7 +221,11 @@ class FleetTracker:
             events.append(PoseEvent.BACK)
         if robot.cell is None:
             self.unreported -= 1
-        robot.cell, robot.pose_time = (int(cell[0]), int(cell[1])), now
+        cell = (int(cell[0]), int(cell[1]))
+        if cell != robot.cell and self.blocked_waiters:
+            self._release_blocked(robot.cell, now)
+            self._release_blocked(cell, now)
+        robot.cell, robot.pose_time = cell, now
         if self.objects[robot.cell]:
             self.objects[robot.cell] = False
             robot.collected += 1
@@ -228,6 +238,15 @@ class FleetTracker:
         if robot.goal is None and robot.awaiting_since is None:
             robot.awaiting_since, robot.covered_by = now, None
         return events
+
+    def _release_blocked(self, cell, now: float) -> None:
+        """The robots whose blocked answer wanted `cell`, still holding for it: ask them
+        again from now (see the class docstring)."""
+        for agent in self.blocked_waiters.pop(cell, ()):
+            waiter = self.robots[agent]
+            if waiter.blocked_on == cell:
+                waiter.blocked_on = None
+                waiter.hold_until = min(waiter.hold_until, now)
 
     def set_tasks(self, cells) -> list[tuple[int, int]]:
         """Replace the open tasks by these cells; returns the cells refused (outside the grid
@@ -308,6 +327,12 @@ class FleetTracker:
             return due if not self.in_flight or since >= in_flight_wait else []
         return due
 
+    def reserved(self) -> np.ndarray:
+        """(K, 2) int cells of the goals the robots are driving to: a state's decision request
+        names them, so the policies do not answer with a goal `on_goal` refuses as blocked."""
+        goals = [r.goal for r in self.robots if r.goal is not None]
+        return np.array(goals, dtype=np.int64).reshape(-1, 2)
+
     def positions(self):
         """(N, 2) int cells of every robot (its last known cell)."""
         return np.array([r.cell for r in self.robots], dtype=np.int64)
@@ -334,6 +359,7 @@ class FleetTracker:
             return GoalVerdict.OLD_STATE
         self.in_flight.discard(agent)
         cell = (int(cell[0]), int(cell[1]))
+        robot.blocked_on = None
         if self.walls[cell]:
             robot.hold_until, robot.covered_by = now + self.retry, None
             return GoalVerdict.WALL
@@ -344,6 +370,8 @@ class FleetTracker:
             {r.goal for k, r in enumerate(self.robots) if k != agent and r.goal is not None}
         if cell in taken:
             robot.hold_until, robot.covered_by = now + self.retry, None
+            robot.blocked_on = cell
+            self.blocked_waiters.setdefault(cell, set()).add(agent)
             return GoalVerdict.BLOCKED
         robot.goal, robot.goal_time = cell, now
         robot.awaiting_since, robot.covered_by = None, None

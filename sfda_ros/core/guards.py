@@ -73,6 +73,26 @@ def wall_moves(positions: np.ndarray, walls: np.ndarray) -> np.ndarray:
     return ~inside | walls[x, y]
 
 
+def taken_moves(agent: int, positions: np.ndarray, walls: np.ndarray,
+                reserved: np.ndarray) -> np.ndarray:
+    """(A,) bool: the moves of `agent` that fleet_bridge refuses (core.fleet.FleetTracker):
+    into a wall or off the map, onto another robot's cell (positions (N, 2)) or onto a
+    reserved cell (reserved (K, 2): the driving robots' goals; cells off the map ignored).
+
+    Beyond the game, where a move onto a cell its occupant leaves succeeds: a fleet's robots
+    are not moved in lockstep, so the bridge refuses it and the robot waits (a hold). A policy
+    asked by the bridge takes its best other move instead (no wait).
+    """
+    positions = np.asarray(positions, dtype=np.int64)
+    occupied = np.array(walls, dtype=bool)
+    others = np.delete(positions, agent, axis=0)
+    occupied[others[:, 0], others[:, 1]] = True
+    reserved = np.asarray(reserved, dtype=np.int64).reshape(-1, 2)
+    inside = ((reserved >= 0) & (reserved < occupied.shape)).all(-1)
+    occupied[reserved[inside, 0], reserved[inside, 1]] = True
+    return wall_moves(positions[agent], occupied)
+
+
 PERPENDICULAR = np.array([[2, 3], [2, 3], [0, 1], [0, 1]])
 """Per action (up, down, left, right), the two moves at right angles to it."""
 
@@ -122,12 +142,14 @@ class Guards:
 
     def avoid(self, positions: np.ndarray, dcs: np.ndarray | None = None,
               adcs: np.ndarray | None = None,
-              objects: np.ndarray | None = None) -> np.ndarray | None:
+              objects: np.ndarray | None = None,
+              taken: np.ndarray | None = None) -> np.ndarray | None:
         """(B, N, A) bool moves not to take now, or None when no guard is on.
 
         positions (B, N, 2); dcs, adcs (B, N, X, Y) (needed by the area guards); objects
-        (B, X, Y) bool (the DC guard's no-foreign-object rule; skipped when None). Call once
-        per decision, then `record` the actions taken.
+        (B, X, Y) bool (the DC guard's no-foreign-object rule; skipped when None); taken
+        (B, N, A) bool, the moves a fleet refuses (taken_moves), layered right after the wall
+        rule. Call once per decision, then `record` the actions taken.
         """
         hard = recent = in_area = foreign = into_walls = None
         positions = np.asarray(positions)
@@ -142,7 +164,7 @@ class Guards:
             foreign = with_room_beside(
                 foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
                                      np.asarray(objects, dtype=bool), self.walls), into_walls)
-        return layered_avoid(into_walls, hard, foreign, in_area, recent)
+        return layered_avoid(into_walls, taken, hard, foreign, in_area, recent)
 
     def record(self, actions: np.ndarray) -> None:
         """The (B, N) actions taken after the last `avoid`."""

@@ -43,7 +43,9 @@ next state's /objects before this one's /agents/poses."""
 class Decide:
     """Decide for the state stamped `stamp_ns` and publish the goal, stamped like the state.
 
-    objects: (X, Y) bool; positions: (N, 2) int; dc: (X, Y) bool; adc: (X, Y) float32.
+    objects: (X, Y) bool; positions: (N, 2) int; dc: (X, Y) bool; adc: (X, Y) float32;
+    reserved: (K, 2) int, the cells the decision request reserved (the driving robots'
+    goals), or None for a state no request came with (the sim's).
     """
 
     stamp_ns: int
@@ -51,6 +53,7 @@ class Decide:
     positions: np.ndarray = field(hash=False, compare=False)
     dc: np.ndarray = field(hash=False, compare=False)
     adc: np.ndarray = field(hash=False, compare=False)
+    reserved: np.ndarray | None = field(default=None, hash=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -84,8 +87,9 @@ class PolicyProtocol:
         # new run and starts at stamp 0 again, and a foreign message with a far-future stamp
         # only advances its own entry.
         self.last_answered = collections.OrderedDict()
-        self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions)
-        self.asked = collections.OrderedDict()   # stamp_ns -> agents asked to decide
+        self.pending = None         # a state waiting for the DC (stamp_ns, objects, positions,
+        #                             reserved)
+        self.asked = collections.OrderedDict()   # stamp_ns -> (agents asked, reserved cells)
         self.unrequested = collections.OrderedDict()    # stamp_ns -> a state before its request
         self.request_at = -float('inf')        # when the last decision request came
         self.said = set()
@@ -130,10 +134,13 @@ class PolicyProtocol:
                 del kept[older]
         return self.try_act(stamp_ns, objects, positions, run, now)
 
-    def on_asked(self, stamp_ns: int, agents, now: float) -> list:
-        """A decision request: the agents asked to decide on the state stamped `stamp_ns`. A
-        state that came before it (held) is taken up now."""
-        self.asked[int(stamp_ns)] = frozenset(int(a) for a in agents)
+    def on_asked(self, stamp_ns: int, agents, now: float, reserved=None) -> list:
+        """A decision request: the agents asked to decide on the state stamped `stamp_ns`, and
+        the cells it reserved ((K, 2) int; none when None). A state that came before it (held)
+        is taken up now."""
+        reserved = np.zeros((0, 2), np.int64) if reserved is None else \
+            np.asarray(reserved, dtype=np.int64).reshape(-1, 2)
+        self.asked[int(stamp_ns)] = (frozenset(int(a) for a in agents), reserved)
         self.request_at = now
         while len(self.asked) > MAX_REQUESTS:
             self.asked.popitem(last=False)
@@ -151,7 +158,7 @@ class PolicyProtocol:
         if stamp == last:
             self.counters['goal_resent'] += 1
             return [Resend(stamp)]
-        asked = self.asked.get(stamp)
+        asked, reserved = self.asked.get(stamp, (None, None))
         if asked is None and now - self.request_at <= REQUESTS_FRESH_S:
             # requests come (fleet_bridge), this one not yet: topics are not ordered with each
             # other, so hold the state until its request says whether this agent is asked
@@ -179,7 +186,7 @@ class PolicyProtocol:
             return out + limited(self.counters, 'unknown_agent', (
                 f'agent {self.agent} is not in the team of {n} (agents 0..{n - 1}): no goal '
                 'sent'))
-        self.pending = (stamp, objects, positions)
+        self.pending = (stamp, objects, positions, reserved)
         return out + self.decide_if_ready(now)
 
     # -- waiting for the DC ----------------------------------------------------------------
@@ -201,7 +208,7 @@ class PolicyProtocol:
     def decide_if_ready(self, now: float) -> list:
         if self.pending is None or self.waiting(now):
             return []
-        stamp, objects, positions = self.pending
+        stamp, objects, positions, reserved = self.pending
         self.pending = None
         out = []
         dc = self.dc
@@ -214,7 +221,7 @@ class PolicyProtocol:
             if self.needs_adc:
                 out += self.say_once('no_adc', f'no ADC on {self.prefix}/adc yet: using zeros')
             adc = np.zeros(self.shape, dtype=np.float32)
-        return out + [Decide(stamp, objects, positions, dc, adc)]
+        return out + [Decide(stamp, objects, positions, dc, adc, reserved)]
 
     def say_once(self, key: str, text: str) -> list:
         if key in self.said:

@@ -494,16 +494,26 @@ ASKING_TOPIC = '/fleet/asking'
 """fleet_bridge's decision requests (sfda_ros/DecisionRequest), one before each state."""
 
 
-def decision_request_msg(stamp_ns: int, agents: Iterable[int]):
+def decision_request_msg(stamp_ns: int, agents: Iterable[int], reserved=()):
     """sfda_ros/DecisionRequest (/fleet/asking): the agents asked to decide on the state
-    stamped `stamp_ns`."""
+    stamped `stamp_ns`, and the reserved cells (K, 2) [x, y]: the driving robots' goals."""
     from sfda_ros.msg import DecisionRequest
     msg = DecisionRequest()
     msg.stamp = ns_to_stamp(stamp_ns)
     msg.agents = sorted(int(a) for a in agents)
+    cells = np.asarray(reserved, dtype=np.int64).reshape(-1, 2)
+    if (cells < 0).any():
+        raise ConversionError(f'a reserved cell with a negative index: {cells.tolist()}')
+    msg.reserved_x = cells[:, 0].tolist()
+    msg.reserved_y = cells[:, 1].tolist()
     return msg
 
 
-def msg_to_decision_request(msg) -> tuple[int, frozenset]:
-    """(stamp ns, agents) of a DecisionRequest."""
-    return stamp_to_ns(msg.stamp), frozenset(int(a) for a in msg.agents)
+def msg_to_decision_request(msg) -> tuple[int, frozenset, np.ndarray]:
+    """(stamp ns, agents, reserved cells (K, 2) int64) of a DecisionRequest; ConversionError
+    when its reserved x and y differ in length."""
+    if len(msg.reserved_x) != len(msg.reserved_y):
+        raise ConversionError(f'{len(msg.reserved_x)} reserved x but {len(msg.reserved_y)} y')
+    reserved = np.stack([np.asarray(msg.reserved_x, dtype=np.int64),
+                         np.asarray(msg.reserved_y, dtype=np.int64)], axis=-1).reshape(-1, 2)
+    return stamp_to_ns(msg.stamp), frozenset(int(a) for a in msg.agents), reserved

@@ -15,7 +15,9 @@
   its goal topic (nav2's `goal_pose`). A robot without a pose for `pose_timeout` is skipped
   until it reports again; the others go on.
 - Before each state, /fleet/asking (sfda_ros/DecisionRequest) names the agents whose robots
-  wait for a decision on it; the other robots' policies skip that state.
+  wait for a decision on it (the other robots' policies skip that state) and the goal cells
+  of the robots driving, which a network policy then does not pick while it has another
+  move (a goal onto one would be refused as blocked).
 - Tasks: the latest geometry_msgs/PoseArray on `tasks_topic` is the set of open tasks (one
   per cell); a task is done when a robot's pose is in its cell. /objects shows the open ones.
 - /fleet/status (sfda_ros/FleetStatus, every `status_period` s): per robot its cell, state,
@@ -332,7 +334,8 @@ class FleetBridge(Node):
         stamp = cv.ns_to_stamp(stamp_ns)
         # first the agents asked to decide: the others' policies skip this state, so a state
         # costs the policies (and this bridge, in answers) the robots it asks only
-        self.pub_asking.publish(cv.decision_request_msg(stamp_ns, asked))
+        self.pub_asking.publish(cv.decision_request_msg(stamp_ns, asked,
+                                                        self.tracker.reserved()))
         self.pub_objects.publish(cv.objects_to_msg(self.tracker.objects, self.info, stamp,
                                                    self.frame))
         # the PoseArray's bytes written at once (ros/cdr.py), not a Python Pose per robot

@@ -338,7 +338,14 @@ class PolicyNode(Node):
 
     def on_asked(self, msg) -> None:
         """fleet_bridge's decision request: which agents the next state asks."""
-        self.emit(self.protocol.on_asked(*cv.msg_to_decision_request(msg), time.monotonic()))
+        request = convert_or_log(self, 'bad_request', cv.ASKING_TOPIC,
+                                 cv.msg_to_decision_request, msg)
+        if request is not None:
+            self.take_request(*request)
+
+    def take_request(self, stamp_ns: int, agents, reserved) -> None:
+        """A decision request, converted: the agents asked and the reserved cells (K, 2)."""
+        self.emit(self.protocol.on_asked(stamp_ns, agents, time.monotonic(), reserved))
 
     def on_wait_timer(self) -> None:
         now = time.monotonic()
@@ -350,10 +357,11 @@ class PolicyNode(Node):
         if isinstance(self.brain, ModelBrain):
             self.brain.fit_team(len(state.positions), self.p['checkpoint'] or self.p['policy'])
         if self.batch is not None and self.batch.submit(self, state.stamp_ns, state.objects,
-                                                        state.positions, state.dc, state.adc):
+                                                        state.positions, state.dc, state.adc,
+                                                        state.reserved):
             return
         action = self.brain.act(self.agent, self.walls, state.objects, state.positions,
-                                state.dc, state.adc)
+                                state.dc, state.adc, state.reserved)
         self.publish_action(state.stamp_ns, state.positions, action)
 
     def publish_action(self, stamp: int, positions, action: int) -> None:
@@ -446,14 +454,18 @@ def share_state(nodes) -> None:
                 lambda info: cv.points_to_positions(xy, info))
 
     def on_asked(msg):
-        stamp, agents = cv.msg_to_decision_request(msg)
+        try:
+            stamp, agents, reserved = cv.msg_to_decision_request(msg)
+        except cv.ConversionError as exc:
+            log_limited(host, 'bad_request', f'rejected {ASKING_TOPIC}: {exc}')
+            return
         request_at[0] = time.monotonic()
         asked = [by_agent[a] for a in sorted(agents) if a in by_agent]
         requests[stamp] = asked
         while len(requests) > MAX_REQUESTS:
             requests.popitem(last=False)
         for node in asked:
-            node.on_asked(msg)
+            node.take_request(stamp, agents, reserved)
         for what in ('/objects', '/agents/poses'):
             convert = held.pop((stamp, what), None)
             if convert is not None:

@@ -9,7 +9,7 @@ from sfda_ros.core.checkpoint import save_checkpoint
 from sfda_ros.core.config import Config, GameConfig
 from sfda_ros.core.dc import aggregate_adc, named_dc
 from sfda_ros.core.errors import CheckpointError
-from sfda_ros.core.game import Game
+from sfda_ros.core.game import ACTION_DELTAS, Game
 from sfda_ros.core.iqn import greedy_actions
 from sfda_ros.core.model import build_model
 from sfda_ros.core.world import load_world
@@ -57,6 +57,33 @@ def test_untrained_brain_acts_for_16_agents():
     action = brain.act(5, WORLD.walls, np.zeros(SHAPE, bool), positions,
                        np.ones(SHAPE, bool), np.full(SHAPE, 15, np.float32))
     assert action in range(4)
+
+
+def test_a_model_brain_asked_by_a_fleet_takes_its_best_move_the_bridge_accepts():
+    """With the cells a decision request reserved, a network's first choice onto one of them
+    (or onto another robot) gives way to its best open move; with every move taken it keeps
+    its first choice (the bridge then holds the robot); the sim's states (None) change
+    nothing. The same holds composed (TeamBatch)."""
+    positions = np.array([[21, 13], [30, 5]])
+    objects = np.zeros(SHAPE, bool)
+    dc, adc = np.ones(SHAPE, bool), np.zeros(SHAPE, np.float32)
+
+    def act(reserved, seed=0):
+        brain = untrained_brain('sfda7', 2, SHAPE, seed, 0, 'cpu')
+        return brain.act(0, WORLD.walls, objects, positions, dc, adc, reserved)
+
+    first = act(None)
+    target = positions[0] + ACTION_DELTAS[first]
+    second = act([tuple(target)])
+    assert second != first
+    assert not WORLD.walls[tuple(positions[0] + ACTION_DELTAS[second])]
+    around = [tuple(positions[0] + delta) for delta in ACTION_DELTAS]
+    assert act(around) == first                              # no open move: unchanged
+    brain = untrained_brain('sfda7', 2, SHAPE, 0, 0, 'cpu')
+    node = _FakeNode(0, brain)
+    batch = TeamBatch([node], start_timer=lambda delay, run: (lambda: None))
+    assert batch.submit(node, 1, objects, positions, dc, adc, [tuple(target)])
+    assert node.action == second
 
 
 class _FakeNode:

@@ -115,6 +115,31 @@ def test_tracker_holds_blocks_collects_times_out_and_skips_a_stale_robot():
     assert t.robots[0].timeouts == 1 and 0 in t.waiting(7.0)
 
 
+def test_a_blocked_robot_is_asked_again_once_the_cell_it_wanted_changes():
+    """A blocked answer holds the robot `retry` s at most: robot 1's arrival in its goal cell
+    (which robot 0 wanted) and its leaving its old cell (which robot 2 wanted) end both holds
+    at once; a pose in the same cell ends none, and a wall's hold stays a full retry."""
+    t = tracker(3)
+    for agent, cell in enumerate([(1, 1), (3, 1), (4, 2)]):
+        t.on_pose(agent, cell, now=0.0)
+    t.on_state(1, 0.0, t.due(0.0, 0.5))
+    assert t.reserved().shape == (0, 2)
+    assert t.on_goal(1, 1, (2, 1), now=0.01) is GoalVerdict.FORWARD
+    assert t.reserved().tolist() == [[2, 1]]          # what the next request names
+    assert t.on_goal(0, 1, (2, 1), now=0.02) is GoalVerdict.BLOCKED   # robot 1's goal
+    assert t.on_goal(2, 1, (3, 1), now=0.02) is GoalVerdict.BLOCKED   # robot 1's cell
+    assert t.waiting(0.05) == []
+    assert t.on_pose(1, (3, 1), now=0.05) == [] and t.waiting(0.05) == []   # not moved yet
+    assert t.on_pose(1, (2, 1), now=0.08) == [PoseEvent.REACHED]
+    assert t.waiting(0.08) == [0, 1, 2]                 # 0.14 s before the retry's end
+    t.on_state(2, 0.08, t.due(0.08, 0.5))
+    assert t.on_goal(0, 2, (0, 1), now=0.09) is GoalVerdict.WALL
+    assert t.on_goal(1, 2, (3, 1), now=0.09) is GoalVerdict.FORWARD
+    assert t.on_pose(1, (3, 1), now=0.1) == [PoseEvent.REACHED]
+    assert 0 not in t.waiting(0.25) and 0 in t.waiting(0.3)            # the wall: a full retry
+    assert t.blocked_waiters == {}
+
+
 def test_a_robot_whose_answer_is_on_its_way_is_not_asked_again_until_resend():
     """Robot 2's answer to state 1 is late: the state for robot 0, which reached its goal
     meanwhile, waits in_flight_wait for it, then asks robot 0 alone; robot 2 is asked again

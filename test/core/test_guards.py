@@ -58,6 +58,20 @@ def test_wall_moves_are_the_moves_into_walls_or_off_the_map():
     assert into.tolist() == [[True, False, False, False], [False, True, True, False]]
 
 
+def test_taken_moves_are_walls_other_robots_and_reserved_cells():
+    from sfda_ros.core.guards import taken_moves
+    walls = np.zeros((4, 4), dtype=bool)
+    walls[1, 2] = True                                   # above agent 0 at (1, 1)
+    positions = np.array([[1, 1], [2, 1], [3, 3]])       # robot 1 to its right
+    none = taken_moves(0, positions, walls, np.zeros((0, 2)))
+    assert none.tolist() == [True, False, False, True]   # up: wall, right: robot 1
+    assert taken_moves(0, positions, walls, [(1, 0), (9, 9)]).tolist() == \
+        [True, True, False, True]                        # down reserved; off the map ignored
+    assert taken_moves(1, positions, walls, np.zeros((0, 2))).tolist() == \
+        [False, False, True, False]                      # robot 0 to its left; itself free
+    assert walls.sum() == 1                              # the walls are not written
+
+
 def test_in_a_corridor_the_object_on_the_only_way_is_taken_and_no_wall_is_pushed():
     """The object rule used to drop the area rule here, and with it the ban on wall pushes:
     the agent pushed the corridor's walls up and down for the rest of the episode. With no

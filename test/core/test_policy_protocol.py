@@ -171,6 +171,21 @@ def test_a_state_the_request_does_not_ask_this_agent_for_is_skipped():
     assert decisions(state(zero, 300)) == [300]
 
 
+def test_a_decision_carries_the_cells_its_request_reserved():
+    """The bridge's request names the driving robots' goals: the decision on its state
+    carries them (also for a state held for its request); the sim's states carry None."""
+    zero = ready(agent=0)
+    [sim] = [o for o in state(zero, 50) if isinstance(o, Decide)]
+    assert sim.reserved is None
+    zero.on_asked(100, [0], 0.0, [(3, 4), (5, 6)])
+    [fleet] = [o for o in state(zero, 100) if isinstance(o, Decide)]
+    assert fleet.reserved.tolist() == [[3, 4], [5, 6]]
+    assert decisions(state(zero, 200, now=0.1)) == []           # held for its request
+    [held] = [o for o in zero.on_asked(200, [0], 0.1, np.zeros((0, 2))) if
+              isinstance(o, Decide)]
+    assert held.reserved.shape == (0, 2)                         # asked, nothing reserved
+
+
 def test_once_requests_come_a_state_before_its_request_waits_for_it():
     """Topics are not ordered with each other: the state stamped 200 comes before its
     request. It is held, then decided when the request asks this agent, or dropped when it

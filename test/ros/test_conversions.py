@@ -362,8 +362,17 @@ def test_one_sample_has_one_key_on_every_rclpy_and_is_handled_once():
     assert seen.first(intake.sample_key(KILTED_INFO))
 
 
-def test_a_decision_request_round_trips_its_stamp_and_agents():
-    msg = cv.decision_request_msg(1_500_000_123, [3, 0, 2])
+def test_a_decision_request_round_trips_its_stamp_agents_and_reserved_cells():
+    msg = cv.decision_request_msg(1_500_000_123, [3, 0, 2], np.array([[4, 1], [0, 7]]))
     assert list(msg.agents) == [0, 2, 3]
-    assert cv.msg_to_decision_request(msg) == (1_500_000_123, frozenset({0, 2, 3}))
-    assert cv.msg_to_decision_request(cv.decision_request_msg(7, [])) == (7, frozenset())
+    assert list(msg.reserved_x) == [4, 0] and list(msg.reserved_y) == [1, 7]
+    stamp, agents, reserved = cv.msg_to_decision_request(msg)
+    assert (stamp, agents) == (1_500_000_123, frozenset({0, 2, 3}))
+    assert reserved.tolist() == [[4, 1], [0, 7]]
+    stamp, agents, reserved = cv.msg_to_decision_request(cv.decision_request_msg(7, []))
+    assert (stamp, agents, reserved.shape) == (7, frozenset(), (0, 2))
+    with pytest.raises(cv.ConversionError, match='negative'):
+        cv.decision_request_msg(7, [0], [(-1, 2)])
+    msg.reserved_y = [1]
+    with pytest.raises(cv.ConversionError, match='2 reserved x but 1 y'):
+        cv.msg_to_decision_request(msg)

@@ -428,3 +428,47 @@ def test_composed_policies_answer_only_the_asked_agents_and_wait_for_a_late_requ
     assert ros.spin_until(lambda: {(0, 3_000), (2, 3_000)} <= set(answers), 20), answers
     ros.spin_for(0.3)
     assert sorted(answers[3:]) == [(0, 3_000), (1, 2_000), (2, 3_000)], answers
+
+
+@pytest.mark.parametrize('agents', ['0', '0,1,2,3'])
+def test_a_network_policy_asked_by_the_bridge_leaves_the_reserved_cells(ros, tmp_path, agents):
+    """fleet_bridge's request names the driving robots' goals. A network policy (standalone,
+    and composed: TeamBatch) asked with every free neighbour but one reserved answers with
+    that one, three states in a row, each leaving another open (an untrained network: its
+    first choice is anywhere)."""
+    from geometry_msgs.msg import PoseStamped
+    from sfda_ros.core.game import ACTION_DELTAS
+    from sfda_ros.msg import DecisionRequest
+    path = write_checkpoint(tmp_path / 'sfda7.pt')
+    node = ros.node
+    info = cv.make_info(SHAPE)
+    node.create_publisher(OccupancyGrid, '/map', qos.LATCHED).publish(
+        cv.walls_to_msg(WORLD.walls, info))
+    dc = node.create_publisher(OccupancyGrid, '/agent_0/dc', qos.LATCHED)
+    dc.publish(cv.dc_to_msg(np.ones(SHAPE, bool), info))
+    goals = {}
+    node.create_subscription(
+        PoseStamped, '/agent_0/goal_pose',
+        lambda msg: goals.__setitem__(cv.stamp_to_ns(msg.header.stamp),
+                                      cv.goal_to_cell(msg, info)), qos.STATE)
+    asking = node.create_publisher(DecisionRequest, cv.ASKING_TOPIC, qos.REQUESTS)
+    objects = node.create_publisher(OccupancyGrid, '/objects', qos.STATE)
+    poses = node.create_publisher(PoseArray, '/agents/poses', qos.STATE)
+    policy = ros.start('policy_node', extra=['--agents', agents],
+                       params={'policy': 'checkpoint', 'checkpoint': str(path)})
+    assert ros.spin_until(lambda: all(p.get_subscription_count() for p in
+                                      (asking, objects, poses, dc)), 30), policy.output()
+    assert ros.spin_until(lambda: policy.output().count('/map 49 x 25 received') ==
+                          len(agents.split(',')), 30), policy.output()
+    positions = WORLD.start_cells[:4]
+    neighbours = [tuple(int(v) for v in positions[0] + d) for d in ACTION_DELTAS]
+    assert not any(WORLD.walls[c] for c in neighbours)
+    for k, open_cell in enumerate(neighbours[:3]):
+        stamp_ns = (k + 1) * 1_000
+        asking.publish(cv.decision_request_msg(stamp_ns, [0],
+                                               [c for c in neighbours if c != open_cell]))
+        stamp = cv.ns_to_stamp(stamp_ns)
+        objects.publish(cv.objects_to_msg(np.zeros(SHAPE, bool), info, stamp))
+        poses.publish(cv.positions_to_pose_array(positions, info, stamp))
+        assert ros.spin_until(lambda: stamp_ns in goals, 30), (goals, policy.output())
+        assert goals[stamp_ns] == open_cell, (k, goals, policy.output())
