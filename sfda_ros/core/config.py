@@ -108,6 +108,15 @@ class ModelConfig:
     map_stream: bool = False
     """Beyond the paper: one more conditional stream over the map's walls (1 wall, 0 free),
     so a network that plays many maps sees the one it is on."""
+    context_scales: tuple = ()
+    """Beyond the paper: () none; [k, ...] (odd integers >= 3) gives the local encoder, for
+    each k, the (k R) x (k R) cells around the agent pooled to R x R blocks of k x k cells,
+    three channels a scale: the share of floor, of floor still to explore in the agent's DC,
+    and of floor still to explore in the open area (where the ADC is at its lowest), to
+    explore meaning 1 - the memory plane (the team's memory for 'both'). What the scripted
+    scouts steer by, at the scale of a room rather than of one view. Needs model.memory,
+    model.map_stream and sfda7; a checkpoint without it starts one with the new channels'
+    weights at zero (SfdaNet.context_windows)."""
 
 
 @dataclass(frozen=True)
@@ -316,6 +325,12 @@ class Config:
                 isinstance(v, int) and v >= m.cond_patch for v in m.working_grid)),
              'model.working_grid', m.working_grid,
              '[] or [W_X, W_Y], integers of at least model.cond_patch'),
+            (all(isinstance(k, int) and k >= 3 and k % 2 == 1 for k in m.context_scales)
+             and len(set(m.context_scales)) == len(m.context_scales), 'model.context_scales',
+             m.context_scales, '[] or distinct odd integers >= 3'),
+            (not m.context_scales or (m.memory and m.map_stream and m.kind == 'sfda7'),
+             'model.context_scales', m.context_scales,
+             '[] unless model.memory and model.map_stream are set and model.kind is sfda7'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),

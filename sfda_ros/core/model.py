@@ -50,6 +50,8 @@ from sfda_ros.core.config import Config, ModelConfig
 from sfda_ros.core.iqn import cosine_basis_functions
 
 N_ACTIONS = 4
+CONTEXT_CHANNELS = 3
+"""Channels per model.context_scales scale: floor, to explore in the DC, in the open area."""
 
 
 class Planes(NamedTuple):
@@ -318,6 +320,7 @@ class SfdaNet(nn.Module):
         self.local_plane_names = tuple(n for n in self.streams_order
                                        if n not in ('position', 'map', 'team')) \
             if config.local_planes else ()
+        self.context_scales = tuple(int(k) for k in config.context_scales)
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -326,8 +329,7 @@ class SfdaNet(nn.Module):
         self.phi = BLinear(n_members, width * len(self.streams_order), d)
         p = config.local_patch
         assert view_size % p == 0, (view_size, p)
-        self.local_embed = BLinear(
-            n_members, (n_local_channels + len(self.local_plane_names)) * p * p, d)
+        self.local_embed = BLinear(n_members, self.n_view_channels * p * p, d)
         self.local = Encoder(n_members, (view_size // p) ** 2, d, config.local_layers,
                              config.n_heads, config.mlp_ratio, learned_cls=False)
         self.tau_embed = BLinear(n_members, config.n_cosines, d)
@@ -335,6 +337,13 @@ class SfdaNet(nn.Module):
         self.value2 = BLinear(n_members, config.dueling_hidden, 1)
         self.adv1 = BLinear(n_members, d, config.dueling_hidden)
         self.adv2 = BLinear(n_members, config.dueling_hidden, n_actions)
+
+    @property
+    def n_view_channels(self) -> int:
+        """Channels of the local encoder's input: the local view's, one per local plane and
+        CONTEXT_CHANNELS per context scale, in that order."""
+        return (self.n_local_channels + len(self.local_plane_names)
+                + CONTEXT_CHANNELS * len(self.context_scales))
 
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
@@ -469,21 +478,24 @@ class SfdaNet(nn.Module):
                                         self.view_size), local_view.shape
         assert positions.shape == (g, b, 2), positions.shape
         v_sal, saliency = self.conditional(positions, dc, adc, want_saliency, memory, walls)
-        local_view = self.with_local_planes(local_view, positions, dc, adc, memory)
+        local_view = self.with_local_planes(local_view, positions, dc, adc, memory, walls)
         h, saliency['local'] = self.embed_local(local_view, v_sal, want_saliency)
         return h, saliency
 
     def with_local_planes(self, local_view: torch.Tensor, positions: torch.Tensor, dc, adc=None,
-                          memory: torch.Tensor | None = None) -> torch.Tensor:
+                          memory: torch.Tensor | None = None, walls=None) -> torch.Tensor:
         """The local view (G, B, C, R, R) with the R x R windows of the DC, ADC (/ adc_scale)
-        and memory planes around each position appended as channels (model.local_planes);
-        cells off the map read 0. Unchanged without local_planes.
+        and memory planes around each position appended as channels (model.local_planes),
+        then the context windows (model.context_scales, context_windows); cells off the map
+        read 0. Unchanged without either.
 
-        dc / adc: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y) ('both': (G, B, 2,
-        X, Y), whose own memory is the one windowed).
+        dc / adc / walls: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y) ('both':
+        (G, B, 2, X, Y), whose own memory is the one windowed).
         """
+        context = [self.context_windows(positions, dc, adc, memory, walls)] \
+            if self.context_scales else []
         if not self.local_plane_names:
-            return local_view
+            return torch.cat([local_view] + context, dim=2) if context else local_view
         given = {'dc': dc, 'adc': adc,
                  'memory': None if memory is None else self.split_memory(memory)[0]}
         r = self.view_size
@@ -512,7 +524,62 @@ class SfdaNet(nn.Module):
                 padded = padded / self.adc_scale
             window = torch.gather(padded.flatten(2), 2, index)
             windows.append(window.view(*pos.shape[:2], 1, r, r))
-        return torch.cat([local_view] + windows, dim=2)
+        return torch.cat([local_view] + windows + context, dim=2)
+
+    def context_windows(self, positions: torch.Tensor, dc, adc, memory: torch.Tensor,
+                        walls) -> torch.Tensor:
+        """The context channels (model.context_scales): (G, B, 3 S, R, R) for S scales.
+
+        For scale k, block (i, j) covers the k x k cells starting at (x - (k R - 1) / 2 + i k,
+        y - (k R - 1) / 2 + j k) around the agent's cell (x, y), so the middle block is
+        centred on it; each block holds the means over its cells of floor (not a wall, 0 off
+        the map), floor to explore in the DC and floor to explore in the open area (the ADC at
+        its lowest over the floor), to explore = 1 - the memory plane (the team's for 'both').
+        Box sums of integral images: exact, and cheap at any scale.
+
+        positions (G, B, 2) int map cells; dc / adc / walls dense (G, B, X, Y) or Planes;
+        memory (G, B, X, Y) ('both': (G, B, 2, X, Y)).
+        """
+        if walls is None or memory is None or adc is None:
+            raise ValueError('model.context_scales needs the wall, memory and ADC planes')
+        planes = []
+        for given in (walls, dc, adc):
+            if isinstance(given, EncodedPlanes):
+                raise ValueError('model.context_scales needs the planes themselves, not '
+                                 'their encodings')
+            if isinstance(given, Planes):
+                given = given.table[given.index]
+            planes.append(given.float())
+        walls, dc, adc = planes
+        if self.has_team_stream:
+            memory = self.split_memory(memory)[1]
+        floor = 1.0 - walls                                                    # (G, B, X, Y)
+        todo = (1.0 - memory.float()) * floor
+        lowest = torch.where(floor > 0, adc, torch.full_like(adc, math.inf)).amin(
+            dim=(-2, -1), keepdim=True)
+        open_area = (adc <= lowest).float()
+        stack = torch.stack([floor, todo * (dc > 0).float(), todo * open_area], dim=2)
+        g, b = positions.shape[:2]
+        r = self.view_size
+        pos = positions.long()
+        out = []
+        for k in self.context_scales:
+            half = (k * r) // 2
+            padded = F.pad(stack, (half, half, half, half))                    # (G, B, 3, ., .)
+            integral = F.pad(padded.cumsum(-2).cumsum(-1), (1, 0, 1, 0))      # (G, B, 3, X", Y")
+            starts = torch.arange(r, device=pos.device) * k                     # padded coords
+            xs = pos[..., 0, None] + starts                                     # (G, B, R)
+            ys = pos[..., 1, None] + starts
+            width = integral.shape[-1]
+            flat = integral.flatten(3)                                          # (G, B, 3, X"Y")
+
+            def corner(x, y):
+                index = (x[..., :, None] * width + y[..., None, :]).flatten(2)  # (G, B, R*R)
+                return torch.gather(flat, 3, index.unsqueeze(2).expand(-1, -1, 3, -1))
+            sums = corner(xs + k, ys + k) - corner(xs, ys + k) - corner(xs + k, ys) + \
+                corner(xs, ys)
+            out.append((sums / (k * k)).view(g, b, 3, r, r))
+        return torch.cat(out, dim=2)
 
     def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,
                     want_saliency: bool = False):
@@ -649,13 +716,13 @@ class ConditionalCache:
         tensor, positions / dc / adc / memory / walls as in v_sal, taus (G, B, T)."""
         with torch.inference_mode():
             view = torch.as_tensor(local_view, dtype=torch.float32, device=self.device)
-            if self.net.local_plane_names:
+            if self.net.local_plane_names or self.net.context_scales:
                 def dense(planes):
                     return None if planes is None else torch.as_tensor(
                         np.asarray(planes, dtype=np.float32), device=self.device)
                 view = self.net.with_local_planes(
                     view, torch.as_tensor(np.asarray(positions), device=self.device),
-                    dense(dc), dense(adc), dense(memory))
+                    dense(dc), dense(adc), dense(memory), dense(walls))
             h, _ = self.net.embed_local(view, self.v_sal(positions, dc, adc, memory, walls))
             return self.net.head(h, taus)
 
@@ -722,14 +789,17 @@ def map_independent_start(weights: dict[str, torch.Tensor],
 
 
 def start_with_new_streams(weights: dict[str, torch.Tensor], target: SfdaNet,
-                           new_streams: tuple[str, ...]) -> dict[str, torch.Tensor]:
+                           new_streams: tuple[str, ...],
+                           new_view_channels: int = 0) -> dict[str, torch.Tensor]:
     """Weights of an SfdaNet to start `target`, which has the same streams, widths and token
     counts plus the conditional streams `new_streams` (e.g. 'map' for model.map_stream, 'team'
-    for a 'seen' memory going to 'both').
+    for a 'seen' memory going to 'both') and `new_view_channels` more channels last in the
+    local encoder's input (model.context_scales).
 
     Every tensor of the source is taken as it is; a new stream keeps the target's fresh
-    initialisation and phi's rows for it start at zero, so the started network first acts as
-    the source does (a new stream's output is ignored until it learns).
+    initialisation and phi's rows for it start at zero, and so do the local embedding's rows
+    for the new channels, so the started network first acts as the source does (a new input
+    is ignored until it learns).
     Returns a state dict that target.load_state_dict accepts; ValueError if a shape differs.
     """
     width = stream_width(target.config)
@@ -752,6 +822,10 @@ def start_with_new_streams(weights: dict[str, torch.Tensor], target: SfdaNet,
                     k = old.index(stream)
                     rows.append(have[:, k * width:(k + 1) * width])
             have = torch.cat(rows, dim=1)
+        if name == 'local_embed.weight' and new_view_channels:
+            p = target.config.local_patch
+            have = torch.cat([have, torch.zeros(have.shape[0], new_view_channels * p * p,
+                                                have.shape[2], dtype=have.dtype)], dim=1)
         if have.shape != want.shape:
             raise ValueError(f'{name}: {tuple(have.shape)} does not fit {tuple(want.shape)}')
         out[name] = have.clone()

@@ -44,8 +44,8 @@ from sfda_ros.core.checkpoint import (atomic_torch_save, CheckpointError, load_c
 from sfda_ros.core.config import Config, load_config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game, GameError
-from sfda_ros.core.model import (adapt_weights, map_independent_start, Planes,
-                                 start_with_new_streams, stream_width)
+from sfda_ros.core.model import (adapt_weights, CONTEXT_CHANNELS, map_independent_start,
+                                 Planes, start_with_new_streams, stream_width)
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
 from sfda_ros.core.world import load_world, WorldError
@@ -400,7 +400,8 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
     adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
     the per-agent ones). A memory may go from 'seen' to 'team' or back (the same weights), or
     from either to 'both' (a new team stream whose phi rows start at zero:
-    core.model.start_with_new_streams).
+    core.model.start_with_new_streams); model.context_scales may be added (with the memory
+    going to 'both' or not), its channels' first weights zero.
     Everything else (model, team size) must match; CheckpointError if not.
     """
     data = load_checkpoint(path, device)
@@ -423,7 +424,26 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
             raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
                 from exc
         return data
-    if config.model.memory == 'both' and source.model.memory in ('seen', 'team'):
+    to_both = config.model.memory == 'both' and source.model.memory in ('seen', 'team')
+    if config.model.context_scales and not source.model.context_scales:
+        # new context channels (and a new team stream) whose first weights are zero
+        same = dataclasses.replace(source.model, context_scales=config.model.context_scales,
+                                   memory='both' if to_both else source.model.memory)
+        if same != config.model or source.game.n_agents != config.game.n_agents or \
+                layout_change or stream_width(source.model) != stream_width(config.model):
+            raise CheckpointError(f'train.init_from {path!r}: only model.context_scales (and '
+                                  "model.memory, to 'both') may differ from this config, the "
+                                  'team size and the stream width must stay (set '
+                                  'model.cond_dim)')
+        try:
+            net.load_state_dict(start_with_new_streams(
+                data['weights'], net, ('team',) if to_both else (),
+                CONTEXT_CHANNELS * len(config.model.context_scales)))
+        except (RuntimeError, ValueError) as exc:
+            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+                from exc
+        return data
+    if to_both:
         # a new team stream beside the memory stream (core.model.start_with_new_streams)
         same = dataclasses.replace(source.model, memory='both')
         if same != config.model or source.game.n_agents != config.game.n_agents or \

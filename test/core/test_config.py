@@ -34,6 +34,12 @@ def test_round_trip_and_overrides(tmp_path):
     ('model: {memory: all}', "model.memory = 'all'"),
     ('model: {kind: sfda6, memory: team}', "team's memory reads the ADC"),
     ('model: {kind: sfda6, memory: both}', "team's memory reads the ADC"),
+    ('model: {memory: seen, map_stream: true, context_scales: [4]}',
+     'distinct odd integers >= 3'),
+    ('model: {memory: seen, map_stream: true, context_scales: [3, 3]}',
+     'distinct odd integers >= 3'),
+    ('model: {map_stream: true, context_scales: [3]}', 'unless model.memory and model.map'),
+    ('model: {memory: seen, context_scales: [3]}', 'unless model.memory and model.map'),
     ('{ broken', 'not valid YAML'),
 ])
 def test_broken_configs_name_the_problem(tmp_path, text, message):

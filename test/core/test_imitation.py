@@ -329,6 +329,31 @@ def test_a_seen_memory_student_starts_one_with_a_new_team_stream(tmp_path, capsy
     assert 'the stream width must stay' in capsys.readouterr().err
 
 
+def test_a_seen_memory_student_starts_one_with_context_channels(tmp_path, capsys):
+    """model.context_scales added to a 'seen' student (with the memory going to 'both'):
+    every weight comes through, the local embedding gains zero rows for the new channels and
+    the updates then move them; another change beside it is refused (exit 2)."""
+    sets, source = seen_student(tmp_path, 'model.cond_dim=4', 'model.map_stream=true')
+    context = started_from(sets, source, 'both', 'model.context_scales=[3]')
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'start')] +
+                context + ['--set', 'imitation.updates_per_round=0']) == 0
+    a, b = _weights(source), _weights(tmp_path / 'start' / 'last.pt')
+    assert {k for k in b if not k.startswith('streams.team.')} == set(a)
+    assert all(torch.equal(a[k], b[k]) for k in a if k not in ('phi.weight',
+                                                               'local_embed.weight'))
+    rows = a['local_embed.weight'].shape[1]
+    assert b['local_embed.weight'].shape[1] == rows + 3          # one scale: 3 channels
+    assert torch.equal(b['local_embed.weight'][:, :rows], a['local_embed.weight'])
+    assert not b['local_embed.weight'][:, rows:].any()
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'trained')] +
+                context + ['--set', 'imitation.trainable=[local_embed]']) == 0
+    trained = _weights(tmp_path / 'trained' / 'last.pt')['local_embed.weight']
+    assert trained[:, rows:].any()                               # the new rows learn
+    assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'wider')] +
+                context + ['--set', 'model.embed_dim=32']) == 2
+    assert 'only model.context_scales' in capsys.readouterr().err
+
+
 def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
     """imitation.trainable: the updates change the named weights only (here the new team
     stream and phi, started from a 'seen' student); a prefix that names nothing exits 2."""

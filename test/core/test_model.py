@@ -439,6 +439,83 @@ def test_a_team_stream_started_from_a_seen_network_first_plays_as_it_and_is_read
     assert torch.allclose(cached, moved, atol=1e-5)
 
 
+def context_reference(position, walls, dc, adc, memory, k, r=7):
+    """model.context_scales for one agent and one scale, cell by cell: (3, R, R) numpy."""
+    x_size, y_size = walls.shape
+    floor = 1.0 - walls
+    todo = (1.0 - memory) * floor
+    open_area = adc <= adc[floor > 0].min()
+    planes = (floor, todo * (dc > 0), todo * open_area)
+    half = (k * r) // 2
+    out = np.zeros((3, r, r))
+    for i, j in np.ndindex(r, r):
+        for u in range(k):
+            for v in range(k):
+                x = position[0] - half + i * k + u
+                y = position[1] - half + j * k + v
+                if 0 <= x < x_size and 0 <= y < y_size:
+                    out[:, i, j] += [plane[x, y] for plane in planes]
+    return out / (k * k)
+
+
+def context_net(memory='seen', scales=(3, 5), members=1):
+    torch.manual_seed(0)
+    config = ModelConfig(kind='sfda7', memory=memory, local_planes=True, working_grid=(20, 10),
+                         map_stream=True, cond_dim=16, context_scales=scales)
+    return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
+
+
+@pytest.mark.parametrize('memory', ['seen', 'both'])
+def test_context_windows_pool_the_floor_left_to_explore_around_the_agent(memory):
+    net = context_net(memory)
+    assert net.n_view_channels == 6 + 3 + 3 * 2
+    view, pos, dc, adc, own, walls, taus = map_inputs((24, 12), b=4)
+    pos[0, 0] = torch.tensor([0, 11])                      # a corner: most blocks off the map
+    team = torch.rand(own.shape, generator=torch.Generator().manual_seed(5))
+    memory_planes = torch.stack([own, team], 2) if memory == 'both' else own
+    windows = net.context_windows(pos, dc, adc, memory_planes, walls)
+    assert windows.shape == (1, 4, 6, 7, 7)
+    read = team if memory == 'both' else own               # 'both': the team's memory
+    for b in range(4):
+        for s, k in enumerate((3, 5)):
+            want = context_reference(pos[0, b].numpy(), walls[0, b].numpy(), dc[0, b].numpy(),
+                                     adc[0, b].numpy(), read[0, b].numpy(), k)
+            np.testing.assert_allclose(windows[0, b, 3 * s:3 * s + 3].numpy(), want,
+                                       atol=1e-5)
+    # Planes give what dense planes give; the channels come last in the local input
+    table_dc, table_adc = dc[0], adc[0]
+    index = torch.arange(4).unsqueeze(0)
+    got = net.with_local_planes(view, pos, Planes(table_dc, index), Planes(table_adc, index),
+                                memory_planes, Planes(walls[0], index))
+    assert got.shape == (1, 4, net.n_view_channels, 7, 7)
+    assert torch.allclose(got[:, :, -6:], windows, atol=1e-6)
+    assert torch.equal(got[:, :, :6], view)
+
+
+def test_context_channels_started_at_zero_play_as_the_source_and_are_read():
+    from sfda_ros.core.model import start_with_new_streams
+    source, target = anymap_net(memory='seen'), context_net('both')
+    target.load_state_dict(start_with_new_streams(source.state_dict(), target, ('team',), 6))
+    view, pos, dc, adc, own, walls, taus = map_inputs((24, 12), b=5)
+    pair = torch.stack([own, torch.rand(own.shape)], 2)
+    with torch.inference_mode():
+        want = source(view, pos, dc, adc, taus, memory=own, walls=walls)
+        got = target(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        with pytest.raises(ValueError, match='needs the wall, memory and ADC planes'):
+            target.with_local_planes(view, pos, dc, adc, pair)
+    assert torch.allclose(got, want, atol=1e-5)                 # the new rows start at zero
+    with torch.no_grad():
+        target.local_embed.weight[:, -6:] = torch.randn(1, 6, 64)
+        moved = target(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        explored = target(view, pos, dc, adc, taus, memory=torch.ones_like(pair), walls=walls)
+    assert not torch.allclose(moved, explored)                  # the memory's context counts
+    cached = ConditionalCache(target)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
+                                      pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, moved, atol=1e-5)
+    with pytest.raises(ValueError, match='does not fit'):
+        start_with_new_streams(source.state_dict(), target, ('team',), 3)
+
+
 def test_a_map_independent_brain_acts_and_maps_saliency_on_its_map():
     from sfda_ros.core.brains import ModelBrain
     from sfda_ros.core.dc import aggregate_adc, named_dc
