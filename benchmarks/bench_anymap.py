@@ -31,13 +31,14 @@ sys.path.insert(0, ROOT)
 from sfda_ros.core.checkpoint import build_net, load_checkpoint  # noqa: E402
 from sfda_ros.core.dc import aggregate_adc, named_dc  # noqa: E402
 from sfda_ros.core.model import ConditionalCache, SfdaNet  # noqa: E402
-from sfda_ros.core.observation import local_views, SeenMemory  # noqa: E402
+from sfda_ros.core.observation import local_views, make_memory  # noqa: E402
 from sfda_ros.core.world import load_world  # noqa: E402
 
 
-def step_inputs(world, n: int, seed: int = 0):
+def step_inputs(world, n: int, seed: int = 0, memory: str = 'seen'):
     """One state of n agents spread over the map's free cells: (view, position, dc, adc,
-    memory, walls), each (1, n, ...) as the cache takes them."""
+    memory, walls), each (1, n, ...) as the cache takes them; `memory` the model.memory kind
+    whose planes it builds."""
     rng = np.random.default_rng(seed)
     free = np.argwhere(world.object_area)
     positions = free[rng.choice(len(free), n, replace=False)]
@@ -48,10 +49,11 @@ def step_inputs(world, n: int, seed: int = 0):
     dcs = np.stack([named_dc(names[k % len(names)], world.shape) for k in range(n)])
     adcs = aggregate_adc(dcs) / max(1, n - 1) * 3.0
     view = local_views(world.walls, objects[None], positions[None], 7, 'self_others')
-    seen = SeenMemory(1, n, world.shape, 7)
+    seen = make_memory(memory or 'seen', 1, n, world.shape, 7)
     for _ in range(30):                           # some history, as after a few steps
-        seen.update(np.clip(positions + rng.integers(-3, 4, positions.shape), 0,
-                            np.array(world.shape) - 1)[None])
+        moved = np.clip(positions + rng.integers(-3, 4, positions.shape), 0,
+                        np.array(world.shape) - 1)[None]
+        seen.update(moved, moved, adcs[None])
     walls = np.broadcast_to(world.walls.astype(np.float32), (1, n) + world.shape)
     return (view.astype(np.float32), positions[None], dcs[None].astype(np.float32),
             adcs[None].astype(np.float32), seen.planes(0.98), walls)
@@ -83,7 +85,7 @@ def main(argv=None) -> int:
     data = load_checkpoint(args.checkpoint)
     net = build_net(data, args.checkpoint)
     world = load_world(args.map)
-    inputs = step_inputs(world, args.agents)
+    inputs = step_inputs(world, args.agents, memory=net.config.memory)
     print(f'{args.agents} agents batched on {args.map} ({world.shape[0]} x {world.shape[1]}), '
           f'{args.threads} torch thread(s), CPU time')
     torch.manual_seed(0)

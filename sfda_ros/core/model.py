@@ -535,50 +535,57 @@ class SfdaNet(nn.Module):
         centred on it; each block holds the means over its cells of floor (not a wall, 0 off
         the map), floor to explore in the DC and floor to explore in the open area (the ADC at
         its lowest over the floor), to explore = 1 - the memory plane (the team's for 'both').
-        Box sums of integral images: exact, and cheap at any scale.
+        Only the cells of the widest window are read (one gather per plane), the narrower
+        scales are its middle.
 
         positions (G, B, 2) int map cells; dc / adc / walls dense (G, B, X, Y) or Planes;
         memory (G, B, X, Y) ('both': (G, B, 2, X, Y)).
         """
         if walls is None or memory is None or adc is None:
             raise ValueError('model.context_scales needs the wall, memory and ADC planes')
-        planes = []
-        for given in (walls, dc, adc):
-            if isinstance(given, EncodedPlanes):
-                raise ValueError('model.context_scales needs the planes themselves, not '
-                                 'their encodings')
-            if isinstance(given, Planes):
-                given = given.table[given.index]
-            planes.append(given.float())
-        walls, dc, adc = planes
         if self.has_team_stream:
             memory = self.split_memory(memory)[1]
-        floor = 1.0 - walls                                                    # (G, B, X, Y)
-        todo = (1.0 - memory.float()) * floor
-        lowest = torch.where(floor > 0, adc, torch.full_like(adc, math.inf)).amin(
-            dim=(-2, -1), keepdim=True)
-        open_area = (adc <= lowest).float()
-        stack = torch.stack([floor, todo * (dc > 0).float(), todo * open_area], dim=2)
         g, b = positions.shape[:2]
+        x_size, y_size = memory.shape[-2:]
         r = self.view_size
+        widest = max(self.context_scales) * r
+        offsets = torch.arange(widest, device=positions.device) - widest // 2
         pos = positions.long()
+        xs, ys = pos[..., 0, None] + offsets, pos[..., 1, None] + offsets       # (G, B, W)
+        inside = (((xs >= 0) & (xs < x_size))[..., :, None] &
+                  ((ys >= 0) & (ys < y_size))[..., None, :]).flatten(2)        # (G, B, W*W)
+        cells = (xs.clamp(0, x_size - 1)[..., :, None] * y_size +
+                 ys.clamp(0, y_size - 1)[..., None, :]).flatten(2)             # (G, B, W*W)
+
+        def window(planes) -> torch.Tensor:
+            """The widest window of dense (G, B, X, Y) planes or Planes: (G, B, W*W)."""
+            if isinstance(planes, EncodedPlanes):
+                raise ValueError('model.context_scales needs the planes themselves, not '
+                                 'their encodings')
+            if isinstance(planes, Planes):
+                table, rows = planes.table, planes.index
+            else:
+                table = planes.reshape(g * b, x_size, y_size)
+                rows = torch.arange(g * b, device=cells.device).view(g, b)
+            flat = table.reshape(-1).float()
+            return flat[rows.long()[..., None] * (x_size * y_size) + cells]
+
+        def dense(planes) -> torch.Tensor:
+            return (planes.table[planes.index] if isinstance(planes, Planes) else planes).float()
+        floor_everywhere = dense(walls) < 0.5                                  # (G, B, X, Y)
+        lowest = torch.where(floor_everywhere, dense(adc), torch.full_like(
+            floor_everywhere, math.inf, dtype=torch.float32)).amin(dim=(-2, -1))  # (G, B)
+        floor = (1.0 - window(walls)) * inside
+        todo = (1.0 - window(memory)) * floor
+        in_dc = (window(dc) > 0).float()
+        open_area = (window(adc) <= lowest[..., None]).float()
+        stack = torch.stack([floor, todo * in_dc, todo * open_area], dim=2)   # (G, B, 3, W*W)
+        stack = stack.view(g, b, CONTEXT_CHANNELS, widest, widest)
         out = []
         for k in self.context_scales:
-            half = (k * r) // 2
-            padded = F.pad(stack, (half, half, half, half))                    # (G, B, 3, ., .)
-            integral = F.pad(padded.cumsum(-2).cumsum(-1), (1, 0, 1, 0))      # (G, B, 3, X", Y")
-            starts = torch.arange(r, device=pos.device) * k                     # padded coords
-            xs = pos[..., 0, None] + starts                                     # (G, B, R)
-            ys = pos[..., 1, None] + starts
-            width = integral.shape[-1]
-            flat = integral.flatten(3)                                          # (G, B, 3, X"Y")
-
-            def corner(x, y):
-                index = (x[..., :, None] * width + y[..., None, :]).flatten(2)  # (G, B, R*R)
-                return torch.gather(flat, 3, index.unsqueeze(2).expand(-1, -1, 3, -1))
-            sums = corner(xs + k, ys + k) - corner(xs, ys + k) - corner(xs + k, ys) + \
-                corner(xs, ys)
-            out.append((sums / (k * k)).view(g, b, 3, r, r))
+            start = (widest - k * r) // 2
+            part = stack[..., start:start + k * r, start:start + k * r]
+            out.append(part.reshape(g, b, CONTEXT_CHANNELS, r, k, r, k).mean(dim=(-3, -1)))
         return torch.cat(out, dim=2)
 
     def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,
