@@ -416,7 +416,7 @@ def test_status_splits_the_latency_of_first_answers_from_answers_after_a_refusal
         publish_poses()
 
     def on_asking(msg):
-        stamp, agents = cv.msg_to_decision_request(msg)
+        stamp, agents, _reserved = cv.msg_to_decision_request(msg)
         asked[stamp] = agents
 
     def on_state(msg):
