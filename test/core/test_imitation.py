@@ -660,6 +660,17 @@ def test_the_training_doc_two_memories_command_runs(tmp_path):
     assert config.imitation.trainable == ('streams.team', 'phi')
 
 
+def test_the_training_doc_context_command_runs(tmp_path):
+    """docs/TRAINING.md, "Context windows": the command as written (from the frozen
+    two-memories candidate: new context channels), one short round."""
+    line = training_doc_command('model.context_scales')
+    config = run_doc_imitate(line, tmp_path / 'context',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='candidates/sfda7_anymap_both_r17.pt')
+    assert config.model.context_scales == (3, 9) and config.model.memory == 'both'
+    assert config.imitation.trainable == ('local_embed', 'local.', 'phi', 'streams.team')
+
+
 def test_the_training_doc_reward_command_runs(tmp_path):
     """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
     weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""
