@@ -726,7 +726,7 @@ class ConditionalCache:
             if self.net.local_plane_names or self.net.context_scales:
                 def dense(planes):
                     return None if planes is None else torch.as_tensor(
-                        np.asarray(planes, dtype=np.float32), device=self.device)
+                        np.ascontiguousarray(planes, dtype=np.float32), device=self.device)
                 view = self.net.with_local_planes(
                     view, torch.as_tensor(np.asarray(positions), device=self.device),
                     dense(dc), dense(adc), dense(memory), dense(walls))

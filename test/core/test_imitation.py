@@ -603,6 +603,7 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
     config = run_doc_imitate(line, tmp_path / 'facility')
     assert config.imitation.maps == ('config/examples/facility.yaml',)
     assert config.train.dc_open_share == 0.15
+    assert config.model.context_scales == (3, 9)               # the shipped policy's model
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
@@ -621,7 +622,7 @@ def test_the_training_doc_compliant_command_runs(tmp_path):
     line = training_doc_command('compliant_labels=true')
     config = run_doc_imitate(line, tmp_path / 'compliant',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
-                             shipped='sfda7_anymap.pt')
+                             shipped='candidates/sfda7_anymap_maps60_r38.pt')
     assert config.imitation.compliant_labels is True
     assert config.imitation.teacher == 'local_adc_scout'
 
@@ -643,7 +644,7 @@ def test_the_training_doc_team_memory_command_runs(tmp_path):
     line = training_doc_command('model.memory=team')
     config = run_doc_imitate(line, tmp_path / 'team',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
-                             shipped='sfda7_anymap.pt')
+                             shipped='candidates/sfda7_anymap_maps60_r38.pt')
     assert config.model.memory == 'team'
     assert config.imitation.teacher == 'local_adc_team_scout'
 
@@ -654,7 +655,7 @@ def test_the_training_doc_two_memories_command_runs(tmp_path):
     line = training_doc_command('model.memory=both')
     config = run_doc_imitate(line, tmp_path / 'both',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1'],
-                             shipped='sfda7_anymap.pt')
+                             shipped='candidates/sfda7_anymap_maps60_r38.pt')
     assert config.model.memory == 'both'
     assert config.imitation.teacher == 'local_adc_team_scout'
     assert config.imitation.trainable == ('streams.team', 'phi')
