@@ -4,8 +4,9 @@ Beyond the paper (its agents act purely greedy). `Execution` names the options; 
 node's parameters of the same names take their defaults from NODE_EXECUTION and
 `evaluate --node-defaults` plays it. `Guards` holds the guards' state for B x N agents and
 returns, per decision, the moves the network may not take, layered in priority order
-(core.loops.layered_avoid): with an area guard on, no move into a wall or off the map; then
-no repeated blocked move and no step back in a 2-cycle; then (DC guard) no step onto an object
+(core.loops.layered_avoid): with an area guard on, no move into a wall or off the map; then,
+for a state a fleet_bridge asked about, no move it would refuse (taken_moves); then no
+repeated blocked move and no step back in a 2-cycle; then (DC guard) no step onto an object
 outside the agent's own DC; then the DC / gap guard (core.dc_guard); then no move onto the
 last `loop_memory` cells. A rule that would leave an agent no move is dropped for that
 decision.
