@@ -425,34 +425,24 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
                 from exc
         return data
     to_both = config.model.memory == 'both' and source.model.memory in ('seen', 'team')
-    if config.model.context_scales and not source.model.context_scales:
-        # new context channels (and a new team stream) whose first weights are zero
-        same = dataclasses.replace(source.model, context_scales=config.model.context_scales,
-                                   memory='both' if to_both else source.model.memory)
+    add_context = bool(config.model.context_scales) and not source.model.context_scales
+    if to_both or add_context:
+        # new inputs whose first weights are zero: a team stream beside the memory stream,
+        # context channels (core.model.start_with_new_streams)
+        same = dataclasses.replace(
+            source.model, memory='both' if to_both else source.model.memory,
+            context_scales=config.model.context_scales if add_context else
+            source.model.context_scales)
         if same != config.model or source.game.n_agents != config.game.n_agents or \
                 layout_change or stream_width(source.model) != stream_width(config.model):
-            raise CheckpointError(f'train.init_from {path!r}: only model.context_scales (and '
-                                  "model.memory, to 'both') may differ from this config, the "
-                                  'team size and the stream width must stay (set '
+            raise CheckpointError(f'train.init_from {path!r}: only model.context_scales '
+                                  "(added) and model.memory (to 'both') may differ from this "
+                                  'config, the team size and the stream width must stay (set '
                                   'model.cond_dim)')
         try:
             net.load_state_dict(start_with_new_streams(
                 data['weights'], net, ('team',) if to_both else (),
-                CONTEXT_CHANNELS * len(config.model.context_scales)))
-        except (RuntimeError, ValueError) as exc:
-            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
-                from exc
-        return data
-    if to_both:
-        # a new team stream beside the memory stream (core.model.start_with_new_streams)
-        same = dataclasses.replace(source.model, memory='both')
-        if same != config.model or source.game.n_agents != config.game.n_agents or \
-                layout_change or stream_width(source.model) != stream_width(config.model):
-            raise CheckpointError(f'train.init_from {path!r}: only model.memory may differ '
-                                  'from this config, the team size and the stream width must '
-                                  'stay (set model.cond_dim)')
-        try:
-            net.load_state_dict(start_with_new_streams(data['weights'], net, ('team',)))
+                CONTEXT_CHANNELS * len(config.model.context_scales) if add_context else 0))
         except (RuntimeError, ValueError) as exc:
             raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
                 from exc
