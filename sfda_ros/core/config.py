@@ -117,6 +117,15 @@ class ModelConfig:
     scouts steer by, at the scale of a room rather than of one view. Needs model.memory,
     model.map_stream and sfda7; a checkpoint without it starts one with the new channels'
     weights at zero (SfdaNet.context_windows)."""
+    frontier_paths: bool = False
+    """Beyond the paper: with model.context_scales, two more local channels: for each cell of
+    the R x R view, how near by a path over the floor (4-neighbourhood, inside the widest
+    context window) the nearest cell to explore (the memory plane below 0.5: not in view for
+    about 34 steps or never) lies, in the agent's DC and in the open area: 1 - d / (D + 1)
+    for d <= D steps, 0 beyond or where no path leads, D the widest window's margin
+    ((k R - R) / 2). Where the pooled context says how much is left around the agent, this
+    says which way through the walls it lies (SfdaNet.frontier_paths); a checkpoint without
+    it starts one with the new channels' weights at zero."""
 
 
 @dataclass(frozen=True)
@@ -331,6 +340,8 @@ class Config:
             (not m.context_scales or (m.memory and m.map_stream and m.kind == 'sfda7'),
              'model.context_scales', m.context_scales,
              '[] unless model.memory and model.map_stream are set and model.kind is sfda7'),
+            (not m.frontier_paths or bool(m.context_scales), 'model.frontier_paths',
+             m.frontier_paths, 'false unless model.context_scales is set'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),

@@ -52,6 +52,11 @@ from sfda_ros.core.iqn import cosine_basis_functions
 N_ACTIONS = 4
 CONTEXT_CHANNELS = 3
 """Channels per model.context_scales scale: floor, to explore in the DC, in the open area."""
+PATH_CHANNELS = 2
+"""Channels of model.frontier_paths: how near by path a cell to explore lies, in the DC and in
+the open area."""
+EXPLORE_BELOW = 0.5
+"""model.frontier_paths: a cell is to explore where its memory plane reads below this."""
 
 
 class Planes(NamedTuple):
@@ -294,6 +299,48 @@ class ConditionalStream(nn.Module):
         return self.encoder(tokens, want_saliency=want_saliency)
 
 
+def frontier_closeness(floor: torch.Tensor, targets: torch.Tensor,
+                       margin: int) -> torch.Tensor:
+    """How near by path the nearest target lies, for the middle cells of square windows.
+
+    A breadth-first search from the targets over the floor (4-neighbourhood, inside the
+    window), grown `margin` steps: a middle cell reached after d steps reads 1 - d / (D + 1)
+    (D = margin; a target itself 1), one not reached (a wall, no target within D steps) 0.
+    The counts are kept for the middle only, and the search ends early once every middle floor
+    cell is reached or it grows no more.
+
+    Args:
+        floor: (M, W, W) bool, cells a path may use.
+        targets: (M, T, W, W) bool; only floor cells count.
+        margin: D, with W - 2 D >= 1 middle cells a side.
+    Returns:
+        (M, T, W - 2 D, W - 2 D) float32 in [0, 1].
+    """
+    passable = floor.unsqueeze(1)                                              # (M, 1, W, W)
+    reached = targets & passable
+    w = floor.shape[-1]
+    mid = slice(margin, w - margin)
+    mid_floor = passable[..., mid, mid]
+    total = reached[..., mid, mid].float()
+    for step in range(1, margin + 1):
+        if bool((reached[..., mid, mid] | ~mid_floor).all()):
+            # every middle cell reached: each goes on counting for the steps left
+            total += (margin + 1 - step) * reached[..., mid, mid]
+            break
+        grown = reached.clone()
+        grown[..., 1:, :] |= reached[..., :-1, :]
+        grown[..., :-1, :] |= reached[..., 1:, :]
+        grown[..., :, 1:] |= reached[..., :, :-1]
+        grown[..., :, :-1] |= reached[..., :, 1:]
+        grown &= passable
+        if torch.equal(grown, reached):
+            total += (margin + 1 - step) * reached[..., mid, mid]
+            break
+        reached = grown
+        total += reached[..., mid, mid]
+    return total / (margin + 1)
+
+
 class SfdaNet(nn.Module):
     """sfDA6-X / sfDA7-X with an IQN head, G ensemble members (one per independent learner)."""
 
@@ -321,6 +368,7 @@ class SfdaNet(nn.Module):
                                        if n not in ('position', 'map', 'team')) \
             if config.local_planes else ()
         self.context_scales = tuple(int(k) for k in config.context_scales)
+        self.frontier_paths = bool(config.frontier_paths)
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -341,9 +389,11 @@ class SfdaNet(nn.Module):
     @property
     def n_view_channels(self) -> int:
         """Channels of the local encoder's input: the local view's, one per local plane and
-        CONTEXT_CHANNELS per context scale, in that order."""
+        CONTEXT_CHANNELS per context scale, then PATH_CHANNELS (model.frontier_paths), in
+        that order."""
         return (self.n_local_channels + len(self.local_plane_names)
-                + CONTEXT_CHANNELS * len(self.context_scales))
+                + CONTEXT_CHANNELS * len(self.context_scales)
+                + PATH_CHANNELS * self.frontier_paths)
 
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
@@ -528,7 +578,8 @@ class SfdaNet(nn.Module):
 
     def context_windows(self, positions: torch.Tensor, dc, adc, memory: torch.Tensor,
                         walls) -> torch.Tensor:
-        """The context channels (model.context_scales): (G, B, 3 S, R, R) for S scales.
+        """The context channels (model.context_scales): (G, B, 3 S, R, R) for S scales, then
+        the PATH_CHANNELS of model.frontier_paths (frontier_closeness over the widest window).
 
         For scale k, block (i, j) covers the k x k cells starting at (x - (k R - 1) / 2 + i k,
         y - (k R - 1) / 2 + j k) around the agent's cell (x, y), so the middle block is
@@ -586,6 +637,13 @@ class SfdaNet(nn.Module):
             start = (widest - k * r) // 2
             part = stack[..., start:start + k * r, start:start + k * r]
             out.append(part.reshape(g, b, CONTEXT_CHANNELS, r, k, r, k).mean(dim=(-3, -1)))
+        if self.frontier_paths:
+            stale = todo > 1.0 - EXPLORE_BELOW           # floor whose memory reads below it
+            targets = torch.stack([stale & (in_dc > 0), stale & (open_area > 0)], dim=2)
+            near = frontier_closeness((floor > 0.5).view(g * b, widest, widest),
+                                      targets.view(g * b, PATH_CHANNELS, widest, widest),
+                                      (widest - r) // 2)
+            out.append(near.view(g, b, PATH_CHANNELS, r, r))
         return torch.cat(out, dim=2)
 
     def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,

@@ -490,8 +490,26 @@ class ImitationTrainer:
         if not state or 'optimizer' not in state or 'game_episodes' not in state:
             raise CheckpointError(f'checkpoint {path!r} holds no imitation state to resume '
                                   'from')
-        self.net.load_state_dict(data['weights'])
-        self.optimizer.load_state_dict(state['optimizer'])
+        before = data['config_object']
+        new_inputs = before.model != self.config.model
+        if new_inputs:
+            # inputs added as train.warm_start adds them (their first weights zero); the
+            # aggregate holds planes, not features, so it serves the new network as it is
+            warm_start(self.net, self.config, path, self.device, '--resume')
+        else:
+            self.net.load_state_dict(data['weights'])
+        changes = [f'imitation.trainable {list(before.imitation.trainable) or "all"} -> '
+                   f'{list(self.config.imitation.trainable) or "all"}'] \
+            if before.imitation.trainable != self.config.imitation.trainable else []
+        if new_inputs:
+            changes.append('new model inputs')
+        if changes:
+            # Adam's moments belong to the parameters they were kept for: another list of
+            # them (more weights trained, new input rows) starts them afresh
+            print(f'imitate: {"; ".join(changes)}: the optimizer starts afresh (the weights, '
+                  'the aggregate and the schedule go on)', file=sys.stderr)
+        else:
+            self.optimizer.load_state_dict(state['optimizer'])
         self.state = ImitationState.restored(state['counters'])
         self.rng.bit_generator.state = state['rng']
         self.teacher.rng.bit_generator.state = state['teacher_rng']

@@ -45,7 +45,7 @@ from sfda_ros.core.config import Config, load_config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game, GameError
 from sfda_ros.core.model import (adapt_weights, CONTEXT_CHANNELS, map_independent_start,
-                                 Planes, start_with_new_streams, stream_width)
+                                 PATH_CHANNELS, Planes, start_with_new_streams, stream_width)
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
 from sfda_ros.core.world import load_world, WorldError
@@ -391,7 +391,8 @@ def trim_progress(run_dir: str, last: int, fields) -> None:
         csv.writer(stream).writerows(kept)
 
 
-def warm_start(net, config: Config, path: str, device='cpu') -> dict:
+def warm_start(net, config: Config, path: str, device='cpu',
+               source_name: str = 'train.init_from') -> dict:
     """Load the online weights of checkpoint `path` into `net` (built from `config`); returns
     the loaded checkpoint (its training counters say what the source had been through).
 
@@ -400,9 +401,10 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
     adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
     the per-agent ones). A memory may go from 'seen' to 'team' or back (the same weights), or
     from either to 'both' (a new team stream whose phi rows start at zero:
-    core.model.start_with_new_streams); model.context_scales may be added (with the memory
-    going to 'both' or not), its channels' first weights zero.
-    Everything else (model, team size) must match; CheckpointError if not.
+    core.model.start_with_new_streams); model.context_scales and model.frontier_paths may be
+    added (with the memory going to 'both' or not), their channels' first weights zero.
+    Everything else (model, team size) must match; CheckpointError if not, its message
+    naming the checkpoint as `source_name` (the setting or option it came from).
     """
     data = load_checkpoint(path, device)
     source = data['config_object']
@@ -415,36 +417,38 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
                                    cond_dim=config.model.cond_dim)
         if same != config.model or stream_width(source.model) != stream_width(config.model) \
                 or layout_change:
-            raise CheckpointError(f'train.init_from {path!r}: only model.working_grid and '
+            raise CheckpointError(f'{source_name} {path!r}: only model.working_grid and '
                                   'model.map_stream may differ from this config, and the '
                                   'stream width must stay (set model.cond_dim)')
         try:
             net.load_state_dict(map_independent_start(data['weights'], net))
         except (RuntimeError, ValueError) as exc:
-            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+            raise CheckpointError(f'{source_name} {path!r}: weights do not fit: {exc}') \
                 from exc
         return data
     to_both = config.model.memory == 'both' and source.model.memory in ('seen', 'team')
     add_context = bool(config.model.context_scales) and not source.model.context_scales
-    if to_both or add_context:
+    add_paths = config.model.frontier_paths and not source.model.frontier_paths
+    if to_both or add_context or add_paths:
         # new inputs whose first weights are zero: a team stream beside the memory stream,
-        # context channels (core.model.start_with_new_streams)
+        # context channels, path channels (core.model.start_with_new_streams)
         same = dataclasses.replace(
             source.model, memory='both' if to_both else source.model.memory,
             context_scales=config.model.context_scales if add_context else
-            source.model.context_scales)
+            source.model.context_scales, frontier_paths=config.model.frontier_paths)
         if same != config.model or source.game.n_agents != config.game.n_agents or \
                 layout_change or stream_width(source.model) != stream_width(config.model):
-            raise CheckpointError(f'train.init_from {path!r}: only model.context_scales '
-                                  "(added) and model.memory (to 'both') may differ from this "
-                                  'config, the team size and the stream width must stay (set '
-                                  'model.cond_dim)')
+            raise CheckpointError(f'{source_name} {path!r}: only model.context_scales '
+                                  '(added), model.frontier_paths (added) and model.memory '
+                                  "(to 'both') may differ from this config, the team size and "
+                                  'the stream width must stay (set model.cond_dim)')
+        new_channels = (CONTEXT_CHANNELS * len(config.model.context_scales) * add_context
+                        + PATH_CHANNELS * add_paths)
         try:
             net.load_state_dict(start_with_new_streams(
-                data['weights'], net, ('team',) if to_both else (),
-                CONTEXT_CHANNELS * len(config.model.context_scales) if add_context else 0))
+                data['weights'], net, ('team',) if to_both else (), new_channels))
         except (RuntimeError, ValueError) as exc:
-            raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+            raise CheckpointError(f'{source_name} {path!r}: weights do not fit: {exc}') \
                 from exc
         return data
     source_model = source.model
@@ -452,7 +456,7 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
         # the same weights
         source_model = dataclasses.replace(source_model, memory=config.model.memory)
     if source_model != config.model or source.game.n_agents != config.game.n_agents:
-        raise CheckpointError(f'train.init_from {path!r}: its model or team size differs '
+        raise CheckpointError(f'{source_name} {path!r}: its model or team size differs '
                               'from this config')
     weights = data['weights']
     try:
@@ -463,7 +467,7 @@ def warm_start(net, config: Config, path: str, device='cpu') -> dict:
                                     source.game.n_agents, net, config.game.agent_channels)
         net.load_state_dict(weights)
     except (RuntimeError, ValueError, KeyError) as exc:
-        raise CheckpointError(f'train.init_from {path!r}: weights do not fit: {exc}') \
+        raise CheckpointError(f'{source_name} {path!r}: weights do not fit: {exc}') \
             from exc
     return data
 

@@ -333,7 +333,9 @@ def test_a_seen_memory_student_starts_one_with_context_channels(tmp_path, capsys
     """model.context_scales added to a 'seen' student (with the memory going to 'both'):
     every weight comes through, the local embedding gains zero rows for the new channels and
     the updates then move them; another change beside it is refused (exit 2)."""
-    sets, source = seen_student(tmp_path, 'model.cond_dim=4', 'model.map_stream=true')
+    # a fast-fading memory: on the 9 x 7 map some cells are to explore now and then
+    sets, source = seen_student(tmp_path, 'model.cond_dim=4', 'model.map_stream=true',
+                                'model.memory_decay=0.5')
     context = started_from(sets, source, 'both', 'model.context_scales=[3]')
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'start')] +
                 context + ['--set', 'imitation.updates_per_round=0']) == 0
@@ -352,6 +354,20 @@ def test_a_seen_memory_student_starts_one_with_context_channels(tmp_path, capsys
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'wider')] +
                 context + ['--set', 'model.embed_dim=32']) == 2
     assert 'only model.context_scales' in capsys.readouterr().err
+    # a resume may add model.frontier_paths: two more zero rows, the aggregate goes on
+    resume = ['--resume', str(tmp_path / 'trained' / 'last.pt'), '--no-progress',
+              '--set', 'imitation.rounds=3']
+    assert main(resume + ['--run-dir', str(tmp_path / 'paths'),
+                          '--set', 'model.frontier_paths=true']) == 0
+    assert 'new model inputs: the optimizer starts afresh' in capsys.readouterr().err
+    paths = _weights(tmp_path / 'paths' / 'last.pt')['local_embed.weight']
+    assert paths.shape[1] == rows + 3 + 2 and paths[:, rows + 3:].any()
+    rounds = (tmp_path / 'paths' / 'progress.csv').read_text().strip().splitlines()[1:]
+    assert [r.split(',')[0] for r in rounds] == ['1', '2', '3']
+    assert main(resume + ['--run-dir', str(tmp_path / 'wider2'),
+                          '--set', 'model.embed_dim=32']) == 2
+    err = capsys.readouterr().err
+    assert "--resume '" in err and 'its model or team size differs' in err
 
 
 def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
@@ -373,6 +389,17 @@ def test_trainable_prefixes_freeze_every_other_weight(tmp_path, capsys):
     assert main(['--config', TINY, '--no-progress', '--run-dir', str(tmp_path / 'typo')] +
                 both + ['--set', 'imitation.trainable=[stream.team]']) == 2
     assert "imitation.trainable 'stream.team' names no parameter" in capsys.readouterr().err
+    # a resume may train more weights: the optimizer starts afresh, the rest goes on
+    assert main(['--resume', str(tmp_path / 'both' / 'last.pt'), '--no-progress',
+                 '--run-dir', str(tmp_path / 'more'), '--set', 'imitation.rounds=3', '--set',
+                 'imitation.trainable=[streams.team, phi, adv]']) == 0
+    assert 'the optimizer starts afresh' in capsys.readouterr().err
+    c = _weights(tmp_path / 'more' / 'last.pt')
+    moved = {k for k in b if not torch.equal(b[k], c[k])}
+    assert any(k.startswith('adv') for k in moved)
+    assert all(k.startswith(('streams.team.', 'phi.', 'adv')) for k in moved)
+    rows = (tmp_path / 'more' / 'progress.csv').read_text().strip().splitlines()
+    assert [r.split(',')[0] for r in rows[1:]] == ['1', '2', '3']
 
 
 def test_bad_command_lines_exit_2(tmp_path, capsys):

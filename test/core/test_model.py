@@ -458,10 +458,11 @@ def context_reference(position, walls, dc, adc, memory, k, r=7):
     return out / (k * k)
 
 
-def context_net(memory='seen', scales=(3, 5), members=1):
+def context_net(memory='seen', scales=(3, 5), members=1, frontier_paths=False):
     torch.manual_seed(0)
     config = ModelConfig(kind='sfda7', memory=memory, local_planes=True, working_grid=(20, 10),
-                         map_stream=True, cond_dim=16, context_scales=scales)
+                         map_stream=True, cond_dim=16, context_scales=scales,
+                         frontier_paths=frontier_paths)
     return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
 
 
@@ -514,6 +515,94 @@ def test_context_channels_started_at_zero_play_as_the_source_and_are_read():
     assert torch.allclose(cached, moved, atol=1e-5)
     with pytest.raises(ValueError, match='does not fit'):
         start_with_new_streams(source.state_dict(), target, ('team',), 3)
+
+
+def window_of(plane, position, width, fill):
+    """The width x width cells of a numpy (X, Y) plane centred on position, `fill` off it."""
+    out = np.full((width, width), fill, dtype=np.float64)
+    half = width // 2
+    for i, j in np.ndindex(width, width):
+        x, y = position[0] - half + i, position[1] - half + j
+        if 0 <= x < plane.shape[0] and 0 <= y < plane.shape[1]:
+            out[i, j] = plane[x, y]
+    return out
+
+
+def closeness_reference(floor, targets, margin):
+    """frontier_closeness by core.baselines.distance_to_targets (another BFS): numpy."""
+    from sfda_ros.core.baselines import distance_to_targets
+    dist = distance_to_targets(floor[None], targets[None])[0].astype(np.float64)
+    mid = dist[margin:-margin, margin:-margin]
+    return np.where(mid <= margin, 1.0 - mid / (margin + 1), 0.0)
+
+
+def test_frontier_closeness_reads_the_path_length_to_the_nearest_target():
+    from sfda_ros.core.model import frontier_closeness
+    rng = np.random.default_rng(3)
+    floor = rng.random((6, 21, 21)) > 0.3
+    targets = rng.random((6, 2, 21, 21)) > 0.995
+    targets[0] = False                                    # nothing to reach: 0 everywhere
+    targets[1, 0] = False
+    targets[1, 0, 10, 10] = True                          # one target in the middle
+    floor[2] = True
+    floor[2, :, 12] = False                               # a wall with one door ...
+    floor[2, 9, 12] = True
+    targets[2] = False
+    targets[2, :, 10, 14] = True                          # ... between the middle and it
+    got = frontier_closeness(torch.from_numpy(floor), torch.from_numpy(targets), 7).numpy()
+    assert got.shape == (6, 2, 7, 7)
+    assert (got[0] == 0).all()
+    for m in range(6):
+        for t in range(2):
+            np.testing.assert_allclose(got[m, t], closeness_reference(
+                floor[m], targets[m, t], 7), atol=1e-6)
+    if floor[1, 10, 10]:
+        assert got[1, 0, 3, 3] == 1.0                     # a target reads 1
+    assert got[2, 0, 3, 3] == 1.0 - 6 / 8                 # round by the door, not 4 steps
+    assert got[2, 0, 3, 5] == 0.0                         # the wall itself
+
+
+def test_frontier_paths_lead_through_the_floor_to_the_cells_left_to_explore():
+    net = context_net('both', scales=(3,))
+    paths = context_net('both', scales=(3,), frontier_paths=True)
+    assert paths.n_view_channels == net.n_view_channels + 2
+    view, pos, dc, adc, own, walls, taus = map_inputs((24, 12), b=4)
+    pos[0, 0] = torch.tensor([0, 11])                     # a corner: most cells off the map
+    team = torch.rand(own.shape, generator=torch.Generator().manual_seed(6))
+    pair = torch.stack([own, team], 2)
+    windows = paths.context_windows(pos, dc, adc, pair, walls)
+    assert windows.shape == (1, 4, 3 + 2, 7, 7)
+    assert torch.equal(windows[:, :, :3], net.context_windows(pos, dc, adc, pair, walls))
+    for b in range(4):
+        at = pos[0, b].numpy()
+        floor = window_of(1.0 - walls[0, b].numpy(), at, 21, 0.0) > 0.5
+        stale = floor & (window_of(team[0, b].numpy(), at, 21, 1.0) < 0.5)  # the team's
+        lowest = adc[0, b][walls[0, b] < 0.5].min().item()
+        areas = (window_of(dc[0, b].numpy(), at, 21, 0.0) > 0,
+                 window_of(adc[0, b].numpy(), at, 21, np.inf) <= lowest)
+        for t, area in enumerate(areas):
+            np.testing.assert_allclose(windows[0, b, 3 + t].numpy(),
+                                       closeness_reference(floor, stale & area, 7), atol=1e-6)
+    # started from the network without them, they are ignored until their weights move
+    from sfda_ros.core.model import start_with_new_streams
+    paths.load_state_dict(start_with_new_streams(net.state_dict(), paths, (), 2))
+    with torch.inference_mode():
+        want = net(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        assert torch.allclose(paths(view, pos, dc, adc, taus, memory=pair, walls=walls), want,
+                              atol=1e-5)
+        paths.local_embed.weight[:, -2:] = torch.randn(1, 2, 64)
+        moved = paths(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        seen = torch.stack([own, torch.ones_like(team)], 2)     # the team saw it all
+        nothing_left = paths(view, pos, dc, adc, taus, memory=seen, walls=walls)
+        rows = paths.local_embed.weight[:, -2:].clone()
+        paths.local_embed.weight[:, -2:] = 0                    # the pooled context alone
+        pooled = paths(view, pos, dc, adc, taus, memory=seen, walls=walls)
+        paths.local_embed.weight[:, -2:] = rows
+    assert not torch.allclose(moved, nothing_left)
+    assert torch.allclose(nothing_left, pooled, atol=1e-5)      # no target: the channels read 0
+    cached = ConditionalCache(paths)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
+                                     pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, moved, atol=1e-5)
 
 
 def test_a_map_independent_brain_acts_and_maps_saliency_on_its_map():
