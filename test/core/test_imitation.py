@@ -699,6 +699,21 @@ def test_the_training_doc_context_command_runs(tmp_path):
     assert config.imitation.trainable == ('local_embed', 'local.', 'phi', 'streams.team')
 
 
+def test_the_training_doc_frontier_paths_command_runs(tmp_path):
+    """docs/TRAINING.md, "Frontier paths": the command as written (from the context-windows
+    candidate: two new path channels, the head trained too), one short round."""
+    line = training_doc_command('model.frontier_paths=true')
+    config = run_doc_imitate(line, tmp_path / 'paths',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1'],
+                             shipped='candidates/sfda7_anymap_context_r11.pt')
+    assert config.model.frontier_paths and config.model.context_scales == (3, 9)
+    assert 'adv' in config.imitation.trainable
+    rows = load_checkpoint(os.path.join(ROOT, 'models', 'candidates',
+                                        'sfda7_anymap_context_r11.pt'))['weights']
+    got = _weights(tmp_path / 'paths' / 'last.pt')['local_embed.weight']
+    assert got.shape[1] == rows['local_embed.weight'].shape[1] + 2
+
+
 def test_the_training_doc_reward_command_runs(tmp_path):
     """docs/TRAINING.md, "Reward fine-tuning": the command as written (from the shipped
     weights, the TD loss beside the labels), one short round; the aggregate keeps the moves."""

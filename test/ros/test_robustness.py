@@ -17,6 +17,7 @@ from std_msgs.msg import String
 
 from sfda_ros.core.dc import aggregate_adc, named_dc
 from sfda_ros.core.world import load_world
+from sfda_ros.launcher import DUMP_STACKS
 from sfda_ros.ros import conversions as cv
 from sfda_ros.ros import qos
 
@@ -403,7 +404,10 @@ def test_sigint_at_any_time_ends_every_node(ros, delay):
     time.sleep(delay)
     for proc in procs:
         code = proc.stop(signal.SIGINT, 10)
-        assert code is not None, f'{proc.label} ignored SIGINT'
+        if code is None:              # where it is, for the next one to read (launcher)
+            proc.stop(DUMP_STACKS, 1.0)
+            time.sleep(0.5)
+        assert code is not None, f'{proc.label} ignored SIGINT:\n{proc.output()}'
         # 0.3 s: the interpreter may still be starting (killed by the signal: -2), importing
         # (sfda_ros.launcher: 130) or already spinning (0); never a traceback
         early = (0, 130, -signal.SIGINT)
