@@ -631,6 +631,7 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
     assert config.imitation.maps == ('config/examples/facility.yaml',)
     assert config.train.dc_open_share == 0.15
     assert config.model.context_scales == (3, 9)               # the shipped policy's model
+    assert config.model.frontier_paths
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
