@@ -435,7 +435,8 @@ def warm_start(net, config: Config, path: str, device='cpu',
         same = dataclasses.replace(
             source.model, memory='both' if to_both else source.model.memory,
             context_scales=config.model.context_scales if add_context else
-            source.model.context_scales, frontier_paths=config.model.frontier_paths)
+            source.model.context_scales,
+            frontier_paths=add_paths or source.model.frontier_paths)
         if same != config.model or source.game.n_agents != config.game.n_agents or \
                 layout_change or stream_width(source.model) != stream_width(config.model):
             raise CheckpointError(f'{source_name} {path!r}: only model.context_scales '

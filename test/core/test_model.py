@@ -543,7 +543,7 @@ def test_frontier_closeness_reads_the_path_length_to_the_nearest_target():
     targets = rng.random((6, 2, 21, 21)) > 0.995
     targets[0] = False                                    # nothing to reach: 0 everywhere
     targets[1, 0] = False
-    targets[1, 0, 10, 10] = True                          # one target in the middle
+    targets[1, 0, 10, 10] = floor[1, 10, 10] = True       # one target in the middle
     floor[2] = True
     floor[2, :, 12] = False                               # a wall with one door ...
     floor[2, 9, 12] = True
@@ -556,8 +556,7 @@ def test_frontier_closeness_reads_the_path_length_to_the_nearest_target():
         for t in range(2):
             np.testing.assert_allclose(got[m, t], closeness_reference(
                 floor[m], targets[m, t], 7), atol=1e-6)
-    if floor[1, 10, 10]:
-        assert got[1, 0, 3, 3] == 1.0                     # a target reads 1
+    assert got[1, 0, 3, 3] == 1.0                         # a target reads 1
     assert got[2, 0, 3, 3] == 1.0 - 6 / 8                 # round by the door, not 4 steps
     assert got[2, 0, 3, 5] == 0.0                         # the wall itself
 
