@@ -628,8 +628,8 @@ class SfdaNet(nn.Module):
             floor_everywhere, math.inf, dtype=torch.float32)).amin(dim=(-2, -1))  # (G, B)
         floor = (1.0 - window(walls)) * inside
         todo = (1.0 - window(memory)) * floor
-        in_dc = (window(dc) > 0).float()
-        open_area = (window(adc) <= lowest[..., None]).float()
+        in_dc = window(dc) > 0                                                 # bool
+        open_area = window(adc) <= lowest[..., None]
         stack = torch.stack([floor, todo * in_dc, todo * open_area], dim=2)   # (G, B, 3, W*W)
         stack = stack.view(g, b, CONTEXT_CHANNELS, widest, widest)
         out = []
@@ -639,7 +639,7 @@ class SfdaNet(nn.Module):
             out.append(part.reshape(g, b, CONTEXT_CHANNELS, r, k, r, k).mean(dim=(-3, -1)))
         if self.frontier_paths:
             stale = todo > 1.0 - EXPLORE_BELOW           # floor whose memory reads below it
-            targets = torch.stack([stale & (in_dc > 0), stale & (open_area > 0)], dim=2)
+            targets = torch.stack([stale & in_dc, stale & open_area], dim=2)
             near = frontier_closeness((floor > 0.5).view(g * b, widest, widest),
                                       targets.view(g * b, PATH_CHANNELS, widest, widest),
                                       (widest - r) // 2)

@@ -498,9 +498,10 @@ class ImitationTrainer:
             warm_start(self.net, self.config, path, self.device, '--resume')
         else:
             self.net.load_state_dict(data['weights'])
-        changes = [f'imitation.trainable {list(before.imitation.trainable) or "all"} -> '
-                   f'{list(self.config.imitation.trainable) or "all"}'] \
-            if before.imitation.trainable != self.config.imitation.trainable else []
+        changes = []
+        if before.imitation.trainable != self.config.imitation.trainable:
+            changes.append(f'imitation.trainable {list(before.imitation.trainable) or "all"} '
+                           f'-> {list(self.config.imitation.trainable) or "all"}')
         if new_inputs:
             changes.append('new model inputs')
         if changes:

@@ -406,7 +406,6 @@ def test_sigint_at_any_time_ends_every_node(ros, delay):
         code = proc.stop(signal.SIGINT, 10)
         if code is None:              # where it is, for the next one to read (launcher)
             proc.stop(DUMP_STACKS, 1.0)
-            time.sleep(0.5)
         assert code is not None, f'{proc.label} ignored SIGINT:\n{proc.output()}'
         # 0.3 s: the interpreter may still be starting (killed by the signal: -2), importing
         # (sfda_ros.launcher: 130) or already spinning (0); never a traceback
