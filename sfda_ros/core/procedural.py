@@ -2,13 +2,17 @@
 
 A map is named by a spec that `load_world` (core/world.py) accepts wherever a map name is::
 
-    procedural/<seed>                       kind and size drawn from the seed
+    procedural/<seed>                       kind (one of DRAWN_KINDS) and size drawn
     procedural/<kind>/<seed>                size drawn from the seed
     procedural/<kind>/<W>x<H>/<seed>        all given
 
 kinds: hall (an open hall with pillars), rooms (a grid of rooms, a doorway in every shared
 wall), corridors (rooms on both sides of a corridor), aisles (a warehouse: shelving racks with
-cross aisles). Sizes are drawn from W in [MIN_SIZE[0], MAX_SIZE[0]], H in [MIN_SIZE[1],
+cross aisles), mixed (a floor split into two to four zones of the other kinds, joined by
+doorways: offices beside a hall beside racks, as real facilities are). `procedural/<seed>`
+draws one of DRAWN_KINDS, the four single kinds, so that every name keeps the map it had
+before `mixed` was added (the held-out figures are measured on such names); a mixed map is
+named with its kind. Sizes are drawn from W in [MIN_SIZE[0], MAX_SIZE[0]], H in [MIN_SIZE[1],
 MAX_SIZE[1]]. The same spec gives the same map on every machine (numpy's PCG64 from the seed
 and the kind). Every free cell of the largest connected region may hold objects; the rest
 (a pocket behind pillars, say) is free but never holds one, so every object can be reached.
@@ -21,7 +25,11 @@ from __future__ import annotations
 
 import numpy as np
 
-KINDS = ('hall', 'rooms', 'corridors', 'aisles')
+from sfda_ros.core import maps
+
+KINDS = ('hall', 'rooms', 'corridors', 'aisles', 'mixed')
+DRAWN_KINDS = KINDS[:4]
+"""The kinds `procedural/<seed>` draws from (mixed is named explicitly; module docstring)."""
 MIN_SIZE = (20, 12)
 MAX_SIZE = (100, 60)
 HELD_OUT_SEEDS = 1000
@@ -46,7 +54,7 @@ def parse_spec(spec: str) -> tuple[str, tuple[int, int], int]:
     if seed < 0:
         raise ProceduralMapError(f'map {spec!r}: the seed must be >= 0')
     rng = np.random.default_rng([seed, 7])
-    kind = parts[1] if len(parts) >= 3 else KINDS[int(rng.integers(len(KINDS)))]
+    kind = parts[1] if len(parts) >= 3 else DRAWN_KINDS[int(rng.integers(len(DRAWN_KINDS)))]
     if kind not in KINDS:
         raise ProceduralMapError(f'map {spec!r}: unknown kind {kind!r}; expected one of '
                                  f'{", ".join(KINDS)}')
@@ -75,8 +83,7 @@ def generate(kind: str, size: tuple[int, int], seed: int) -> np.ndarray:
     width, height = size
     rng = np.random.default_rng([seed, KINDS.index(kind), width, height])
     walls = np.zeros((width, height), dtype=bool)
-    {'hall': _hall, 'rooms': _rooms, 'corridors': _corridors, 'aisles': _aisles}[kind](
-        walls, rng)
+    _FILL[kind](walls, rng)
     walls[0, :] = walls[-1, :] = walls[:, 0] = walls[:, -1] = True
     return walls
 
@@ -193,3 +200,89 @@ def _aisles(walls: np.ndarray, rng: np.random.Generator) -> None:
     if rng.random() < 0.5:
         depth = int(rng.integers(3, max(4, width // 6)))
         walls[width - margin - 1 - depth:width - margin - 1, :] = False
+
+
+MIN_ZONE = 12
+"""The least width and height (cells, walls included) of a zone of a mixed map."""
+
+
+def zones(shape: tuple[int, int], rng: np.random.Generator):
+    """The zones of a mixed map of shape (W, H): ([(x0, x1, y0, y1)], [(axis, at, lo, hi)]).
+
+    Zones span [x0, x1) x [y0, y1); neighbours share their border line, the cut (the wall
+    line axis = at, from lo to hi exclusive). The floor is cut across its longer side, where
+    both parts keep at least MIN_ZONE cells; a part is cut again with probability 0.5 while one
+    has room, up to four zones (one zone where even the first cut has no room).
+    """
+    parts = [(0, shape[0], 0, shape[1])]
+    cuts = []
+    while len(parts) < 4:
+        splittable = [i for i, (x0, x1, y0, y1) in enumerate(parts)
+                      if max(x1 - x0, y1 - y0) >= 2 * MIN_ZONE - 1]
+        if not splittable or (cuts and rng.random() < 0.5):
+            break
+        x0, x1, y0, y1 = parts.pop(splittable[int(rng.integers(len(splittable)))])
+        axis = 0 if x1 - x0 >= y1 - y0 else 1
+        lo, hi = (x0, x1) if axis == 0 else (y0, y1)
+        at = int(rng.integers(lo + MIN_ZONE - 1, hi - MIN_ZONE + 1))
+        if axis == 0:
+            parts += [(x0, at + 1, y0, y1), (at, x1, y0, y1)]
+            cuts.append((0, at, y0, y1))
+        else:
+            parts += [(x0, x1, y0, at + 1), (x0, x1, at, y1)]
+            cuts.append((1, at, x0, x1))
+    return parts, cuts
+
+
+def _mixed(walls: np.ndarray, rng: np.random.Generator) -> None:
+    """Two to four zones (zones()), each drawn as one of the single kinds inside its own
+    border, then one to three doorways of 1 to 3 cells in every cut where both sides are
+    floor, and the floor joined into one region (_join_regions)."""
+    parts, cuts = zones(walls.shape, rng)
+    kinds = DRAWN_KINDS
+    for x0, x1, y0, y1 in parts:
+        zone = walls[x0:x1, y0:y1]
+        _FILL[kinds[int(rng.integers(len(kinds)))]](zone, rng)
+        zone[0, :] = zone[-1, :] = zone[:, 0] = zone[:, -1] = True
+    for axis, at, lo, hi in cuts:
+        line = walls[at, :] if axis == 0 else walls[:, at]
+        before = walls[at - 1, :] if axis == 0 else walls[:, at - 1]
+        after = walls[at + 1, :] if axis == 0 else walls[:, at + 1]
+        open_sides = ~before & ~after
+        open_sides[:lo + 1] = open_sides[hi - 1:] = False
+        places = np.flatnonzero(open_sides)
+        if not len(places):                     # no floor faces floor: carve one doorway
+            mid = (lo + hi) // 2
+            line[mid] = before[mid] = after[mid] = False
+            continue
+        for start in rng.choice(places, size=min(len(places), int(rng.integers(1, 4))),
+                                replace=False):
+            width = int(rng.integers(1, 4))
+            span = slice(start, start + width)
+            line[span] = line[span] & ~open_sides[span]
+    _join_regions(walls, rng)
+
+
+def _join_regions(walls: np.ndarray, rng: np.random.Generator, max_doors: int = 64) -> None:
+    """Open single wall cells, one at a time, between the largest free region and another one
+    until the floor is one region (a zone of rooms may draw a wall without a doorway, 4 % of
+    its walls; the single kinds keep that, their maps stay as they were)."""
+    for _ in range(max_doors):
+        labels, count = maps.region_labels(~walls)
+        if count <= 1:
+            return
+        main = int(np.argmax(np.bincount(labels.ravel(), minlength=count + 1)[1:])) + 1
+        inner = labels[1:-1, 1:-1]
+        around = np.stack([labels[:-2, 1:-1], labels[2:, 1:-1],
+                           labels[1:-1, :-2], labels[1:-1, 2:]])        # (4, X-2, Y-2)
+        touches_main = (around == main).any(0)
+        touches_other = ((around != main) & (around > 0)).any(0)
+        doors = np.argwhere(walls[1:-1, 1:-1] & (inner == 0) & touches_main & touches_other)
+        if not len(doors):
+            return
+        x, y = doors[int(rng.integers(len(doors)))] + 1
+        walls[x, y] = False
+
+
+_FILL = {'hall': _hall, 'rooms': _rooms, 'corridors': _corridors, 'aisles': _aisles,
+         'mixed': _mixed}

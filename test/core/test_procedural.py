@@ -35,6 +35,46 @@ def test_a_spec_gives_the_same_map_every_time_and_seeds_differ():
     assert (kind, size, seed) == ('aisles', (64, 40), 12)
 
 
+def test_seed_names_keep_their_maps_and_never_draw_mixed():
+    """procedural/<seed> draws from the four single kinds, so the names the held-out figures
+    use still give the maps they were measured on (wall counts as before `mixed` existed)."""
+    assert {procedural.parse_spec(f'procedural/{s}')[0] for s in range(400)} == set(
+        procedural.DRAWN_KINDS)
+    for spec, kind, shape, n_walls in [('procedural/1002', 'corridors', (76, 38), 509),
+                                       ('procedural/1004', 'hall', (50, 40), 240),
+                                       ('procedural/1009', 'aisles', (73, 60), 1614)]:
+        assert procedural.parse_spec(spec)[:2] == (kind, shape)
+        assert int(load_world(spec).walls.sum()) == n_walls
+
+
+@pytest.mark.parametrize('size', [(20, 12), (40, 24), (60, 36), (100, 60)])
+def test_mixed_zones_tile_the_floor_and_keep_their_least_size(size):
+    counts = set()
+    for seed in range(40):
+        parts, cuts = procedural.zones(size, np.random.default_rng(seed))
+        cover = np.zeros(size, dtype=int)
+        for x0, x1, y0, y1 in parts:
+            assert min(x1 - x0, y1 - y0) >= procedural.MIN_ZONE or len(parts) == 1
+            cover[x0:x1, y0:y1] += 1
+        for axis, at, lo, hi in cuts:            # the neighbours on a cut share its line
+            line = cover[at, lo:hi] if axis == 0 else cover[lo:hi, at]
+            assert (line >= 2).all()
+        assert (cover >= 1).all() and len(cuts) == len(parts) - 1
+        assert (cover == 1).sum() > 0.8 * cover.size          # the rest is only the cut lines
+        counts.add(len(parts))
+    # 20 x 12 has no room for a cut; the larger floors get 2 to 4 zones
+    assert counts == ({1} if size == (20, 12) else {2, 3, 4})
+
+
+@pytest.mark.parametrize('size', [(40, 24), (60, 36), (100, 60)])
+def test_a_mixed_map_is_one_floor_and_differs_per_seed(size):
+    walls_per_seed = [procedural.generate('mixed', size, seed) for seed in range(30)]
+    for walls in walls_per_seed:
+        # every free cell can be reached (the cuts' doorways, then _join_regions)
+        assert maps.largest_region(walls).sum() == (~walls).sum()
+    assert len({w.tobytes() for w in walls_per_seed}) == 30
+
+
 def test_objects_appear_only_where_every_agent_can_reach():
     world = load_world('procedural/rooms/60x36/5')
     assert np.array_equal(world.object_area, maps.largest_region(world.walls))
