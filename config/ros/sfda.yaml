@@ -70,6 +70,9 @@ manager:
                              # network's own choice)
     gap_guard: true          # model policies: hold an uninstructed agent to the area no
                              # other agent's DC covers, when there is one (beyond the paper)
+    yield_steps: 4           # model policies, area guards on: lift the area rule for this
+                             # many decisions after a move blocked by another robot, so two
+                             # robots head on in a one-cell passage get past (0: never)
     publish_saliency: false  # model policies: /agent_i/saliency/<stream> after every decision
 viz:
   ros__parameters:

@@ -7,7 +7,8 @@ returns, per decision, the moves the network may not take, layered in priority o
 (core.loops.layered_avoid): with an area guard on, no move into a wall or off the map; then,
 for a state a fleet_bridge asked about, no move it would refuse (taken_moves); then no
 repeated blocked move and no step back in a 2-cycle; then (DC guard) no step onto an object
-outside the agent's own DC; then the DC / gap guard (core.dc_guard); then no move onto the
+outside the agent's own DC; then the DC / gap guard (core.dc_guard), lifted for
+`yield_steps` decisions after a move that another agent blocked; then no move onto the
 last `loop_memory` cells. A rule that would leave an agent no move is dropped for that
 decision.
 
@@ -49,6 +50,13 @@ class Execution:
     gap_guard: bool = True
     """An uninstructed agent (DC entire) is held to the area no other agent's DC covers, when
     there is one."""
+    yield_steps: int = 4
+    """With an area guard on: after a move that did not happen though its cell is no wall
+    (another agent stood there, or moved there first), the area rule is lifted for this many
+    decisions, so the network may step aside. Held to shortest paths, two agents meeting head
+    on in a one-cell passage otherwise step back and come again for the rest of an episode
+    (the example facility, paper_biased: 64 blocked moves on two cells in one case's four
+    episodes; docs/NOTES.md, stop 39). 0: the area rule always applies."""
 
 
 NODE_EXECUTION = Execution()
@@ -132,6 +140,8 @@ class Guards:
             if execution.loop_guard else None
         self.areas = DCGuard(walls) if execution.dc_guard or execution.gap_guard else None
         self.walls = np.asarray(walls, dtype=bool)
+        self.yielding = np.zeros((n_envs, n_agents), dtype=np.int64)  # decisions left
+        self.last_positions = self.last_actions = None
 
     @property
     def active(self) -> bool:
@@ -140,6 +150,21 @@ class Guards:
     def reset(self) -> None:
         if self.loops is not None:
             self.loops.reset()
+        self.yielding[:] = 0
+        self.last_positions = self.last_actions = None
+
+    def _update_yielding(self, positions: np.ndarray) -> np.ndarray:
+        """(B, N) bool: the agents whose area rule is lifted for this decision (yield_steps),
+        counting a move that did not happen into a free cell since the last one."""
+        if self.last_actions is not None and self.last_positions.shape == positions.shape:
+            stayed = (positions == self.last_positions).all(-1) & (self.last_actions >= 0)
+            x, y, inside = _move_targets(positions, self.walls.shape)           # (B, N, A)
+            free = inside & ~self.walls[x, y]
+            action = np.clip(self.last_actions, 0, len(ACTION_DELTAS) - 1)[..., None]
+            blocked_by_other = stayed & np.take_along_axis(free, action, -1)[..., 0]
+            self.yielding[blocked_by_other] = self.execution.yield_steps
+        self.last_positions = positions.copy()
+        return self.yielding > 0
 
     def avoid(self, positions: np.ndarray, dcs: np.ndarray | None = None,
               adcs: np.ndarray | None = None,
@@ -161,6 +186,8 @@ class Guards:
             area = guard_areas(dcs, adcs, self.walls, dc_guard=self.execution.dc_guard,
                                gap_guard=self.execution.gap_guard)
             in_area = self.areas.avoid(positions, area)
+            if self.execution.yield_steps:
+                in_area = in_area & ~self._update_yielding(positions)[..., None]
         if self.execution.dc_guard and objects is not None:
             foreign = with_room_beside(
                 foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
@@ -171,6 +198,8 @@ class Guards:
         """The (B, N) actions taken after the last `avoid`."""
         if self.loops is not None:
             self.loops.record(actions)
+        self.last_actions = np.asarray(actions, dtype=np.int64).copy()
+        self.yielding = np.maximum(self.yielding - 1, 0)
 
     @property
     def guarded(self) -> int:

@@ -87,12 +87,17 @@ PARAMETERS = {
     'gap_guard': (NODE_EXECUTION.gap_guard,
                   'model policies: hold an uninstructed agent (DC entire) to the area no '
                   "other agent's DC covers, when there is one; beyond the paper"),
+    'yield_steps': (NODE_EXECUTION.yield_steps,
+                    'model policies, with an area guard on: after a move that did not happen '
+                    'though its cell was free (another robot there), the area rule is lifted '
+                    'for this many decisions, so two robots head on in a one-cell passage do '
+                    'not step back and come again all episode; 0: never lifted'),
     'publish_saliency': (False, 'model policies: publish /agent_i/saliency/<stream> (position, '
                                 'dc, adc, memory) after every decision: where each conditional '
                                 "stream's saliency token attended, 0-100 (one extra pass of the "
                                 'conditional module)'),
 }
-GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard')
+GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard', 'yield_steps')
 """Live: `ros2 param set` switches them from the next decision on (the loop guard's history
 starts afresh)."""
 
@@ -123,6 +128,7 @@ class PolicyNode(Node):
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
         check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
         check(p['loop_memory'] >= 0, 'loop_memory', p['loop_memory'], '>= 0')
+        check(p['yield_steps'] >= 0, 'yield_steps', p['yield_steps'], '>= 0')
         check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
         check(p['n_agents'] >= 0, 'n_agents', p['n_agents'], '>= 0')
         self.p = p
@@ -179,15 +185,17 @@ class PolicyNode(Node):
         self.apply_guards()
 
     def apply_guards(self) -> None:
-        """Give a model brain the guards of parameters loop_guard, loop_memory, dc_guard and
-        gap_guard (the area guards once /map is known); scripted policies have none."""
+        """Give a model brain the guards of parameters loop_guard, loop_memory, dc_guard,
+        gap_guard and yield_steps (the area guards once /map is known); scripted policies have
+        none."""
         model = isinstance(self.brain, ModelBrain)
         if model:
             p = self.p
             self.brain.set_execution(Execution(
                 loop_guard=p['loop_guard'], loop_memory=p['loop_memory'],
                 dc_guard=p['dc_guard'] and self.walls is not None,
-                gap_guard=p['gap_guard'] and self.walls is not None), self.walls)
+                gap_guard=p['gap_guard'] and self.walls is not None,
+                yield_steps=p['yield_steps']), self.walls)
         # the gap guard reads the ADC even where the network does not (sfDA6)
         self.protocol.needs_adc = self.brain.needs_adc or (model and self.p['gap_guard'])
 
@@ -202,10 +210,10 @@ class PolicyNode(Node):
                                                 PARAMETERS[param.name][0])
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
-        if values.get('loop_memory', 0) < 0:
-            return SetParametersResult(successful=False,
-                                       reason=f"loop_memory = {values['loop_memory']}: "
-                                              'expected >= 0')
+        for name in ('loop_memory', 'yield_steps'):
+            if values.get(name, 0) < 0:
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} = {values[name]}: expected >= 0')
         if values:
             self.p.update(values)
             if self.brain is not None:

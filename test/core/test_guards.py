@@ -105,3 +105,48 @@ def test_paper_execution_guards_nothing():
     guards = Guards(PAPER_EXECUTION, 1, 1, WALLS)
     assert not guards.active
     assert guards.avoid(np.array([[[2, 2]]])) is None
+
+
+def test_a_move_blocked_on_a_free_cell_lifts_the_area_rule_for_yield_steps_decisions():
+    """Two agents meeting head on in a one-cell passage, each held to its shortest path,
+    would step back and come again all episode: after a move that did not happen though its
+    cell is free (another agent stood there), the network may step aside for yield_steps
+    decisions; a move into a free cell that happened, or yield_steps 0, lifts nothing."""
+    left, right = (ACTION_DELTAS.tolist().index(m) for m in ([-1, 0], [1, 0]))
+    dcs = CORRIDOR_DC[None, None]
+    for yield_steps in (0, 2):
+        guards = Guards(Execution(loop_guard=False, dc_guard=True, yield_steps=yield_steps),
+                        1, 1, CORRIDOR)
+
+        def allowed(cell):
+            return np.flatnonzero(~guards.avoid(np.array([[cell]]), dcs, dcs * 0.0)[0, 0])
+        assert allowed((3, 2)).tolist() == [right]    # in the corridor, the DC to the right
+        guards.record(np.array([[right]]))            # it happened: on at (4, 2)
+        assert allowed((4, 2)).tolist() == [right]
+        guards.record(np.array([[right]]))            # blocked: still at (4, 2)
+        lifted = []
+        for _ in range(4):
+            lifted.append(left in allowed((4, 2)))
+            guards.record(np.array([[right]]))        # blocked again each time
+        # each blocked move starts the count again, so it stays lifted while blocked
+        assert lifted == [yield_steps > 0] * 4
+        guards.reset()
+        assert allowed((4, 2)).tolist() == [right]    # a new episode: nothing lifted
+
+
+def test_the_lifted_area_rule_returns_after_yield_steps_decisions():
+    left, right = (ACTION_DELTAS.tolist().index(m) for m in ([-1, 0], [1, 0]))
+    dcs = CORRIDOR_DC[None, None]
+    guards = Guards(Execution(loop_guard=False, dc_guard=True, yield_steps=3), 1, 1, CORRIDOR)
+
+    def allowed(cell):
+        return np.flatnonzero(~guards.avoid(np.array([[cell]]), dcs, dcs * 0.0)[0, 0])
+    allowed((4, 2))
+    guards.record(np.array([[right]]))                # blocked at (4, 2)
+    trail = [(4, 2), (3, 2), (2, 2), (1, 2)]          # it steps aside (back), one per decision
+    lifted = []
+    for cell in trail[:-1]:
+        lifted.append(left in allowed(cell))
+        guards.record(np.array([[left]]))             # each of these moves happens
+    lifted.append(left in allowed(trail[-1]))
+    assert lifted == [True, True, True, False]        # 3 decisions, then the DC rule again
