@@ -55,7 +55,7 @@ class Execution:
     (another agent stood there, or moved there first), the area rule is lifted for this many
     decisions, so the network may step aside. Held to shortest paths, two agents meeting head
     on in a one-cell passage otherwise step back and come again for the rest of an episode
-    (the example facility, paper_biased: 64 blocked moves on two cells in one case's four
+    (the example facility, paper_biased: 127 blocked moves on two cells in one case's four
     episodes; docs/NOTES.md, stop 39). 0: the area rule always applies."""
 
 
