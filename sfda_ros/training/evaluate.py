@@ -34,7 +34,7 @@ from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
-from sfda_ros.core.guards import Execution, Guards
+from sfda_ros.core.guards import Execution, Guards, NODE_EXECUTION
 from sfda_ros.core.model import Planes
 from sfda_ros.core.observation import make_memory
 from sfda_ros.core.plots import save_heatmaps
@@ -45,14 +45,17 @@ from sfda_ros.core.world import load_world, WorldError
 
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
                    zero_adc: bool = False, loop_guard: bool = False,
-                   loop_memory: int = 0, dc_guard: bool = False, gap_guard: bool = False):
+                   loop_memory: int = 0, dc_guard: bool = False, gap_guard: bool = False,
+                   yield_steps: int = NODE_EXECUTION.yield_steps):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
     loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
     step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
     positions). dc_guard: keep instructed agents in their DC; gap_guard: keep uninstructed
-    agents in the area no other DC covers (both core/dc_guard.py)."""
+    agents in the area no other DC covers (both core/dc_guard.py); yield_steps: with either,
+    the area rule is lifted for that many decisions after a move another agent blocked
+    (core.guards.Execution)."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -60,7 +63,7 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     #                                         map-independent network)
     k = config.learner.n_action_quantiles
     execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
-                          gap_guard=gap_guard)
+                          gap_guard=gap_guard, yield_steps=yield_steps)
     guards = None
     seen = None
 
@@ -362,19 +365,26 @@ def main(argv=None) -> int:
     parser.add_argument('--gap-guard', action='store_true',
                         help="keep uninstructed agents in the area no other agent's DC covers, "
                         'when there is one (core/dc_guard.py); beyond the paper')
+    parser.add_argument('--yield-steps', type=int, default=NODE_EXECUTION.yield_steps,
+                        metavar='N', help='with --dc-guard or --gap-guard: lift the area rule '
+                        'for N decisions after a move another agent blocked (default '
+                        f'{NODE_EXECUTION.yield_steps}, as the node; 0: never)')
     parser.add_argument('--node-defaults', action='store_true',
                         help="play the policy node's default execution (core.guards."
-                        'NODE_EXECUTION: loop guard, loop memory, DC and gap guard as the '
-                        'node runs them); the guard options above are then ignored')
+                        'NODE_EXECUTION: loop guard, loop memory, DC and gap guard, yield '
+                        'steps as the node runs them); the guard options above are then '
+                        'ignored')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--threads', type=int, default=1,
                         help='torch threads (default 1: small batches gain nothing from more, '
                         'and spinning threads crawl on a busy core; 0 = torch default)')
     args = parser.parse_args(argv)
     if args.node_defaults:
-        from sfda_ros.core.guards import NODE_EXECUTION
         args.loop_guard, args.loop_memory = NODE_EXECUTION.loop_guard, NODE_EXECUTION.loop_memory
         args.dc_guard, args.gap_guard = NODE_EXECUTION.dc_guard, NODE_EXECUTION.gap_guard
+        args.yield_steps = NODE_EXECUTION.yield_steps
+    if args.yield_steps < 0:
+        parser.error(f'--yield-steps {args.yield_steps}: expected >= 0')
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     scenarios = args.scenario or ['paper_biased']
@@ -398,7 +408,7 @@ def main(argv=None) -> int:
                                       'reads no ADC')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
                                     args.zero_adc, args.loop_guard, args.loop_memory,
-                                    args.dc_guard, args.gap_guard)
+                                    args.dc_guard, args.gap_guard, args.yield_steps)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
                 + (' (ADC zeroed)' if args.zero_adc else '') \
                 + (f' (loop guard {args.loop_memory})' if args.loop_guard else '') \

@@ -75,6 +75,10 @@ def test_errors_are_reported(tmp_path, tiny_checkpoint, capsys):
     assert main(['--checkpoint', str(tiny_checkpoint), '--map', 'central_room']) == 2
     with pytest.raises(SystemExit):
         main(['--scenario', 'exp2'])                        # neither checkpoint nor policy
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(['--checkpoint', str(tiny_checkpoint), '--dc-guard', '--yield-steps', '-1'])
+    assert exit_info.value.code == 2 and '--yield-steps -1' in capsys.readouterr().err
 
 
 def test_ema_and_plot_curves(tmp_path):
