@@ -126,6 +126,17 @@ class ModelConfig:
     ((k R - R) / 2). Where the pooled context says how much is left around the agent, this
     says which way through the walls it lies (SfdaNet.frontier_paths); a checkpoint without
     it starts one with the new channels' weights at zero."""
+    path_gradients: bool = False
+    """Beyond the paper: with model.context_scales, two more local channels that reach the
+    whole floor, not only the widest window: for each cell c of the R x R view, with d the
+    path length over the map's floor from a cell to the nearest cell to explore (as for
+    model.frontier_paths; in the DC and in the open area), (d(agent) - d(c)) / r clipped to
+    [-1, 1] (r = (R - 1) / 2; 1: r steps nearer than the agent's cell), -1 on walls, off the
+    map and where no path leads, 0 everywhere when no cell to explore can be reached.
+    frontier_paths reads 0 beyond its D steps, on a third of the decisions on a large map
+    (docs/NOTES.md, stop 40); this says which way to go from anywhere (core.model.
+    path_gradient). A checkpoint without it starts one with the new channels' weights at
+    zero."""
 
 
 @dataclass(frozen=True)
@@ -342,6 +353,8 @@ class Config:
              '[] unless model.memory and model.map_stream are set and model.kind is sfda7'),
             (not m.frontier_paths or bool(m.context_scales), 'model.frontier_paths',
              m.frontier_paths, 'false unless model.context_scales is set'),
+            (not m.path_gradients or bool(m.context_scales), 'model.path_gradients',
+             m.path_gradients, 'false unless model.context_scales is set'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),

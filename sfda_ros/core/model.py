@@ -341,6 +341,68 @@ def frontier_closeness(floor: torch.Tensor, targets: torch.Tensor,
     return total / (margin + 1)
 
 
+def path_gradient(floor: torch.Tensor, targets: torch.Tensor, positions: torch.Tensor,
+                  radius: int) -> torch.Tensor:
+    """Which way the nearest target lies by path, from anywhere on the map, in the window of
+    `radius` cells around each position (model.path_gradients).
+
+    A breadth-first search from the targets over the whole floor (4-neighbourhood) gives d,
+    the path length to the nearest target; a window cell c reads (d(p) - d(c)) / radius
+    clipped to [-1, 1], p the position's cell, so the cells a shortest path steps onto read
+    above 0. Walls, cells off the map and cells no path from a target reaches read -1; the
+    whole window reads 0 where no target reaches p. The search stops for a search once p is
+    reached and `radius` more steps are done (every cell still unreached lies more than
+    radius farther than p: -1 after clipping), or once it grows no more.
+
+    Args:
+        floor: (M, X, Y) bool, cells a path may use.
+        targets: (M, T, X, Y) bool; only floor cells count.
+        positions: (M, 2) int cells [x, y] on the floor.
+        radius: r, the window is (2 r + 1) x (2 r + 1).
+    Returns:
+        (M, T, 2 r + 1, 2 r + 1) float32 in [-1, 1].
+    """
+    m, t, x_size, y_size = targets.shape
+    passable = floor.unsqueeze(1)                                              # (M, 1, X, Y)
+    reached = targets & passable
+    unreached = x_size * y_size + radius + 1                                  # above any d
+    dist = torch.where(reached, 0, unreached).to(torch.int32)                  # (M, T, X, Y)
+    rows = torch.arange(m, device=floor.device)
+    px, py = positions[:, 0].long(), positions[:, 1].long()
+    steps_after = torch.full((m, t), -1, dtype=torch.int32, device=floor.device)
+    growing = torch.ones((m, t), dtype=torch.bool, device=floor.device)
+    step = 0
+    while True:
+        at_agent = reached[rows, :, px, py]                                   # (M, T)
+        steps_after = torch.where(at_agent & (steps_after < 0), 0, steps_after)
+        if bool(((steps_after >= radius) | ~growing).all()):
+            break
+        grown = reached.clone()
+        grown[..., 1:, :] |= reached[..., :-1, :]
+        grown[..., :-1, :] |= reached[..., 1:, :]
+        grown[..., :, 1:] |= reached[..., :, :-1]
+        grown[..., :, :-1] |= reached[..., :, 1:]
+        grown &= passable
+        new = grown & ~reached
+        growing = new.flatten(2).any(-1)
+        step += 1
+        dist = torch.where(new, step, dist)
+        reached = grown
+        steps_after = torch.where(steps_after >= 0, steps_after + 1, steps_after)
+    w = 2 * radius + 1
+    padded = torch.full((m, t, x_size + 2 * radius, y_size + 2 * radius), unreached,
+                        dtype=torch.int32, device=floor.device)
+    padded[..., radius:radius + x_size, radius:radius + y_size] = dist
+    offsets = torch.arange(w, device=floor.device)
+    xs, ys = px[:, None] + offsets, py[:, None] + offsets                      # (M, W)
+    window = padded[rows[:, None, None], :, xs[:, :, None], ys[:, None, :]]   # (M, W, W, T)
+    window = window.permute(0, 3, 1, 2)                                        # (M, T, W, W)
+    at_agent = dist[rows, :, px, py][..., None, None]                         # (M, T, 1, 1)
+    out = ((at_agent - window).float() / radius).clamp(-1.0, 1.0)
+    out = torch.where(window >= unreached, -1.0, out)
+    return torch.where(at_agent >= unreached, 0.0, out)
+
+
 class SfdaNet(nn.Module):
     """sfDA6-X / sfDA7-X with an IQN head, G ensemble members (one per independent learner)."""
 
@@ -369,6 +431,7 @@ class SfdaNet(nn.Module):
             if config.local_planes else ()
         self.context_scales = tuple(int(k) for k in config.context_scales)
         self.frontier_paths = bool(config.frontier_paths)
+        self.path_gradients = bool(config.path_gradients)
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -389,11 +452,11 @@ class SfdaNet(nn.Module):
     @property
     def n_view_channels(self) -> int:
         """Channels of the local encoder's input: the local view's, one per local plane and
-        CONTEXT_CHANNELS per context scale, then PATH_CHANNELS (model.frontier_paths), in
-        that order."""
+        CONTEXT_CHANNELS per context scale, then PATH_CHANNELS (model.frontier_paths), then
+        PATH_CHANNELS (model.path_gradients), in that order."""
         return (self.n_local_channels + len(self.local_plane_names)
                 + CONTEXT_CHANNELS * len(self.context_scales)
-                + PATH_CHANNELS * self.frontier_paths)
+                + PATH_CHANNELS * (self.frontier_paths + self.path_gradients))
 
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
@@ -579,7 +642,8 @@ class SfdaNet(nn.Module):
     def context_windows(self, positions: torch.Tensor, dc, adc, memory: torch.Tensor,
                         walls) -> torch.Tensor:
         """The context channels (model.context_scales): (G, B, 3 S, R, R) for S scales, then
-        the PATH_CHANNELS of model.frontier_paths (frontier_closeness over the widest window).
+        the PATH_CHANNELS of model.frontier_paths (frontier_closeness over the widest window),
+        then those of model.path_gradients (path_gradient over the whole map).
 
         For scale k, block (i, j) covers the k x k cells starting at (x - (k R - 1) / 2 + i k,
         y - (k R - 1) / 2 + j k) around the agent's cell (x, y), so the middle block is
@@ -644,6 +708,14 @@ class SfdaNet(nn.Module):
                                       targets.view(g * b, PATH_CHANNELS, widest, widest),
                                       (widest - r) // 2)
             out.append(near.view(g, b, PATH_CHANNELS, r, r))
+        if self.path_gradients:
+            stale = (dense(memory) < EXPLORE_BELOW) & floor_everywhere        # (G, B, X, Y)
+            open_everywhere = dense(adc) <= lowest[..., None, None]
+            targets = torch.stack([stale & (dense(dc) > 0), stale & open_everywhere], dim=2)
+            toward = path_gradient(floor_everywhere.reshape(g * b, x_size, y_size),
+                                   targets.view(g * b, PATH_CHANNELS, x_size, y_size),
+                                   pos.reshape(g * b, 2), r // 2)
+            out.append(toward.view(g, b, PATH_CHANNELS, r, r))
         return torch.cat(out, dim=2)
 
     def embed_local(self, local_view: torch.Tensor, v_sal: torch.Tensor,

@@ -401,8 +401,9 @@ def warm_start(net, config: Config, path: str, device='cpu',
     adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
     the per-agent ones). A memory may go from 'seen' to 'team' or back (the same weights), or
     from either to 'both' (a new team stream whose phi rows start at zero:
-    core.model.start_with_new_streams); model.context_scales and model.frontier_paths may be
-    added (with the memory going to 'both' or not), their channels' first weights zero.
+    core.model.start_with_new_streams); model.context_scales, model.frontier_paths and
+    model.path_gradients may be added (with the memory going to 'both' or not), their
+    channels' first weights zero.
     Everything else (model, team size) must match; CheckpointError if not, its message
     naming the checkpoint as `source_name` (the setting or option it came from).
     """
@@ -429,22 +430,29 @@ def warm_start(net, config: Config, path: str, device='cpu',
     to_both = config.model.memory == 'both' and source.model.memory in ('seen', 'team')
     add_context = bool(config.model.context_scales) and not source.model.context_scales
     add_paths = config.model.frontier_paths and not source.model.frontier_paths
-    if to_both or add_context or add_paths:
+    add_gradients = config.model.path_gradients and not source.model.path_gradients
+    if add_paths and source.model.path_gradients:
+        raise CheckpointError(f'{source_name} {path!r}: model.frontier_paths cannot be added '
+                              'to a network that has model.path_gradients (its channels come '
+                              'first)')
+    if to_both or add_context or add_paths or add_gradients:
         # new inputs whose first weights are zero: a team stream beside the memory stream,
         # context channels, path channels (core.model.start_with_new_streams)
         same = dataclasses.replace(
             source.model, memory='both' if to_both else source.model.memory,
             context_scales=config.model.context_scales if add_context else
             source.model.context_scales,
-            frontier_paths=add_paths or source.model.frontier_paths)
+            frontier_paths=add_paths or source.model.frontier_paths,
+            path_gradients=add_gradients or source.model.path_gradients)
         if same != config.model or source.game.n_agents != config.game.n_agents or \
                 layout_change or stream_width(source.model) != stream_width(config.model):
             raise CheckpointError(f'{source_name} {path!r}: only model.context_scales '
-                                  '(added), model.frontier_paths (added) and model.memory '
+                                  '(added), model.frontier_paths and model.path_gradients '
+                                  '(added) and model.memory '
                                   "(to 'both') may differ from this config, the team size and "
                                   'the stream width must stay (set model.cond_dim)')
         new_channels = (CONTEXT_CHANNELS * len(config.model.context_scales) * add_context
-                        + PATH_CHANNELS * add_paths)
+                        + PATH_CHANNELS * (add_paths + add_gradients))
         try:
             net.load_state_dict(start_with_new_streams(
                 data['weights'], net, ('team',) if to_both else (), new_channels))

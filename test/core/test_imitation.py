@@ -364,6 +364,20 @@ def test_a_seen_memory_student_starts_one_with_context_channels(tmp_path, capsys
     assert paths.shape[1] == rows + 3 + 2 and paths[:, rows + 3:].any()
     rounds = (tmp_path / 'paths' / 'progress.csv').read_text().strip().splitlines()[1:]
     assert [r.split(',')[0] for r in rounds] == ['1', '2', '3']
+    # and then model.path_gradients: two more zero rows last; their weights learn
+    assert main(['--resume', str(tmp_path / 'paths' / 'last.pt'), '--no-progress',
+                 '--set', 'imitation.rounds=4', '--run-dir', str(tmp_path / 'gradients'),
+                 '--set', 'model.path_gradients=true']) == 0
+    gradients = _weights(tmp_path / 'gradients' / 'last.pt')['local_embed.weight']
+    assert gradients.shape[1] == rows + 3 + 2 + 2 and gradients[:, rows + 5:].any()
+    # frontier paths cannot come after them (their channels stand before the gradients')
+    assert main(resume + ['--run-dir', str(tmp_path / 'gradients_only'),
+                          '--set', 'model.path_gradients=true']) == 0
+    capsys.readouterr()
+    assert main(['--resume', str(tmp_path / 'gradients_only' / 'last.pt'), '--no-progress',
+                 '--set', 'imitation.rounds=4', '--run-dir', str(tmp_path / 'late'),
+                 '--set', 'model.frontier_paths=true']) == 2
+    assert 'model.frontier_paths cannot be added' in capsys.readouterr().err
     assert main(resume + ['--run-dir', str(tmp_path / 'wider2'),
                           '--set', 'model.embed_dim=32']) == 2
     err = capsys.readouterr().err
@@ -755,3 +769,17 @@ def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path,
     capsys.readouterr()
     assert offline_fit.main([str(rewarded), '--updates', '3']) == 2
     assert 'refits labels only' in capsys.readouterr().err
+
+
+def test_the_training_doc_path_gradients_command_runs(tmp_path):
+    """docs/TRAINING.md, "Path gradients": the command as written (from the shipped policy:
+    two new gradient channels), one short round on one mixed map."""
+    line = training_doc_command('model.path_gradients=true')
+    config = run_doc_imitate(line, tmp_path / 'gradients',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1',
+                              'imitation.maps=[procedural/mixed/0]'],
+                             shipped='sfda7_anymap.pt')
+    assert config.model.path_gradients and config.model.frontier_paths
+    rows = load_checkpoint(os.path.join(ROOT, 'models', 'sfda7_anymap.pt'))['weights']
+    got = _weights(tmp_path / 'gradients' / 'last.pt')['local_embed.weight']
+    assert got.shape[1] == rows['local_embed.weight'].shape[1] + 2

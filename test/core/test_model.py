@@ -458,11 +458,12 @@ def context_reference(position, walls, dc, adc, memory, k, r=7):
     return out / (k * k)
 
 
-def context_net(memory='seen', scales=(3, 5), members=1, frontier_paths=False):
+def context_net(memory='seen', scales=(3, 5), members=1, frontier_paths=False,
+                path_gradients=False):
     torch.manual_seed(0)
     config = ModelConfig(kind='sfda7', memory=memory, local_planes=True, working_grid=(20, 10),
                          map_stream=True, cond_dim=16, context_scales=scales,
-                         frontier_paths=frontier_paths)
+                         frontier_paths=frontier_paths, path_gradients=path_gradients)
     return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
 
 
@@ -601,6 +602,79 @@ def test_frontier_paths_lead_through_the_floor_to_the_cells_left_to_explore():
     assert torch.allclose(nothing_left, pooled, atol=1e-5)      # no target: the channels read 0
     cached = ConditionalCache(paths)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
                                      pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, moved, atol=1e-5)
+
+
+def gradient_reference(floor, targets, position, radius):
+    """path_gradient by core.baselines.distance_to_targets over the whole map: numpy."""
+    from sfda_ros.core.baselines import distance_to_targets
+    dist = distance_to_targets(floor[None], targets[None])[0].astype(np.float64)
+    dist[~floor] = np.inf
+    dist[dist >= floor.size] = np.inf                     # never reached
+    at = dist[tuple(position)]
+    window = window_of(dist, position, 2 * radius + 1, np.inf)
+    if not np.isfinite(at):
+        return np.zeros_like(window)
+    return np.where(np.isfinite(window), np.clip((at - window) / radius, -1, 1), -1.0)
+
+
+def test_path_gradient_points_along_the_path_over_the_whole_map():
+    from sfda_ros.core.model import path_gradient
+    rng = np.random.default_rng(5)
+    floor = rng.random((6, 40, 23)) > 0.25
+    targets = rng.random((6, 2, 40, 23)) > 0.998
+    positions = np.stack([rng.integers(0, 40, 6), rng.integers(0, 23, 6)], 1)
+    targets[0] = False                                    # nothing to reach: 0 everywhere
+    floor[1] = True                                       # a wall with one door, far off:
+    floor[1, 20, :] = False
+    floor[1, 20, 22] = True
+    targets[1] = False
+    targets[1, :, 30, 2] = True
+    positions[1] = (2, 2)
+    positions[2] = (0, 0)                                 # a corner: cells off the map
+    floor[np.arange(6), positions[:, 0], positions[:, 1]] = True
+    got = path_gradient(torch.from_numpy(floor), torch.from_numpy(targets),
+                        torch.from_numpy(positions), 3).numpy()
+    assert got.shape == (6, 2, 7, 7)
+    assert (got[0] == 0).all()
+    for m in range(6):
+        for t in range(2):
+            np.testing.assert_allclose(got[m, t], gradient_reference(
+                floor[m], targets[m, t], positions[m], 3), atol=1e-6)
+    # beyond any window of frontier_paths (68 steps round by the door), the way there still
+    # reads: +y (toward the door) is a step nearer, -y a step farther
+    assert got[1, 0, 3, 4] == pytest.approx(1 / 3) and got[1, 0, 3, 2] == pytest.approx(-1 / 3)
+    assert (got[2, :, :3, :] == -1).all()                 # off the map
+
+
+def test_path_gradients_join_the_local_channels_and_start_ignored():
+    net = context_net('both', scales=(3,), frontier_paths=True)
+    both = context_net('both', scales=(3,), frontier_paths=True, path_gradients=True)
+    assert both.n_view_channels == net.n_view_channels + 2
+    view, pos, dc, adc, own, walls, taus = map_inputs((24, 12), b=4)
+    team = torch.rand(own.shape, generator=torch.Generator().manual_seed(7))
+    pair = torch.stack([own, team], 2)
+    windows = both.context_windows(pos, dc, adc, pair, walls)
+    assert windows.shape == (1, 4, 3 + 2 + 2, 7, 7)
+    assert torch.equal(windows[:, :, :5], net.context_windows(pos, dc, adc, pair, walls))
+    for b in range(4):
+        floor = walls[0, b].numpy() < 0.5
+        stale = floor & (team[0, b].numpy() < 0.5)      # the team's memory
+        lowest = adc[0, b][walls[0, b] < 0.5].min().item()
+        for t, area in enumerate((dc[0, b].numpy() > 0, adc[0, b].numpy() <= lowest)):
+            np.testing.assert_allclose(windows[0, b, 5 + t].numpy(), gradient_reference(
+                floor, stale & area, pos[0, b].numpy(), 3), atol=1e-6)
+    from sfda_ros.core.model import start_with_new_streams
+    both.load_state_dict(start_with_new_streams(net.state_dict(), both, (), 2))
+    with torch.inference_mode():
+        want = net(view, pos, dc, adc, taus, memory=pair, walls=walls)
+        assert torch.allclose(both(view, pos, dc, adc, taus, memory=pair, walls=walls), want,
+                              atol=1e-5)
+        both.local_embed.weight[:, -2:] = torch.randn(1, 2, 64)
+        moved = both(view, pos, dc, adc, taus, memory=pair, walls=walls)
+    assert not torch.allclose(moved, want)
+    cached = ConditionalCache(both)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
+                                    pair.numpy(), walls.numpy())
     assert torch.allclose(cached, moved, atol=1e-5)
 
 
