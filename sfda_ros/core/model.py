@@ -363,44 +363,48 @@ def path_gradient(floor: torch.Tensor, targets: torch.Tensor, positions: torch.T
         (M, T, 2 r + 1, 2 r + 1) float32 in [-1, 1].
     """
     m, t, x_size, y_size = targets.shape
-    passable = floor.unsqueeze(1)                                              # (M, 1, X, Y)
-    reached = targets & passable
-    unreached = x_size * y_size + radius + 1                                  # above any d
-    dist = torch.where(reached, 0, unreached).to(torch.int32)                  # (M, T, X, Y)
-    rows = torch.arange(m, device=floor.device)
-    px, py = positions[:, 0].long(), positions[:, 1].long()
-    steps_after = torch.full((m, t), -1, dtype=torch.int32, device=floor.device)
-    growing = torch.ones((m, t), dtype=torch.bool, device=floor.device)
-    step = 0
-    while True:
-        at_agent = reached[rows, :, px, py]                                   # (M, T)
-        steps_after = torch.where(at_agent & (steps_after < 0), 0, steps_after)
-        if bool(((steps_after >= radius) | ~growing).all()):
-            break
-        grown = reached.clone()
-        grown[..., 1:, :] |= reached[..., :-1, :]
-        grown[..., :-1, :] |= reached[..., 1:, :]
-        grown[..., :, 1:] |= reached[..., :, :-1]
-        grown[..., :, :-1] |= reached[..., :, 1:]
-        grown &= passable
-        new = grown & ~reached
-        growing = new.flatten(2).any(-1)
-        step += 1
-        dist = torch.where(new, step, dist)
-        reached = grown
-        steps_after = torch.where(steps_after >= 0, steps_after + 1, steps_after)
+    device = floor.device
     w = 2 * radius + 1
-    padded = torch.full((m, t, x_size + 2 * radius, y_size + 2 * radius), unreached,
-                        dtype=torch.int32, device=floor.device)
-    padded[..., radius:radius + x_size, radius:radius + y_size] = dist
-    offsets = torch.arange(w, device=floor.device)
-    xs, ys = px[:, None] + offsets, py[:, None] + offsets                      # (M, W)
-    window = padded[rows[:, None, None], :, xs[:, :, None], ys[:, None, :]]   # (M, W, W, T)
-    window = window.permute(0, 3, 1, 2)                                        # (M, T, W, W)
-    at_agent = dist[rows, :, px, py][..., None, None]                         # (M, T, 1, 1)
-    out = ((at_agent - window).float() / radius).clamp(-1.0, 1.0)
-    out = torch.where(window >= unreached, -1.0, out)
-    return torch.where(at_agent >= unreached, 0.0, out)
+    middle = (w * w) // 2                               # the position's cell in the window
+    reached = (targets & floor.unsqueeze(1)).reshape(m * t, x_size, y_size)   # (R, X, Y)
+    passable = floor.repeat_interleave(t, dim=0)                               # (R, X, Y)
+    offsets = torch.arange(w, device=device) - radius
+    xs = positions[:, 0].long().repeat_interleave(t)[:, None] + offsets        # (R, W)
+    ys = positions[:, 1].long().repeat_interleave(t)[:, None] + offsets
+    on_map = (((xs >= 0) & (xs < x_size))[:, :, None] &
+              ((ys >= 0) & (ys < y_size))[:, None, :]).flatten(1)              # (R, W*W)
+    cells = (xs.clamp(0, x_size - 1)[:, :, None] * y_size +
+             ys.clamp(0, y_size - 1)[:, None, :]).flatten(1)                   # (R, W*W)
+    unreached = x_size * y_size + radius + 1                                  # above any d
+    # d is kept for the window's cells only; a search leaves the batch once it is done
+    dist = torch.where(reached.flatten(1).gather(1, cells) & on_map, 0, unreached)
+    active = torch.arange(m * t, device=device)
+    step = 0
+    while active.numel():
+        step += 1
+        grown = reached.clone()
+        grown[:, 1:, :] |= reached[:, :-1, :]
+        grown[:, :-1, :] |= reached[:, 1:, :]
+        grown[:, :, 1:] |= reached[:, :, :-1]
+        grown[:, :, :-1] |= reached[:, :, 1:]
+        grown &= passable
+        hit = grown.flatten(1).gather(1, cells) & on_map
+        mine = dist[active]
+        mine = torch.where(hit & (mine == unreached), step, mine)
+        dist[active] = mine
+        at_agent = mine[:, middle]
+        done = ((at_agent < unreached) & (step - at_agent >= radius)) | \
+            ~(grown != reached).flatten(1).any(1)
+        reached = grown
+        if bool(done.any()):
+            keep = ~done
+            active, reached, passable = active[keep], reached[keep], passable[keep]
+            cells, on_map = cells[keep], on_map[keep]
+    at_agent = dist[:, middle:middle + 1]
+    out = ((at_agent - dist).float() / radius).clamp(-1.0, 1.0)
+    out = torch.where(dist >= unreached, -1.0, out)
+    out = torch.where(at_agent >= unreached, 0.0, out)
+    return out.view(m, t, w, w)
 
 
 class SfdaNet(nn.Module):
