@@ -350,9 +350,9 @@ def path_gradient(floor: torch.Tensor, targets: torch.Tensor, positions: torch.T
     the path length to the nearest target; a window cell c reads (d(p) - d(c)) / radius
     clipped to [-1, 1], p the position's cell, so the cells a shortest path steps onto read
     above 0. Walls, cells off the map and cells no path from a target reaches read -1; the
-    whole window reads 0 where no target reaches p. The search stops for a search once p is
-    reached and `radius` more steps are done (every cell still unreached lies more than
-    radius farther than p: -1 after clipping), or once it grows no more.
+    whole window reads 0 where no target reaches p. Each search stops once p is reached and
+    `radius` more steps are done (every cell still unreached then lies more than radius
+    farther than p: -1 after clipping), or once it grows no more, and leaves the batch.
 
     Args:
         floor: (M, X, Y) bool, cells a path may use.
