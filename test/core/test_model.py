@@ -562,6 +562,20 @@ def test_frontier_closeness_reads_the_path_length_to_the_nearest_target():
     assert got[2, 0, 3, 5] == 0.0                         # the wall itself
 
 
+def zero_started_then_moved(net, grown, view, pos, dc, adc, taus, memory, walls):
+    """Start `grown` (net with two more local channels) from net's weights, the new rows at
+    zero: it plays as net does. Then give those rows random weights: (net's quantiles,
+    grown's quantiles now)."""
+    from sfda_ros.core.model import start_with_new_streams
+    grown.load_state_dict(start_with_new_streams(net.state_dict(), grown, (), 2))
+    with torch.inference_mode():
+        want = net(view, pos, dc, adc, taus, memory=memory, walls=walls)
+        assert torch.allclose(grown(view, pos, dc, adc, taus, memory=memory, walls=walls),
+                              want, atol=1e-5)
+        grown.local_embed.weight[:, -2:] = torch.randn(1, 2, 64)
+        return want, grown(view, pos, dc, adc, taus, memory=memory, walls=walls)
+
+
 def test_frontier_paths_lead_through_the_floor_to_the_cells_left_to_explore():
     net = context_net('both', scales=(3,))
     paths = context_net('both', scales=(3,), frontier_paths=True)
@@ -584,14 +598,8 @@ def test_frontier_paths_lead_through_the_floor_to_the_cells_left_to_explore():
             np.testing.assert_allclose(windows[0, b, 3 + t].numpy(),
                                        closeness_reference(floor, stale & area, 7), atol=1e-6)
     # started from the network without them, they are ignored until their weights move
-    from sfda_ros.core.model import start_with_new_streams
-    paths.load_state_dict(start_with_new_streams(net.state_dict(), paths, (), 2))
+    _, moved = zero_started_then_moved(net, paths, view, pos, dc, adc, taus, pair, walls)
     with torch.inference_mode():
-        want = net(view, pos, dc, adc, taus, memory=pair, walls=walls)
-        assert torch.allclose(paths(view, pos, dc, adc, taus, memory=pair, walls=walls), want,
-                              atol=1e-5)
-        paths.local_embed.weight[:, -2:] = torch.randn(1, 2, 64)
-        moved = paths(view, pos, dc, adc, taus, memory=pair, walls=walls)
         seen = torch.stack([own, torch.ones_like(team)], 2)     # the team saw it all
         nothing_left = paths(view, pos, dc, adc, taus, memory=seen, walls=walls)
         rows = paths.local_embed.weight[:, -2:].clone()
@@ -664,14 +672,7 @@ def test_path_gradients_join_the_local_channels_and_start_ignored():
         for t, area in enumerate((dc[0, b].numpy() > 0, adc[0, b].numpy() <= lowest)):
             np.testing.assert_allclose(windows[0, b, 5 + t].numpy(), gradient_reference(
                 floor, stale & area, pos[0, b].numpy(), 3), atol=1e-6)
-    from sfda_ros.core.model import start_with_new_streams
-    both.load_state_dict(start_with_new_streams(net.state_dict(), both, (), 2))
-    with torch.inference_mode():
-        want = net(view, pos, dc, adc, taus, memory=pair, walls=walls)
-        assert torch.allclose(both(view, pos, dc, adc, taus, memory=pair, walls=walls), want,
-                              atol=1e-5)
-        both.local_embed.weight[:, -2:] = torch.randn(1, 2, 64)
-        moved = both(view, pos, dc, adc, taus, memory=pair, walls=walls)
+    want, moved = zero_started_then_moved(net, both, view, pos, dc, adc, taus, pair, walls)
     assert not torch.allclose(moved, want)
     cached = ConditionalCache(both)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
                                     pair.numpy(), walls.numpy())
