@@ -299,6 +299,17 @@ class ConditionalStream(nn.Module):
         return self.encoder(tokens, want_saliency=want_saliency)
 
 
+def grow_step(reached: torch.Tensor, passable: torch.Tensor) -> torch.Tensor:
+    """One breadth-first step on grids: reached (..., X, Y) bool grown to its 4-neighbours,
+    kept to passable (broadcast against it)."""
+    grown = reached.clone()
+    grown[..., 1:, :] |= reached[..., :-1, :]
+    grown[..., :-1, :] |= reached[..., 1:, :]
+    grown[..., :, 1:] |= reached[..., :, :-1]
+    grown[..., :, :-1] |= reached[..., :, 1:]
+    return grown & passable
+
+
 def frontier_closeness(floor: torch.Tensor, targets: torch.Tensor,
                        margin: int) -> torch.Tensor:
     """How near by path the nearest target lies, for the middle cells of square windows.
@@ -327,12 +338,7 @@ def frontier_closeness(floor: torch.Tensor, targets: torch.Tensor,
             # every middle cell reached: each goes on counting for the steps left
             total += (margin + 1 - step) * reached[..., mid, mid]
             break
-        grown = reached.clone()
-        grown[..., 1:, :] |= reached[..., :-1, :]
-        grown[..., :-1, :] |= reached[..., 1:, :]
-        grown[..., :, 1:] |= reached[..., :, :-1]
-        grown[..., :, :-1] |= reached[..., :, 1:]
-        grown &= passable
+        grown = grow_step(reached, passable)
         if torch.equal(grown, reached):
             total += (margin + 1 - step) * reached[..., mid, mid]
             break
@@ -382,12 +388,7 @@ def path_gradient(floor: torch.Tensor, targets: torch.Tensor, positions: torch.T
     step = 0
     while active.numel():
         step += 1
-        grown = reached.clone()
-        grown[:, 1:, :] |= reached[:, :-1, :]
-        grown[:, :-1, :] |= reached[:, 1:, :]
-        grown[:, :, 1:] |= reached[:, :, :-1]
-        grown[:, :, :-1] |= reached[:, :, 1:]
-        grown &= passable
+        grown = grow_step(reached, passable)
         hit = grown.flatten(1).gather(1, cells) & on_map
         mine = dist[active]
         mine = torch.where(hit & (mine == unreached), step, mine)
@@ -692,7 +693,8 @@ class SfdaNet(nn.Module):
         def dense(planes) -> torch.Tensor:
             return (planes.table[planes.index] if isinstance(planes, Planes) else planes).float()
         floor_everywhere = dense(walls) < 0.5                                  # (G, B, X, Y)
-        lowest = torch.where(floor_everywhere, dense(adc), torch.full_like(
+        adc_everywhere = dense(adc)                                            # (G, B, X, Y)
+        lowest = torch.where(floor_everywhere, adc_everywhere, torch.full_like(
             floor_everywhere, math.inf, dtype=torch.float32)).amin(dim=(-2, -1))  # (G, B)
         floor = (1.0 - window(walls)) * inside
         todo = (1.0 - window(memory)) * floor
@@ -714,7 +716,7 @@ class SfdaNet(nn.Module):
             out.append(near.view(g, b, PATH_CHANNELS, r, r))
         if self.path_gradients:
             stale = (dense(memory) < EXPLORE_BELOW) & floor_everywhere        # (G, B, X, Y)
-            open_everywhere = dense(adc) <= lowest[..., None, None]
+            open_everywhere = adc_everywhere <= lowest[..., None, None]
             targets = torch.stack([stale & (dense(dc) > 0), stale & open_everywhere], dim=2)
             toward = path_gradient(floor_everywhere.reshape(g * b, x_size, y_size),
                                    targets.view(g * b, PATH_CHANNELS, x_size, y_size),
