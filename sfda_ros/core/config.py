@@ -137,6 +137,13 @@ class ModelConfig:
     (docs/NOTES.md, stop 40); this says which way to go from anywhere (core.model.
     path_gradient). A checkpoint without it starts one with the new channels' weights at
     zero."""
+    object_paths: bool = False
+    """Beyond the paper: with model.context_scales, two more local channels toward the objects
+    the agent sees: the path gradients of model.path_gradients with the objects of the local
+    view as targets (those in the DC, those in the open area) and the other agents in view as
+    obstacles, as the scripted scouts steer in view (core.model.path_gradient). The student
+    lost about half of its gap to the scout where an object is in view (docs/NOTES.md, stops
+    35 and 41). A checkpoint without it starts one with the new channels' weights at zero."""
 
 
 @dataclass(frozen=True)
@@ -355,6 +362,8 @@ class Config:
              m.frontier_paths, 'false unless model.context_scales is set'),
             (not m.path_gradients or bool(m.context_scales), 'model.path_gradients',
              m.path_gradients, 'false unless model.context_scales is set'),
+            (not m.object_paths or bool(m.context_scales), 'model.object_paths',
+             m.object_paths, 'false unless model.context_scales is set'),
             (lr.lr > 0, 'learner.lr', lr.lr, '> 0'),
             (0 <= lr.gamma < 1, 'learner.gamma', lr.gamma, 'in [0, 1)'),
             (lr.batch_size >= 1, 'learner.batch_size', lr.batch_size, '>= 1'),

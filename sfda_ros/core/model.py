@@ -53,8 +53,10 @@ N_ACTIONS = 4
 CONTEXT_CHANNELS = 3
 """Channels per model.context_scales scale: floor, to explore in the DC, in the open area."""
 PATH_CHANNELS = 2
-"""Channels of model.frontier_paths: how near by path a cell to explore lies, in the DC and in
-the open area."""
+"""Channels of model.frontier_paths, of model.path_gradients and of model.object_paths: one
+toward the DC, one toward the open area."""
+PATH_FEATURES = ('frontier_paths', 'path_gradients', 'object_paths')
+"""The model flags that each add PATH_CHANNELS to the local channels, in their order there."""
 EXPLORE_BELOW = 0.5
 """model.frontier_paths: a cell is to explore where its memory plane reads below this."""
 
@@ -437,6 +439,7 @@ class SfdaNet(nn.Module):
         self.context_scales = tuple(int(k) for k in config.context_scales)
         self.frontier_paths = bool(config.frontier_paths)
         self.path_gradients = bool(config.path_gradients)
+        self.object_paths = bool(config.object_paths)
         width = stream_width(config)
         self.streams = nn.ModuleDict({name: ConditionalStream(n_members, self.grid_shape,
                                                               config, width)
@@ -457,11 +460,12 @@ class SfdaNet(nn.Module):
     @property
     def n_view_channels(self) -> int:
         """Channels of the local encoder's input: the local view's, one per local plane and
-        CONTEXT_CHANNELS per context scale, then PATH_CHANNELS (model.frontier_paths), then
-        PATH_CHANNELS (model.path_gradients), in that order."""
+        CONTEXT_CHANNELS per context scale, then PATH_CHANNELS each for model.frontier_paths,
+        model.path_gradients and model.object_paths, in that order."""
         return (self.n_local_channels + len(self.local_plane_names)
                 + CONTEXT_CHANNELS * len(self.context_scales)
-                + PATH_CHANNELS * (self.frontier_paths + self.path_gradients))
+                + PATH_CHANNELS * (self.frontier_paths + self.path_gradients
+                                   + self.object_paths))
 
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
@@ -610,7 +614,7 @@ class SfdaNet(nn.Module):
         dc / adc / walls: dense (G, B, X, Y) or Planes; memory: dense (G, B, X, Y) ('both':
         (G, B, 2, X, Y), whose own memory is the one windowed).
         """
-        context = [self.context_windows(positions, dc, adc, memory, walls)] \
+        context = [self.context_windows(positions, dc, adc, memory, walls, local_view)] \
             if self.context_scales else []
         if not self.local_plane_names:
             return torch.cat([local_view] + context, dim=2) if context else local_view
@@ -645,10 +649,11 @@ class SfdaNet(nn.Module):
         return torch.cat([local_view] + windows + context, dim=2)
 
     def context_windows(self, positions: torch.Tensor, dc, adc, memory: torch.Tensor,
-                        walls) -> torch.Tensor:
+                        walls, local_view: torch.Tensor | None = None) -> torch.Tensor:
         """The context channels (model.context_scales): (G, B, 3 S, R, R) for S scales, then
         the PATH_CHANNELS of model.frontier_paths (frontier_closeness over the widest window),
-        then those of model.path_gradients (path_gradient over the whole map).
+        then those of model.path_gradients (path_gradient over the whole map), then those of
+        model.object_paths (path_gradient toward the objects of local_view).
 
         For scale k, block (i, j) covers the k x k cells starting at (x - (k R - 1) / 2 + i k,
         y - (k R - 1) / 2 + j k) around the agent's cell (x, y), so the middle block is
@@ -659,10 +664,13 @@ class SfdaNet(nn.Module):
         scales are its middle.
 
         positions (G, B, 2) int map cells; dc / adc / walls dense (G, B, X, Y) or Planes;
-        memory (G, B, X, Y) ('both': (G, B, 2, X, Y)).
+        memory (G, B, X, Y) ('both': (G, B, 2, X, Y)); local_view (G, B, C, R, R), the
+        observation's own channels (model.object_paths reads its other agents and objects).
         """
         if walls is None or memory is None or adc is None:
             raise ValueError('model.context_scales needs the wall, memory and ADC planes')
+        if self.object_paths and local_view is None:
+            raise ValueError('model.object_paths needs the local view')
         if self.has_team_stream:
             memory = self.split_memory(memory)[1]
         g, b = positions.shape[:2]
@@ -719,6 +727,29 @@ class SfdaNet(nn.Module):
             open_everywhere = adc_everywhere <= lowest[..., None, None]
             targets = torch.stack([stale & (dense(dc) > 0), stale & open_everywhere], dim=2)
             toward = path_gradient(floor_everywhere.reshape(g * b, x_size, y_size),
+                                   targets.view(g * b, PATH_CHANNELS, x_size, y_size),
+                                   pos.reshape(g * b, 2), r // 2)
+            out.append(toward.view(g, b, PATH_CHANNELS, r, r))
+        if self.object_paths:
+            # the view's objects of the DC / open area as targets, its other agents as walls
+            start = (widest - r) // 2
+            part = slice(start, start + r)
+            areas = torch.stack([in_dc, open_area], dim=2).view(
+                g, b, PATH_CHANNELS, widest, widest)[..., part, part]           # (G, B, 2, R, R)
+            c = self.n_local_channels
+            seen = local_view[:, :, c - 1:c] > 0.5                               # objects
+            others = local_view[:, :, 1:c - 2].sum(dim=2) > 0.5                  # (G, B, R, R)
+            view_cells = cells.view(g, b, widest, widest)[..., part, part].reshape(g * b, -1)
+            view_inside = inside.view(g, b, widest, widest)[..., part, part].reshape(g * b, -1)
+            # off-map view cells share their clamped index with a map cell: added, not set
+            wanted = (seen & areas).reshape(g * b, PATH_CHANNELS, -1) & view_inside[:, None]
+            targets = torch.zeros(g * b, PATH_CHANNELS, x_size * y_size,
+                                  device=cells.device).scatter_add_(
+                2, view_cells[:, None].expand_as(wanted), wanted.float()) > 0
+            blocked = torch.zeros(g * b, x_size * y_size, device=cells.device).scatter_add_(
+                1, view_cells, (others.reshape(g * b, -1) & view_inside).float()) > 0
+            passable = floor_everywhere.reshape(g * b, -1) & ~blocked
+            toward = path_gradient(passable.view(g * b, x_size, y_size),
                                    targets.view(g * b, PATH_CHANNELS, x_size, y_size),
                                    pos.reshape(g * b, 2), r // 2)
             out.append(toward.view(g, b, PATH_CHANNELS, r, r))

@@ -45,7 +45,8 @@ from sfda_ros.core.config import Config, load_config, save_config
 from sfda_ros.core.dc_sampler import DCSampler
 from sfda_ros.core.game import Game, GameError
 from sfda_ros.core.model import (adapt_weights, CONTEXT_CHANNELS, map_independent_start,
-                                 PATH_CHANNELS, Planes, start_with_new_streams, stream_width)
+                                 PATH_CHANNELS, PATH_FEATURES, Planes, start_with_new_streams,
+                                 stream_width)
 from sfda_ros.core.observation import n_local_channels
 from sfda_ros.core.replay import PlaneTable, ReplayBuffer
 from sfda_ros.core.world import load_world, WorldError
@@ -401,9 +402,10 @@ def warm_start(net, config: Config, path: str, device='cpu',
     adapted by core.model.adapt_weights (learner 0's network, "others" channel = mean of
     the per-agent ones). A memory may go from 'seen' to 'team' or back (the same weights), or
     from either to 'both' (a new team stream whose phi rows start at zero:
-    core.model.start_with_new_streams); model.context_scales, model.frontier_paths and
-    model.path_gradients may be added (with the memory going to 'both' or not), their
-    channels' first weights zero.
+    core.model.start_with_new_streams); model.context_scales, model.frontier_paths,
+    model.path_gradients and model.object_paths may be added (with the memory going to 'both'
+    or not), their channels' first weights zero; the path channels come in that order, so one
+    is added only to a network without those after it.
     Everything else (model, team size) must match; CheckpointError if not, its message
     naming the checkpoint as `source_name` (the setting or option it came from).
     """
@@ -429,30 +431,31 @@ def warm_start(net, config: Config, path: str, device='cpu',
         return data
     to_both = config.model.memory == 'both' and source.model.memory in ('seen', 'team')
     add_context = bool(config.model.context_scales) and not source.model.context_scales
-    add_paths = config.model.frontier_paths and not source.model.frontier_paths
-    add_gradients = config.model.path_gradients and not source.model.path_gradients
-    if add_paths and source.model.path_gradients:
-        raise CheckpointError(f'{source_name} {path!r}: model.frontier_paths cannot be added '
-                              'to a network that has model.path_gradients (its channels come '
-                              'first)')
-    if to_both or add_context or add_paths or add_gradients:
+    added = {name: getattr(config.model, name) and not getattr(source.model, name)
+             for name in PATH_FEATURES}
+    for k, name in enumerate(PATH_FEATURES):
+        later = [after for after in PATH_FEATURES[k + 1:] if getattr(source.model, after)]
+        if added[name] and later:
+            raise CheckpointError(f'{source_name} {path!r}: model.{name} cannot be added to '
+                                  f'a network that has model.{later[0]} (its channels come '
+                                  'first)')
+    if to_both or add_context or any(added.values()):
         # new inputs whose first weights are zero: a team stream beside the memory stream,
         # context channels, path channels (core.model.start_with_new_streams)
         same = dataclasses.replace(
             source.model, memory='both' if to_both else source.model.memory,
             context_scales=config.model.context_scales if add_context else
             source.model.context_scales,
-            frontier_paths=add_paths or source.model.frontier_paths,
-            path_gradients=add_gradients or source.model.path_gradients)
+            **{name: added[name] or getattr(source.model, name) for name in PATH_FEATURES})
         if same != config.model or source.game.n_agents != config.game.n_agents or \
                 layout_change or stream_width(source.model) != stream_width(config.model):
             raise CheckpointError(f'{source_name} {path!r}: only model.context_scales '
-                                  '(added), model.frontier_paths and model.path_gradients '
-                                  '(added) and model.memory '
+                                  '(added), model.frontier_paths, model.path_gradients and '
+                                  'model.object_paths (added) and model.memory '
                                   "(to 'both') may differ from this config, the team size and "
                                   'the stream width must stay (set model.cond_dim)')
         new_channels = (CONTEXT_CHANNELS * len(config.model.context_scales) * add_context
-                        + PATH_CHANNELS * (add_paths + add_gradients))
+                        + PATH_CHANNELS * sum(added.values()))
         try:
             net.load_state_dict(start_with_new_streams(
                 data['weights'], net, ('team',) if to_both else (), new_channels))

@@ -378,6 +378,21 @@ def test_a_seen_memory_student_starts_one_with_context_channels(tmp_path, capsys
                  '--set', 'imitation.rounds=4', '--run-dir', str(tmp_path / 'late'),
                  '--set', 'model.frontier_paths=true']) == 2
     assert 'model.frontier_paths cannot be added' in capsys.readouterr().err
+    # model.object_paths last of all, and nothing of the others after it
+    assert main(['--resume', str(tmp_path / 'gradients' / 'last.pt'), '--no-progress',
+                 '--set', 'imitation.rounds=5', '--run-dir', str(tmp_path / 'objects'),
+                 '--set', 'model.object_paths=true']) == 0
+    objects = _weights(tmp_path / 'objects' / 'last.pt')['local_embed.weight']
+    assert objects.shape[1] == rows + 3 + 2 + 2 + 2 and objects[:, rows + 7:].any()
+    assert main(['--resume', str(tmp_path / 'paths' / 'last.pt'), '--no-progress',
+                 '--set', 'imitation.rounds=4', '--run-dir', str(tmp_path / 'objects_only'),
+                 '--set', 'model.object_paths=true']) == 0
+    capsys.readouterr()
+    assert main(['--resume', str(tmp_path / 'objects_only' / 'last.pt'), '--no-progress',
+                 '--set', 'imitation.rounds=5', '--run-dir', str(tmp_path / 'late2'),
+                 '--set', 'model.path_gradients=true']) == 2
+    assert ('model.path_gradients cannot be added to a network that has model.object_paths'
+            in capsys.readouterr().err)
     assert main(resume + ['--run-dir', str(tmp_path / 'wider2'),
                           '--set', 'model.embed_dim=32']) == 2
     err = capsys.readouterr().err

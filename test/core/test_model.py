@@ -459,11 +459,12 @@ def context_reference(position, walls, dc, adc, memory, k, r=7):
 
 
 def context_net(memory='seen', scales=(3, 5), members=1, frontier_paths=False,
-                path_gradients=False):
+                path_gradients=False, object_paths=False):
     torch.manual_seed(0)
     config = ModelConfig(kind='sfda7', memory=memory, local_planes=True, working_grid=(20, 10),
                          map_stream=True, cond_dim=16, context_scales=scales,
-                         frontier_paths=frontier_paths, path_gradients=path_gradients)
+                         frontier_paths=frontier_paths, path_gradients=path_gradients,
+                         object_paths=object_paths)
     return SfdaNet(config, 6, 7, (20, 10), n_members=members, adc_scale=3.0).eval()
 
 
@@ -676,6 +677,62 @@ def test_path_gradients_join_the_local_channels_and_start_ignored():
     assert not torch.allclose(moved, want)
     cached = ConditionalCache(both)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(), taus,
                                     pair.numpy(), walls.numpy())
+    assert torch.allclose(cached, moved, atol=1e-5)
+
+
+def test_object_paths_lead_round_walls_and_teammates_to_the_objects_in_view():
+    from sfda_ros.core.observation import local_views
+    net = context_net('both', scales=(3,), frontier_paths=True, path_gradients=True)
+    objects_net = context_net('both', scales=(3,), frontier_paths=True, path_gradients=True,
+                              object_paths=True)
+    assert objects_net.n_view_channels == net.n_view_channels + 2
+    _, _, dc, adc, own, _, taus = map_inputs((24, 12), b=4)
+    rng = np.random.default_rng(8)
+    wall_map = rng.random((24, 12)) < 0.15
+    objects = rng.random((1, 24, 12)) < 0.1
+    wall_map[:11], objects[0, :11] = False, False
+    wall_map[5, :8] = True                                # agent 0 at (3, 3), its one object
+    objects[0, 6, 3] = True                               # at (6, 3), 13 steps round by y = 8
+    positions = np.array([[[3, 3], [0, 11], [3, 4], [13, 6]]])  # agent 2 stands in the way
+    positions[0, 3] = np.argwhere(~wall_map)[150]
+    wall_map[tuple(positions[0].T)] = False
+    objects[0][tuple(positions[0].T)] = False
+    objects &= ~wall_map
+    view = torch.from_numpy(local_views(wall_map, objects, positions))         # (1, 4, 6, 7, 7)
+    pos = torch.from_numpy(positions)
+    walls = torch.from_numpy(wall_map).float().expand(1, 4, 24, 12).clone()
+    dc[0, 0] = 1.0                                        # agent 0: the whole map is its DC
+    team = torch.rand(own.shape, generator=torch.Generator().manual_seed(9))
+    pair = torch.stack([own, team], 2)
+    with pytest.raises(ValueError, match='needs the local view'):
+        objects_net.context_windows(pos, dc, adc, pair, walls)
+    windows = objects_net.context_windows(pos, dc, adc, pair, walls, view)
+    assert windows.shape == (1, 4, 3 + 2 + 2 + 2, 7, 7)
+    assert torch.equal(windows[:, :, :7], net.context_windows(pos, dc, adc, pair, walls))
+    for b in range(4):
+        at = positions[0, b]
+        in_view = np.zeros((24, 12), bool)
+        in_view[max(at[0] - 3, 0):at[0] + 4, max(at[1] - 3, 0):at[1] + 4] = True
+        others = np.zeros((24, 12), bool)
+        for j in range(4):
+            if j != b:
+                others[tuple(positions[0, j])] = in_view[tuple(positions[0, j])]
+        passable = ~wall_map & ~others
+        lowest = adc[0, b][walls[0, b] < 0.5].min().item()
+        for t, area in enumerate((dc[0, b].numpy() > 0, adc[0, b].numpy() <= lowest)):
+            np.testing.assert_allclose(windows[0, b, 7 + t].numpy(), gradient_reference(
+                passable, objects[0] & in_view & area & ~wall_map, at, 3), atol=1e-6)
+    toward = windows[0, 0, 7].numpy()
+    # the way round the wall goes +y, but agent 2 stands there and reads as a wall: the
+    # shortest path left starts +x, along the wall (13 steps, 14 from -x or -y)
+    assert toward[4, 3] == pytest.approx(1 / 3) and toward[3, 4] == -1.0
+    assert toward[2, 3] == pytest.approx(-1 / 3) and toward[3, 2] == pytest.approx(-1 / 3)
+    assert toward[5, 3] == -1.0 and toward[6, 3] == 1.0   # the wall; the object, 13 nearer
+    want, moved = zero_started_then_moved(net, objects_net, view, pos, dc, adc, taus, pair,
+                                          walls)
+    assert not torch.allclose(moved, want)
+    cached = ConditionalCache(objects_net)(view.numpy(), pos.numpy(), dc.numpy(), adc.numpy(),
+                                           taus, pair.numpy(), walls.numpy())
     assert torch.allclose(cached, moved, atol=1e-5)
 
 
