@@ -660,7 +660,8 @@ def test_the_fleet_doc_training_command_runs(tmp_path):
     assert config.imitation.maps == ('config/examples/facility.yaml',)
     assert config.train.dc_open_share == 0.15
     assert config.model.context_scales == (3, 9)               # the shipped policy's model
-    assert config.model.frontier_paths
+    assert config.model.frontier_paths and config.model.path_gradients
+    assert config.model.object_paths
 
 
 def test_the_training_doc_scout_command_runs(tmp_path):
@@ -787,14 +788,35 @@ def test_offline_fit_reports_agreement_on_held_out_and_training_states(tmp_path,
 
 
 def test_the_training_doc_path_gradients_command_runs(tmp_path):
-    """docs/TRAINING.md, "Path gradients": the command as written (from the shipped policy:
-    two new gradient channels), one short round on one mixed map."""
+    """docs/TRAINING.md, "Path gradients": the command as written (from the policy shipped
+    before them: two new gradient channels), one short round on one mixed map."""
     line = training_doc_command('model.path_gradients=true')
     config = run_doc_imitate(line, tmp_path / 'gradients',
                              ['game.episode_steps=40', 'imitation.procedural_maps=1',
                               'imitation.maps=[procedural/mixed/0]'],
-                             shipped='sfda7_anymap.pt')
+                             shipped='candidates/sfda7_anymap_paths_r17.pt')
     assert config.model.path_gradients and config.model.frontier_paths
-    rows = load_checkpoint(os.path.join(ROOT, 'models', 'sfda7_anymap.pt'))['weights']
+    rows = load_checkpoint(os.path.join(ROOT, 'models', 'candidates',
+                                        'sfda7_anymap_paths_r17.pt'))['weights']
     got = _weights(tmp_path / 'gradients' / 'last.pt')['local_embed.weight']
     assert got.shape[1] == rows['local_embed.weight'].shape[1] + 2
+
+
+def test_the_training_doc_object_paths_command_runs(tmp_path, capsys):
+    """docs/TRAINING.md, "Object paths": the resume that adds them, as written, onto a short
+    run of the doc's path-gradients command (one more round, not the doc's six)."""
+    gradients = tmp_path / 'runs' / 'anymap_gradients'
+    run_doc_imitate(training_doc_command('model.path_gradients=true'), gradients,
+                    ['game.episode_steps=40', 'imitation.procedural_maps=1',
+                     'imitation.maps=[procedural/mixed/0]'],
+                    shipped='candidates/sfda7_anymap_paths_r17.pt')
+    args = shlex.split(training_doc_command('model.object_paths=true'))[1:]
+    assert args[args.index('--resume') + 1] == 'runs/anymap_gradients/last.pt'
+    args[args.index('--resume') + 1] = str(gradients / 'last.pt')
+    args[args.index('--run-dir') + 1] = str(tmp_path / 'runs' / 'anymap_objects')
+    assert main(args + ['--set', 'imitation.rounds=2', '--no-progress']) == 0
+    assert 'new model inputs' in capsys.readouterr().err
+    data = load_checkpoint(str(tmp_path / 'runs' / 'anymap_objects' / 'last.pt'))
+    assert data['config_object'].model.object_paths
+    before = _weights(gradients / 'last.pt')['local_embed.weight']
+    assert data['weights']['local_embed.weight'].shape[1] == before.shape[1] + 2
