@@ -464,8 +464,7 @@ class SfdaNet(nn.Module):
         model.path_gradients and model.object_paths, in that order."""
         return (self.n_local_channels + len(self.local_plane_names)
                 + CONTEXT_CHANNELS * len(self.context_scales)
-                + PATH_CHANNELS * (self.frontier_paths + self.path_gradients
-                                   + self.object_paths))
+                + PATH_CHANNELS * sum(getattr(self, name) for name in PATH_FEATURES))
 
     # -------------------------------------------------------------------------- stages
     def _stream(self, name: str, planes, want_saliency: bool):
