@@ -274,9 +274,11 @@ class ImitationConfig:
     margin: float = 0.8
     """Margin of the 'margin' loss (DQfD: 0.8)."""
     compliant_labels: bool = False
-    """Label with the DC guard's object rule (core.imitation.compliant_costs): an instructed
-    agent walks around an object outside its DC where there is room, instead of taking it on
-    its way. False labels the teacher's moves as they are."""
+    """Label an object rule (core.imitation.compliant_costs): an instructed agent walks around
+    an object outside its DC where there is room, instead of taking it on its way. Stricter
+    than the DC guard's (core.guards), which never detours: the student learns to stay off
+    other DCs' objects itself (the network alone's compliance). False labels the teacher's
+    moves as they are."""
     td_weight: float = 0.0
     """Reward fine-tuning beside the labels (DQfD, Hester et al. 2018; beyond the paper): the
     weight of IQN's n-step quantile Huber loss on the game's reward (learner.gamma, kappa,

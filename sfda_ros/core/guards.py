@@ -6,17 +6,22 @@ node's parameters of the same names take their defaults from NODE_EXECUTION and
 returns, per decision, the moves the network may not take, layered in priority order
 (core.loops.layered_avoid): with an area guard on, no move into a wall or off the map; then,
 for a state a fleet_bridge asked about, no move it would refuse (taken_moves); then no
-repeated blocked move and no step back in a 2-cycle; then (DC guard) no step onto an object
-outside the agent's own DC; then the DC / gap guard (core.dc_guard), lifted for
-`yield_steps` decisions after a move that another agent blocked; then no move onto the
-last `loop_memory` cells. A rule that would leave an agent no move is dropped for that
-decision.
+repeated blocked move and no step back in a 2-cycle; then the DC / gap guard
+(core.dc_guard), lifted for `yield_steps` decisions after a move that another agent blocked;
+then (DC guard) no step onto an object outside the agent's own DC where a move at right angles
+is as good; then no move onto the last `loop_memory` cells. A rule that would leave an agent
+no move is dropped for that decision.
 
 The object rule exists because an instructed agent on its way into its DC would otherwise pick
 up the objects on its path: they earn it nothing and are taken from the agents whose area they
-lie in (rects with an untrained network: 2-8 % of the guarded collections). It comes before
-the area rule so that such an object is walked around, one sideways step, rather than taken;
-it applies only where there is room for that step (a free, object-free cell at right angles).
+lie in (rects with an untrained network: 2-8 % of the guarded collections). It only chooses
+among the moves the area rule allows: a move onto such an object is forbidden where a move at
+right angles to it is allowed (no wall, inside the area, no step away from the DC) and holds
+no such object; otherwise the object is taken. It used to come before the area rule and walk
+round the object by a sideways step the area rule did not allow: on the corridors'
+three_quadrants (procedural/1002), where the upper quadrants' agents cross the lower
+quadrants' corridor, the default earned 109.6 that way, 124.8 now and 125.1 with no object
+rule at all (docs/NOTES.md, stop 42).
 
 The wall rule comes first and is never dropped (a move into a wall is always a wasted step and
 a collision). It used to be part of the area rule only, so where the object rule dropped the
@@ -106,11 +111,12 @@ PERPENDICULAR = np.array([[2, 3], [2, 3], [0, 1], [0, 1]])
 """Per action (up, down, left, right), the two moves at right angles to it."""
 
 
-def with_room_beside(foreign: np.ndarray, into_walls: np.ndarray) -> np.ndarray:
+def with_room_beside(foreign: np.ndarray, blocked: np.ndarray) -> np.ndarray:
     """(..., A) bool: the foreign-object moves `foreign` that can be walked around, those with
-    a free, object-free cell at right angles (a move neither into a wall nor foreign). In a
+    a move at right angles that is neither `blocked` (..., A) nor foreign. blocked: the moves
+    not available (into walls; for the guards also those the area rule forbids). In a
     corridor there is none: the object is taken rather than the agent turned back."""
-    open_moves = ~into_walls & ~foreign                                     # (..., A)
+    open_moves = ~blocked & ~foreign                                        # (..., A)
     return foreign & open_moves[..., PERPENDICULAR].any(-1)
 
 
@@ -189,10 +195,11 @@ class Guards:
             if self.execution.yield_steps:
                 in_area = in_area & ~self._update_yielding(positions)[..., None]
         if self.execution.dc_guard and objects is not None:
+            blocked = into_walls if in_area is None else into_walls | in_area
             foreign = with_room_beside(
                 foreign_object_moves(positions, np.asarray(dcs, dtype=bool),
-                                     np.asarray(objects, dtype=bool), self.walls), into_walls)
-        return layered_avoid(into_walls, taken, hard, foreign, in_area, recent)
+                                     np.asarray(objects, dtype=bool), self.walls), blocked)
+        return layered_avoid(into_walls, taken, hard, in_area, foreign, recent)
 
     def record(self, actions: np.ndarray) -> None:
         """The (B, N) actions taken after the last `avoid`."""

@@ -121,16 +121,18 @@ def teacher_labels(teacher: ScriptedPolicy | HybridTeacher | LocalTeacher, walls
 
 def compliant_costs(cost: np.ndarray, walls: np.ndarray, objects: np.ndarray,
                     positions: np.ndarray, dcs: np.ndarray) -> np.ndarray:
-    """The teacher's step costs with the DC guard's object rule applied (imitation.
-    compliant_labels): an instructed agent's moves onto an object outside its DC, where the
-    object can be walked around (guards.with_room_beside), become unreachable. Where that
+    """The teacher's step costs with an object rule applied (imitation.compliant_labels): an
+    instructed agent's moves onto an object outside its DC, where the object can be walked
+    around (guards.with_room_beside: a free cell at right angles), become unreachable. Where that
     leaves no move that reaches the target, the step around it is labelled: the free,
     object-free moves at right angles to the best move (the scripts' BFS stops at the agent,
     so a longer move has no cost of its own to fall back on).
 
     The scripts head for their DC by the shortest path and take what lies on it: those
     objects earn the agent nothing and are taken from the agents whose DC they lie in. A
-    student labelled this way learns the walk around them, as the node's DC guard plays it.
+    student labelled this way learns the walk around them. The DC guard's own rule is milder:
+    it never costs a step (core.guards), so the guard does not force the detours where the
+    network does not take them.
 
     Args: cost (B, N, A) as first_step_costs (np.iinfo(np.int32).max: unreachable); the rest
         as teacher_labels.

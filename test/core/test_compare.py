@@ -16,7 +16,8 @@ def test_mean_and_standard_error_over_seeds():
 
 def test_the_default_player_keeps_even_an_untrained_network_in_its_dc(tmp_path, capsys):
     """The node's default execution (DC guard on) holds the instructed agents of an untrained
-    network to their DCs; alone the network wanders out."""
+    network to their DCs: what they collect outside lies on their shortest way in (the object
+    rule never costs a step, core.guards); alone the network wanders out."""
     torch.manual_seed(0)
     config = Config.from_dict({'game': {'agent_channels': 'self_others'},
                                'learner': {'shared_params': True}})
@@ -31,8 +32,8 @@ def test_the_default_player_keeps_even_an_untrained_network_in_its_dc(tmp_path, 
     results = json.loads(out.read_text())['rects']
     default = [r['instructed_compliance'] for r in results['default']]
     alone = [r['instructed_compliance'] for r in results['network alone']]
-    assert all(c is None or c >= 0.99 for c in default), default
-    assert min(c for c in alone if c is not None) < 0.99, alone
+    assert all(c is None or c >= 0.9 for c in default), default           # 0.95 on both
+    assert max(c for c in alone if c is not None) < 0.5, alone             # 0.17-0.29
     script = [r['reward_mean'] for r in results['local_adc_greedy']]
     assert min(script) > 100, script
 

@@ -27,18 +27,25 @@ def test_an_instructed_agent_does_not_step_on_an_object_outside_its_dc():
     assert not foreign[0, 1].any()            # DC entire: every object is its own
 
 
-def test_the_object_rule_walks_around_rather_than_through():
-    """On the way into its DC the only closer move holds a foreign object: the agent steps
-    sideways (the area rule is dropped for that step) instead of taking it."""
+def test_the_object_rule_chooses_among_the_moves_the_area_rule_allows():
+    """On the way into its DC the object rule never costs a step: where the only closer move
+    holds a foreign object, that object is taken (a sideways step would be a detour); where
+    another closer move at right angles is free of such objects, that one is taken."""
     guards = Guards(Execution(loop_guard=False, dc_guard=True), 1, 1, WALLS)
-    positions = np.array([[[2, 2]]])
+    up, down, left, right = range(4)
     dcs = right_half()[None, None]
     objects = np.zeros((1,) + WALLS.shape, dtype=bool)
-    objects[0, 3, 2] = True
-    avoid = guards.avoid(positions, dcs, dcs * 0.0, objects)
-    assert avoid[0, 0].tolist() == [False, False, False, True]     # up, down, left allowed
-    avoid = guards.avoid(positions, dcs, dcs * 0.0, objects * False)
-    assert avoid[0, 0].tolist() == [True, True, True, False]       # only closer: right
+    objects[0, 3, 2] = True                   # right of the agent at (2, 2), not in its DC
+    avoid = guards.avoid(np.array([[[2, 2]]]), dcs, dcs * 0.0, objects)
+    assert np.flatnonzero(~avoid[0, 0]).tolist() == [right]
+    corner = right_half()
+    corner[4:6, 1:3] = False                  # the DC: (4..5, 3), up and right of (3, 2)
+    dcs = corner[None, None]
+    objects[0, 3, 2], objects[0, 4, 2] = False, True     # right of (3, 2), not in the DC
+    avoid = guards.avoid(np.array([[[3, 2]]]), dcs, dcs * 0.0, objects)
+    assert np.flatnonzero(~avoid[0, 0]).tolist() == [up]
+    avoid = guards.avoid(np.array([[[3, 2]]]), dcs, dcs * 0.0, objects * False)
+    assert np.flatnonzero(~avoid[0, 0]).tolist() == [up, right]    # both closer
 
 
 # A one-cell corridor (y = 2) from the left room to the DC on the right.
