@@ -124,9 +124,9 @@ class ModelBrain:
         from sfda_ros.core.guards import Guards
         if walls is not None:
             self.walls = np.asarray(walls, dtype=bool)
-        self.execution = execution
+        self.execution = execution.for_network(self.net.has_memory)
         walls = self.walls if self.walls is not None else np.zeros(self.net.grid_shape, bool)
-        self.guards = Guards(execution, 1, 1, walls)
+        self.guards = Guards(self.execution, 1, 1, walls)
 
     def avoid(self, agent: int, positions, dc, adc, objects=None, reserved=None, walls=None):
         """(1, 1, A) bool tensor of the moves the guards forbid now, or None.

@@ -32,6 +32,7 @@ three_quadrants: -142 reward in one episode; docs/NOTES.md 2026-12-21).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,8 +48,10 @@ class Execution:
 
     loop_guard: bool = True
     """No repeated blocked move, no step back in a 2-cycle, no move onto the last cells."""
-    loop_memory: int = 8
-    """Cells of the last this many positions the loop guard keeps the agent off."""
+    loop_memory: int = -1
+    """Cells of the last this many positions the loop guard keeps the agent off.
+    LOOP_MEMORY_AUTO (-1): 0 for a network with a seen memory of its own (model.memory),
+    MEMORYLESS_LOOP_MEMORY otherwise (`for_network`)."""
     dc_guard: bool = True
     """The shield: an instructed agent stays in its DC (in the spirit of nav2's keepout
     filter); from outside it, only moves that bring it closer."""
@@ -63,9 +66,26 @@ class Execution:
     (the example facility, paper_biased: 127 blocked moves on two cells in one case's four
     episodes; docs/NOTES.md, stop 39). 0: the area rule always applies."""
 
+    def for_network(self, has_memory: bool) -> 'Execution':
+        """This execution with LOOP_MEMORY_AUTO resolved for a network with (or without) a
+        seen memory of its own. The rule against the last cells stands in for that memory:
+        where the network has one, the rule keeps the agent off ways back it needs
+        (models/sfda7_anymap.pt, default execution, the fifteen held-out cases: 2,954.1
+        without it against 2,823.0 with 8 cells, 14 of 15 up; models/sfda7_teacher.pt on the
+        paper's map: 812.3 against 797.6 over four families; docs/NOTES.md, stop 42)."""
+        if self.loop_memory != LOOP_MEMORY_AUTO:
+            return self
+        return dataclasses.replace(self, loop_memory=0 if has_memory
+                                   else MEMORYLESS_LOOP_MEMORY)
 
+
+LOOP_MEMORY_AUTO = -1
+MEMORYLESS_LOOP_MEMORY = 8
+"""The loop memory of a network without a seen memory (the paper's inputs): it stops the
+memoryless policies' walks back and forth over cells they just emptied."""
 NODE_EXECUTION = Execution()
-"""The policy node's defaults (its parameters loop_guard, loop_memory, dc_guard, gap_guard).
+"""The policy node's defaults (its parameters loop_guard, loop_memory, dc_guard, gap_guard,
+yield_steps); loop_memory LOOP_MEMORY_AUTO, resolved per network (Execution.for_network).
 gap_guard on: with models/sfda7_teacher.pt it earned as much or more on every scenario family
 of `compare` on the tuning seed 201 (pattern2 +7 %, pattern1 +3 %; docs/REPRODUCTION.md §10)."""
 PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap_guard=False)
@@ -141,6 +161,9 @@ class Guards:
     """
 
     def __init__(self, execution: Execution, n_envs: int, n_agents: int, walls: np.ndarray):
+        if execution.loop_guard and execution.loop_memory < 0:
+            raise ValueError(f'loop_memory {execution.loop_memory}: resolve it for the network '
+                             'first (Execution.for_network)')
         self.execution = execution
         self.loops = LoopGuard(n_envs, n_agents, execution.loop_memory) \
             if execution.loop_guard else None

@@ -44,7 +44,7 @@ from sfda_ros.core.brains import untrained_brain
 from sfda_ros.core.config import GameConfig
 from sfda_ros.core.errors import CheckpointError
 from sfda_ros.core.game import ACTION_DELTAS
-from sfda_ros.core.guards import Execution, NODE_EXECUTION
+from sfda_ros.core.guards import Execution, LOOP_MEMORY_AUTO, NODE_EXECUTION
 from sfda_ros.core.policy_protocol import Decide, MAX_HALVES, MAX_REQUESTS, PolicyProtocol
 from sfda_ros.core.policy_protocol import REQUESTS_FRESH_S, Resend
 from sfda_ros.core.protocol import agent_ns, Backlog
@@ -79,7 +79,9 @@ PARAMETERS = {
                    'back in a 2-cycle, no move onto the last loop_memory cells); false: the '
                    "paper's pure greedy"),
     'loop_memory': (NODE_EXECUTION.loop_memory,
-                    'with loop_guard: cells of the last this many positions not to step on'),
+                    'with loop_guard: cells of the last this many positions not to step on; '
+                    '-1: 0 for a network with a seen memory of its own (models/sfda7_anymap.pt, '
+                    'sfda7_teacher.pt), 8 otherwise'),
     'dc_guard': (NODE_EXECUTION.dc_guard,
                  'model policies: keep the agent in its DC (no step out of it; from outside, '
                  "only moves that bring it closer), a shield like nav2's keepout filter; "
@@ -127,7 +129,8 @@ class PolicyNode(Node):
         check(p['policy'] in SCRIPTED_POLICIES + MODEL_POLICIES, 'policy', p['policy'],
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
         check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
-        check(p['loop_memory'] >= 0, 'loop_memory', p['loop_memory'], '>= 0')
+        check(p['loop_memory'] >= LOOP_MEMORY_AUTO, 'loop_memory', p['loop_memory'],
+              f'>= {LOOP_MEMORY_AUTO}')
         check(p['yield_steps'] >= 0, 'yield_steps', p['yield_steps'], '>= 0')
         check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
         check(p['n_agents'] >= 0, 'n_agents', p['n_agents'], '>= 0')
@@ -210,18 +213,23 @@ class PolicyNode(Node):
                                                 PARAMETERS[param.name][0])
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
-        for name in ('loop_memory', 'yield_steps'):
-            if values.get(name, 0) < 0:
+        for name, lowest in (('loop_memory', LOOP_MEMORY_AUTO), ('yield_steps', 0)):
+            if values.get(name, 0) < lowest:
                 return SetParametersResult(successful=False,
-                                           reason=f'{name} = {values[name]}: expected >= 0')
+                                           reason=f'{name} = {values[name]}: expected >= '
+                                                  f'{lowest}')
         if values:
             self.p.update(values)
             if self.brain is not None:
                 self.apply_guards()
-            effect = ('from the next decision' if isinstance(self.brain, ModelBrain) or
-                      self.brain is None else f"no effect on policy {self.p['policy']!r}")
+            model = isinstance(self.brain, ModelBrain)
+            effect = ('from the next decision' if model or self.brain is None
+                      else f"no effect on policy {self.p['policy']!r}")
+            shown = dict(self.p)
+            if model:                    # the loop memory as resolved for this network
+                shown['loop_memory'] = self.brain.execution.loop_memory
             self.get_logger().info(
-                'guards now ' + ', '.join(f'{n} {self.p[n]}' for n in GUARD_PARAMETERS)
+                'guards now ' + ', '.join(f'{n} {shown[n]}' for n in GUARD_PARAMETERS)
                 + f' ({effect})')
         return SetParametersResult(successful=True)
 

@@ -34,7 +34,7 @@ from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
-from sfda_ros.core.guards import Execution, Guards, NODE_EXECUTION
+from sfda_ros.core.guards import Execution, Guards, LOOP_MEMORY_AUTO, NODE_EXECUTION
 from sfda_ros.core.model import Planes
 from sfda_ros.core.observation import make_memory
 from sfda_ros.core.plots import save_heatmaps
@@ -52,7 +52,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
     loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
     step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
-    positions). dc_guard: keep instructed agents in their DC; gap_guard: keep uninstructed
+    positions; -1, core.guards.LOOP_MEMORY_AUTO: 0 for a network with a seen memory, 8
+    otherwise). dc_guard: keep instructed agents in their DC; gap_guard: keep uninstructed
     agents in the area no other DC covers (both core/dc_guard.py); yield_steps: with either,
     the area rule is lifted for that many decisions after a move another agent blocked
     (core.guards.Execution)."""
@@ -63,7 +64,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     #                                         map-independent network)
     k = config.learner.n_action_quantiles
     execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
-                          gap_guard=gap_guard, yield_steps=yield_steps)
+                          gap_guard=gap_guard,
+                          yield_steps=yield_steps).for_network(net.has_memory)
     guards = None
     seen = None
 
@@ -357,7 +359,8 @@ def main(argv=None) -> int:
                         'in a 2-cycle; core/loops.py); default: pure greedy, as the paper')
     parser.add_argument('--loop-memory', type=int, default=0, metavar='M',
                         help='with --loop-guard: also no move onto a cell of the last M '
-                        'positions (default 0)')
+                        'positions (default 0; -1: 0 for a network with a seen memory of its '
+                        'own, 8 otherwise, as the node)')
     parser.add_argument('--dc-guard', action='store_true',
                         help='keep instructed agents in their DC: no step out of it, and from '
                         'outside only moves that bring the agent closer (core/dc_guard.py); '
@@ -383,6 +386,8 @@ def main(argv=None) -> int:
         args.loop_guard, args.loop_memory = NODE_EXECUTION.loop_guard, NODE_EXECUTION.loop_memory
         args.dc_guard, args.gap_guard = NODE_EXECUTION.dc_guard, NODE_EXECUTION.gap_guard
         args.yield_steps = NODE_EXECUTION.yield_steps
+    if args.loop_memory < LOOP_MEMORY_AUTO:
+        parser.error(f'--loop-memory {args.loop_memory}: expected >= {LOOP_MEMORY_AUTO}')
     if args.yield_steps < 0:
         parser.error(f'--yield-steps {args.yield_steps}: expected >= 0')
     if args.threads > 0:
@@ -406,12 +411,14 @@ def main(argv=None) -> int:
             if args.zero_adc and net.kind != 'sfda7':
                 raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
                                       'reads no ADC')
+            memory = Execution(loop_memory=args.loop_memory).for_network(
+                net.has_memory).loop_memory
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
                                     args.zero_adc, args.loop_guard, args.loop_memory,
                                     args.dc_guard, args.gap_guard, args.yield_steps)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
                 + (' (ADC zeroed)' if args.zero_adc else '') \
-                + (f' (loop guard {args.loop_memory})' if args.loop_guard else '') \
+                + (f' (loop guard {memory})' if args.loop_guard else '') \
                 + (' (DC guard)' if args.dc_guard else '') \
                 + (' (gap guard)' if args.gap_guard else '')
         else:

@@ -60,7 +60,8 @@ from sfda_ros.training.train import (parse_args, RunState, save_periodic, take_u
 
 PLANE_TABLE_COMPACT_AT = 6000
 STUDENT_EXECUTION = dataclasses.replace(NODE_EXECUTION, dc_guard=False, gap_guard=False)
-"""The student acts with the node's loop guard and no area guard: the area is what it learns."""
+"""The student acts with the node's loop guard and no area guard: the area is what it learns
+(the loop memory resolved for the student, Execution.for_network)."""
 GRAD_CLIP = 10.0                # a bound against a rare huge step, not a regulariser
 STUDENT_BETA = 0.05             # rounds with beta at most this count for best.pt
 CSV_FIELDS = ('round', 'episodes', 'beta', 'objects', 'reward', 'objects_in_dc', 'collisions',
@@ -199,8 +200,9 @@ class ImitationTrainer:
         adc_ids = slot.adc_table.ids(self._adc_planes(game))
         dc = Planes(slot.dc_table.tensor(self.device), dc_ids)
         adc = Planes(slot.adc_table.tensor(self.device), adc_ids)
-        guards = Guards(STUDENT_EXECUTION if self.config.imitation.loop_guard
-                        else PAPER_EXECUTION, b, n, game.walls)
+        guards = Guards(STUDENT_EXECUTION.for_network(self.net.has_memory)
+                        if self.config.imitation.loop_guard else PAPER_EXECUTION,
+                        b, n, game.walls)
         seen = make_memory(self.config.model.memory, b, n, game.world.shape,
                            game.config.view_size)
         decay = self.config.model.memory_decay

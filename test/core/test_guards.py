@@ -157,3 +157,38 @@ def test_the_lifted_area_rule_returns_after_yield_steps_decisions():
         guards.record(np.array([[left]]))             # each of these moves happens
     lifted.append(left in allowed(trail[-1]))
     assert lifted == [True, True, True, False]        # 3 decisions, then the DC rule again
+
+
+def test_the_default_loop_memory_is_resolved_per_network_and_refused_unresolved():
+    """NODE_EXECUTION's loop memory (-1) is 0 for a network with a seen memory of its own and
+    8 without one; a value set by hand stays; Guards refuses the unresolved -1 with the loop
+    guard on (without it the memory is not read)."""
+    import pytest
+    from sfda_ros.core.guards import LOOP_MEMORY_AUTO, NODE_EXECUTION
+    assert NODE_EXECUTION.loop_memory == LOOP_MEMORY_AUTO
+    assert NODE_EXECUTION.for_network(True).loop_memory == 0
+    assert NODE_EXECUTION.for_network(False).loop_memory == 8
+    assert Execution(loop_memory=3).for_network(True).loop_memory == 3
+    with pytest.raises(ValueError, match='for_network'):
+        Guards(NODE_EXECUTION, 1, 1, WALLS)
+    assert Guards(Execution(loop_guard=False), 1, 1, WALLS).loops is None
+
+
+def test_a_brain_with_a_seen_memory_plays_without_the_loop_memory():
+    """ModelBrain.set_execution resolves the node's default per network: the policy node's
+    brains of models/sfda7_anymap.pt (memory 'both') and of an untrained sfDA7 (none)."""
+    from sfda_ros.core.brains import ModelBrain
+    from sfda_ros.core.checkpoint import build_net, load_checkpoint
+    from sfda_ros.core.config import Config
+    from sfda_ros.core.guards import NODE_EXECUTION
+    from sfda_ros.core.model import build_model
+    import os
+    data = load_checkpoint(os.path.join(os.path.dirname(__file__), '..', '..', 'models',
+                                        'sfda7_anymap.pt'))
+    remembering = ModelBrain(build_net(data, 'anymap'), data['config_object'], 0, 'cpu')
+    config = Config.from_dict({'game': {'agent_channels': 'self_others'}})
+    memoryless = ModelBrain(build_model(config, (49, 25), 4), config, 0, 'cpu')
+    for brain, memory in ((remembering, 0), (memoryless, 8)):
+        brain.set_execution(NODE_EXECUTION, WALLS)
+        assert brain.execution.loop_memory == memory
+        assert brain.guards.execution.loop_memory == memory

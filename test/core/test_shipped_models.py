@@ -15,11 +15,14 @@ import yaml
 
 from sfda_ros.core.checkpoint import build_net, load_checkpoint
 from sfda_ros.core.dc import load_scenario
+from sfda_ros.core.guards import NODE_EXECUTION
 from sfda_ros.core.model import SfdaNet
 from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world
 from sfda_ros.training.evaluate import network_policy, scripted_policy
 
+NODE_LOOP_GUARD = {'loop_guard': True, 'loop_memory': NODE_EXECUTION.loop_memory}
+"""The policy node's loop guard (its loop memory resolved per network by network_policy)."""
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS = os.path.join(ROOT, 'models')
 with open(os.path.join(MODELS, 'manifest.yaml'), encoding='utf-8') as _stream:
@@ -58,8 +61,7 @@ def test_shipped_policy_obeys_its_dc_and_beats_random(name, map_name):
     net = build_net(data, name)
     world = load_world(map_name or config.game.map)
     stats, parts, instructed = play(world, config.game,
-                                    network_policy(net, config, SEED, loop_guard=True,
-                                                   loop_memory=8))
+                                    network_policy(net, config, SEED, **NODE_LOOP_GUARD))
     baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
     assert stats.team_objects.mean() >= promise['min_vs_random'] * baseline.team_objects.mean()
     assert stats.team_reward.mean() > 0 and stats.team_reward.min() > baseline.team_reward.mean()
@@ -88,8 +90,8 @@ def test_n_independent_policy_drives_other_team_sizes(name, map_name):
         fit_team(net, config, n, name)
         game = dataclasses.replace(config.game, n_agents=n)
         dcs = np.ones((n,) + world.shape, dtype=bool)
-        ours = run_episodes(world, game, dcs, network_policy(net, config, SEED, loop_guard=True,
-                                                             loop_memory=8), 1, seed=SEED)
+        ours = run_episodes(world, game, dcs,
+                            network_policy(net, config, SEED, **NODE_LOOP_GUARD), 1, seed=SEED)
         rand = run_episodes(world, game, dcs, scripted_policy('random', SEED), 1, seed=SEED)
         assert ours.team_objects.mean() >= promise['min_vs_random'] * rand.team_objects.mean(), n
 
@@ -106,7 +108,7 @@ def test_the_check_rejects_an_untrained_network():
                         float(meta['adc_scale'])).eval()
     world = load_world(config.game.map)
     stats, _, _ = play(world, config.game, network_policy(untrained, config, SEED,
-                                                          loop_guard=True, loop_memory=8))
+                                                          **NODE_LOOP_GUARD))
     baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
     assert stats.team_objects.mean() < 5.0 * baseline.team_objects.mean()
 
@@ -114,13 +116,11 @@ def test_the_check_rejects_an_untrained_network():
 def network_alone_on(name, map_name):
     """(config, world, act_fn): a shipped file's network as the node plays it without area
     guards (its loop guard only), on `map_name` or the checkpoint's own map."""
-    from sfda_ros.core.guards import NODE_EXECUTION
     torch.set_num_threads(1)
     data = load_checkpoint(os.path.join(MODELS, name))
     config = data['config_object']
     world = load_world(map_name or config.game.map)
-    act_fn = network_policy(build_net(data, name), config, SEED, loop_guard=True,
-                            loop_memory=NODE_EXECUTION.loop_memory)
+    act_fn = network_policy(build_net(data, name), config, SEED, **NODE_LOOP_GUARD)
     return config, world, act_fn
 
 

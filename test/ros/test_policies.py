@@ -314,8 +314,9 @@ def set_guards(ros, node, **values):
 def test_guards_switched_live_apply_from_the_next_decision(ros):
     """dc_guard and gap_guard off at start-up, switched on through SetParameters while the team
     plays: before, the untrained networks leave their quadrants; in the first episode that
-    starts after the switch, every agent goes to its quadrant and never leaves. A negative
-    loop_memory is refused and changes nothing."""
+    starts after the switch, every agent goes to its quadrant and never leaves. A loop_memory
+    below -1 is refused and changes nothing; -1, the default, is 8 for these memoryless
+    networks."""
     episodes = episodes_of(ros)
     ros.start('sim_node', params={'episodes': 0, 'episode_steps': 60, 'max_rate_hz': 40.0,
                                   'record_trajectory': True})
@@ -332,7 +333,7 @@ def test_guards_switched_live_apply_from_the_next_decision(ros):
         inside = areas[i][trajectory[:, i, 0], trajectory[:, i, 1]]
         return bool(inside.any() and inside[int(np.argmax(inside)):].all())
     assert not all(stays_inside(episodes[0], i) for i in range(4))   # unguarded: they wander
-    refused = set_guards(ros, 'agent_0/policy', loop_memory=-1)
+    refused = set_guards(ros, 'agent_0/policy', loop_memory=-2)
     assert not refused[0].successful and 'loop_memory' in refused[0].reason
     for i in range(4):
         results = set_guards(ros, f'agent_{i}/policy', dc_guard=True, gap_guard=True)
