@@ -64,7 +64,7 @@ manager:
     loop_guard: true         # model policies: break greedy loops (no repeated blocked move, no
                              # step back in a 2-cycle, no move onto the last loop_memory cells);
                              # false: the paper's pure greedy
-    loop_memory: -1          # -1: 0 for a network with a seen memory of its own, 8 otherwise
+    loop_memory: -1          # -1: 8, for a network with a seen memory only after a loop
     dc_guard: true           # model policies: keep an instructed agent in its DC, a shield
                              # like nav2's keepout filter (beyond the paper; false: the
                              # network's own choice)

@@ -50,8 +50,12 @@ class Execution:
     """No repeated blocked move, no step back in a 2-cycle, no move onto the last cells."""
     loop_memory: int = -1
     """Cells of the last this many positions the loop guard keeps the agent off.
-    LOOP_MEMORY_AUTO (-1): 0 for a network with a seen memory of its own (model.memory),
-    MEMORYLESS_LOOP_MEMORY otherwise (`for_network`)."""
+    LOOP_MEMORY_AUTO (-1): MEMORYLESS_LOOP_MEMORY, and for a network with a seen memory of its
+    own (model.memory) only after a detected loop (`for_network`)."""
+    memory_on_loops: bool = False
+    """The rule against the last loop_memory cells only for loop_memory decisions after a
+    detected loop (a 2-cycle or a repeated blocked move), not always (core.loops.LoopGuard);
+    set by for_network for a network with a seen memory."""
     dc_guard: bool = True
     """The shield: an instructed agent stays in its DC (in the spirit of nav2's keepout
     filter); from outside it, only moves that bring it closer."""
@@ -68,15 +72,18 @@ class Execution:
 
     def for_network(self, has_memory: bool) -> 'Execution':
         """This execution with LOOP_MEMORY_AUTO resolved for a network with (or without) a
-        seen memory of its own. The rule against the last cells stands in for that memory:
-        where the network has one, the rule keeps the agent off ways back it needs
-        (models/sfda7_anymap.pt, default execution, the fifteen held-out cases: 2,954.1
-        without it against 2,823.0 with 8 cells, 14 of 15 up; models/sfda7_teacher.pt on the
-        paper's map: 812.3 against 797.6 over four families; docs/NOTES.md, stop 42)."""
+        seen memory of its own: MEMORYLESS_LOOP_MEMORY cells either way, and for a network
+        with a memory only after a detected loop (memory_on_loops). The rule against the last
+        cells stands in for that memory: always on, it keeps such a network off ways back it
+        needs (models/sfda7_anymap.pt, default execution, the hall's three_quadrants: 231.0
+        with it, 243.7 without); never on, the network loops where it used to be stopped
+        (the selection map procedural/1003, three_quadrants: 130.1 with it, 111.4 without,
+        loops from 0.1 to 37 steps an episode). After loops only: 243.8 and 131.1 (docs/
+        NOTES.md, stop 42)."""
         if self.loop_memory != LOOP_MEMORY_AUTO:
             return self
-        return dataclasses.replace(self, loop_memory=0 if has_memory
-                                   else MEMORYLESS_LOOP_MEMORY)
+        return dataclasses.replace(self, loop_memory=MEMORYLESS_LOOP_MEMORY,
+                                   memory_on_loops=has_memory)
 
 
 LOOP_MEMORY_AUTO = -1
@@ -165,7 +172,8 @@ class Guards:
             raise ValueError(f'loop_memory {execution.loop_memory}: resolve it for the network '
                              'first (Execution.for_network)')
         self.execution = execution
-        self.loops = LoopGuard(n_envs, n_agents, execution.loop_memory) \
+        self.loops = LoopGuard(n_envs, n_agents, execution.loop_memory,
+                               execution.memory_on_loops) \
             if execution.loop_guard else None
         self.areas = DCGuard(walls) if execution.dc_guard or execution.gap_guard else None
         self.walls = np.asarray(walls, dtype=bool)

@@ -9,8 +9,11 @@ two cells whose best moves point at each other make a 2-cycle. Both are counted 
 default): per agent it remembers its last four positions and its last move, and forbids
  - the move that was just blocked from the cell the agent is still on, and
  - in a 2-cycle (p_t = p_{t-2}, p_{t-1} = p_{t-3}, p_t != p_{t-1}) the move back to p_{t-1};
-the agent then takes its best allowed action. A position that is not the last one or a
-neighbour of it (a new episode, a teleport) starts the history afresh.
+the agent then takes its best allowed action. With `memory` M it also forbids the moves onto
+the last M cells: always, or with `on_loops` only for M decisions after one of the two loops
+above was detected (a network with a seen memory of its own, core.guards.Execution). A
+position that is not the last one or a neighbour of it (a new episode, a teleport) starts the
+history afresh.
 """
 
 from __future__ import annotations
@@ -45,9 +48,10 @@ def _two_cycle(h: np.ndarray) -> np.ndarray:
 class LoopGuard:
     """Forbids the moves that keep a greedy agent in a loop; state for (B, N) agents."""
 
-    def __init__(self, n_envs: int, n_agents: int, memory: int = 0):
+    def __init__(self, n_envs: int, n_agents: int, memory: int = 0, on_loops: bool = False):
         self.shape = (n_envs, n_agents)
         self.memory = int(memory)
+        self.on_loops = on_loops    # the memory rule only for `memory` decisions after a loop
         self.length = max(HISTORY, self.memory + 1)
         self.reset()
 
@@ -55,6 +59,7 @@ class LoopGuard:
         self.history = np.zeros(self.shape + (self.length, 2), dtype=np.int64)  # newest last
         self.valid = np.zeros(self.shape, dtype=np.int64)
         self.last_action = np.full(self.shape, -1, dtype=np.int64)
+        self.loop_left = np.zeros(self.shape, dtype=np.int64)
         self.guarded = 0            # decisions where a move was forbidden
 
     def avoid(self, positions: np.ndarray) -> np.ndarray:
@@ -70,6 +75,7 @@ class LoopGuard:
         jumped = (self.valid > 0) & (np.abs(positions - last).sum(axis=-1) > 1)
         self.valid[jumped] = 0
         self.last_action[jumped] = -1
+        self.loop_left[jumped] = 0
         blocked = (self.valid > 0) & (self.last_action >= 0) & \
             (positions == last).all(axis=-1)
         self.history = _pushed(self.history, positions)
@@ -90,6 +96,10 @@ class LoopGuard:
         back = _move_index(h[..., 3, :], h[..., 2, :])
         env, agent = np.nonzero(cycling & (back >= 0))
         avoid[env, agent, back[env, agent]] = True
+        if self.on_loops:
+            self.loop_left = np.where(cycling | blocked, self.memory,
+                                      np.maximum(self.loop_left - 1, 0))
+            recent_cells &= (self.loop_left > 0)[..., None]
         self.guarded += int((avoid | recent_cells).any(axis=-1).sum())
         return avoid, recent_cells
 

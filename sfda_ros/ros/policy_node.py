@@ -80,8 +80,8 @@ PARAMETERS = {
                    "paper's pure greedy"),
     'loop_memory': (NODE_EXECUTION.loop_memory,
                     'with loop_guard: cells of the last this many positions not to step on; '
-                    '-1: 0 for a network with a seen memory of its own (models/sfda7_anymap.pt, '
-                    'sfda7_teacher.pt), 8 otherwise'),
+                    '-1: 8, and for a network with a seen memory of its own '
+                    '(models/sfda7_anymap.pt, sfda7_teacher.pt) only after a detected loop'),
     'dc_guard': (NODE_EXECUTION.dc_guard,
                  'model policies: keep the agent in its DC (no step out of it; from outside, '
                  "only moves that bring it closer), a shield like nav2's keepout filter; "

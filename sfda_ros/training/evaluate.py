@@ -46,15 +46,17 @@ from sfda_ros.core.world import load_world, WorldError
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
                    zero_adc: bool = False, loop_guard: bool = False,
                    loop_memory: int = 0, dc_guard: bool = False, gap_guard: bool = False,
-                   yield_steps: int = NODE_EXECUTION.yield_steps):
+                   yield_steps: int = NODE_EXECUTION.yield_steps,
+                   memory_on_loops: bool = False):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
     loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
     step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
-    positions; -1, core.guards.LOOP_MEMORY_AUTO: 0 for a network with a seen memory, 8
-    otherwise). dc_guard: keep instructed agents in their DC; gap_guard: keep uninstructed
-    agents in the area no other DC covers (both core/dc_guard.py); yield_steps: with either,
+    positions; -1, core.guards.LOOP_MEMORY_AUTO: 8, for a network with a seen memory only
+    after a detected loop; memory_on_loops: that, for M set by hand). dc_guard: keep
+    instructed agents in their DC; gap_guard: keep uninstructed agents in the area no other
+    DC covers (both core/dc_guard.py); yield_steps: with either,
     the area rule is lifted for that many decisions after a move another agent blocked
     (core.guards.Execution)."""
     generator = torch.Generator(device=device)
@@ -64,8 +66,8 @@ def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
     #                                         map-independent network)
     k = config.learner.n_action_quantiles
     execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
-                          gap_guard=gap_guard,
-                          yield_steps=yield_steps).for_network(net.has_memory)
+                          gap_guard=gap_guard, yield_steps=yield_steps,
+                          memory_on_loops=memory_on_loops).for_network(net.has_memory)
     guards = None
     seen = None
 
@@ -359,8 +361,8 @@ def main(argv=None) -> int:
                         'in a 2-cycle; core/loops.py); default: pure greedy, as the paper')
     parser.add_argument('--loop-memory', type=int, default=0, metavar='M',
                         help='with --loop-guard: also no move onto a cell of the last M '
-                        'positions (default 0; -1: 0 for a network with a seen memory of its '
-                        'own, 8 otherwise, as the node)')
+                        'positions (default 0; -1: 8, and for a network with a seen memory '
+                        'of its own only after a detected loop, as the node)')
     parser.add_argument('--dc-guard', action='store_true',
                         help='keep instructed agents in their DC: no step out of it, and from '
                         'outside only moves that bring the agent closer (core/dc_guard.py); '

@@ -160,21 +160,24 @@ def test_the_lifted_area_rule_returns_after_yield_steps_decisions():
 
 
 def test_the_default_loop_memory_is_resolved_per_network_and_refused_unresolved():
-    """NODE_EXECUTION's loop memory (-1) is 0 for a network with a seen memory of its own and
-    8 without one; a value set by hand stays; Guards refuses the unresolved -1 with the loop
-    guard on (without it the memory is not read)."""
+    """NODE_EXECUTION's loop memory (-1) is 8 cells, for a network with a seen memory of its
+    own only after a detected loop; a value set by hand stays; Guards refuses the unresolved
+    -1 with the loop guard on (without it the memory is not read)."""
     import pytest
     from sfda_ros.core.guards import LOOP_MEMORY_AUTO, NODE_EXECUTION
     assert NODE_EXECUTION.loop_memory == LOOP_MEMORY_AUTO
-    assert NODE_EXECUTION.for_network(True).loop_memory == 0
-    assert NODE_EXECUTION.for_network(False).loop_memory == 8
+    remembering, memoryless = NODE_EXECUTION.for_network(True), NODE_EXECUTION.for_network(False)
+    assert (remembering.loop_memory, remembering.memory_on_loops) == (8, True)
+    assert (memoryless.loop_memory, memoryless.memory_on_loops) == (8, False)
     assert Execution(loop_memory=3).for_network(True).loop_memory == 3
+    assert not Execution(loop_memory=3).for_network(True).memory_on_loops
+    assert Guards(remembering, 1, 1, WALLS).loops.on_loops
     with pytest.raises(ValueError, match='for_network'):
         Guards(NODE_EXECUTION, 1, 1, WALLS)
     assert Guards(Execution(loop_guard=False), 1, 1, WALLS).loops is None
 
 
-def test_a_brain_with_a_seen_memory_plays_without_the_loop_memory():
+def test_a_brain_with_a_seen_memory_keeps_the_loop_memory_for_loops():
     """ModelBrain.set_execution resolves the node's default per network: the policy node's
     brains of models/sfda7_anymap.pt (memory 'both') and of an untrained sfDA7 (none)."""
     from sfda_ros.core.brains import ModelBrain
@@ -188,7 +191,7 @@ def test_a_brain_with_a_seen_memory_plays_without_the_loop_memory():
     remembering = ModelBrain(build_net(data, 'anymap'), data['config_object'], 0, 'cpu')
     config = Config.from_dict({'game': {'agent_channels': 'self_others'}})
     memoryless = ModelBrain(build_model(config, (49, 25), 4), config, 0, 'cpu')
-    for brain, memory in ((remembering, 0), (memoryless, 8)):
+    for brain, on_loops in ((remembering, True), (memoryless, False)):
         brain.set_execution(NODE_EXECUTION, WALLS)
-        assert brain.execution.loop_memory == memory
-        assert brain.guards.execution.loop_memory == memory
+        assert brain.execution.loop_memory == 8
+        assert brain.guards.loops.on_loops == on_loops

@@ -10,9 +10,9 @@ from core_helpers import box_game, place  # noqa: I100 - test helper beside this
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 
-def guard_after(cells, actions, memory=0):
+def guard_after(cells, actions, memory=0, on_loops=False):
     """A 1 x 1 guard fed `cells` (one per decision) and `actions`; the last avoid mask."""
-    guard = LoopGuard(1, 1, memory)
+    guard = LoopGuard(1, 1, memory, on_loops)
     avoid = None
     for cell, action in zip(cells, actions + [None]):
         avoid = guard.avoid(np.array([[cell]]))[0, 0]
@@ -45,6 +45,28 @@ def test_guard_forgets_after_a_jump_and_memory_forbids_recent_cells():
     assert avoid.tolist() == [False, True, False, True]         # (2, 2) and (3, 3) were seen
     avoid, _ = guard_after(square, [RIGHT, UP, LEFT], memory=1)
     assert avoid.tolist() == [False, False, False, True]        # only the last cell, (3, 3)
+
+
+def test_memory_on_loops_keeps_off_recent_cells_only_after_a_loop():
+    """on_loops: the square walk's recent cells stay allowed; after a 2-cycle (or a repeated
+    blocked move) they are forbidden for `memory` decisions, then allowed again."""
+    square = [(2, 2), (3, 2), (3, 3), (2, 3)]
+    avoid, _ = guard_after(square, [RIGHT, UP, LEFT], memory=3, on_loops=True)
+    assert not avoid.any()
+    cycle = [(2, 2), (3, 2), (2, 2), (3, 2)]                    # then down to (3, 1)
+    avoid, guard = guard_after(cycle, [RIGHT, LEFT, RIGHT], memory=3, on_loops=True)
+    assert avoid.tolist() == [False, False, True, False]        # the step back; (2, 2) recent
+    guard.record(np.array([[DOWN]]))
+    after = []
+    for cell, action in [((3, 1), RIGHT), ((4, 1), UP), ((4, 2), LEFT), ((3, 2), None)]:
+        after.append(guard.avoid(np.array([[cell]]))[0, 0].tolist())
+        if action is not None:
+            guard.record(np.array([[action]]))
+    assert after[0] == [True, False, False, False]             # (3, 2) was just left
+    assert after[1] == [False, False, True, False]             # (3, 1), two decisions after
+    assert not any(after[3])                                    # 3 decisions on: all allowed
+    _, blocked = guard_after([(1, 1), (1, 1)], [LEFT], memory=3, on_loops=True)
+    assert blocked.loop_left[0, 0] == 3                         # a blocked move is a loop too
 
 
 def test_greedy_actions_take_the_best_allowed_and_ignore_a_full_mask():
