@@ -9,8 +9,9 @@ for a state a fleet_bridge asked about, no move it would refuse (taken_moves); t
 repeated blocked move and no step back in a 2-cycle; then the DC / gap guard
 (core.dc_guard), lifted for `yield_steps` decisions after a move that another agent blocked;
 then (DC guard) no step onto an object outside the agent's own DC where a move at right angles
-is as good; then no move onto the last `loop_memory` cells. A rule that would leave an agent
-no move is dropped for that decision.
+is as good; then no move onto the last `loop_memory` cells (for a network with a seen memory
+of its own only after a detected loop). A rule that would leave an agent no move is dropped
+for that decision.
 
 The object rule exists because an instructed agent on its way into its DC would otherwise pick
 up the objects on its path: they earn it nothing and are taken from the agents whose area they

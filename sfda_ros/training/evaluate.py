@@ -413,8 +413,9 @@ def main(argv=None) -> int:
             if args.zero_adc and net.kind != 'sfda7':
                 raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
                                       'reads no ADC')
-            memory = Execution(loop_memory=args.loop_memory).for_network(
-                net.has_memory).loop_memory
+            resolved = Execution(loop_memory=args.loop_memory).for_network(net.has_memory)
+            memory = f'{resolved.loop_memory}' + (' after loops' if resolved.memory_on_loops
+                                                  else '')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
                                     args.zero_adc, args.loop_guard, args.loop_memory,
                                     args.dc_guard, args.gap_guard, args.yield_steps)
