@@ -100,6 +100,9 @@ PARAMETERS = {
                                 'conditional module)'),
 }
 GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard', 'yield_steps')
+LOWEST = {'dc_wait': 0, 'loop_memory': LOOP_MEMORY_AUTO, 'yield_steps': 0, 'seed': 0,
+          'n_agents': 0}
+"""The numeric parameters' least values, checked at start and (the guards) when set live."""
 """Live: `ros2 param set` switches them from the next decision on (the loop guard's history
 starts afresh)."""
 
@@ -128,12 +131,8 @@ class PolicyNode(Node):
         self.ns = agent_ns(agent)
         check(p['policy'] in SCRIPTED_POLICIES + MODEL_POLICIES, 'policy', p['policy'],
               f'one of {list(SCRIPTED_POLICIES + MODEL_POLICIES)}')
-        check(p['dc_wait'] >= 0, 'dc_wait', p['dc_wait'], '>= 0')
-        check(p['loop_memory'] >= LOOP_MEMORY_AUTO, 'loop_memory', p['loop_memory'],
-              f'>= {LOOP_MEMORY_AUTO}')
-        check(p['yield_steps'] >= 0, 'yield_steps', p['yield_steps'], '>= 0')
-        check(p['seed'] >= 0, 'seed', p['seed'], '>= 0')
-        check(p['n_agents'] >= 0, 'n_agents', p['n_agents'], '>= 0')
+        for name, lowest in LOWEST.items():
+            check(p[name] >= lowest, name, p[name], f'>= {lowest}')
         self.p = p
         self.protocol = PolicyProtocol(agent, p['dc_wait'], topic_prefix=f'/{self.ns}')
         self.counters = self.protocol.counters
@@ -213,10 +212,11 @@ class PolicyNode(Node):
                                                 PARAMETERS[param.name][0])
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
-        for name, lowest in (('loop_memory', LOOP_MEMORY_AUTO), ('yield_steps', 0)):
-            if values.get(name, 0) < lowest:
+        for name, value in values.items():
+            lowest = LOWEST.get(name)
+            if lowest is not None and value < lowest:
                 return SetParametersResult(successful=False,
-                                           reason=f'{name} = {values[name]}: expected >= '
+                                           reason=f'{name} = {value}: expected >= '
                                                   f'{lowest}')
         if values:
             self.p.update(values)

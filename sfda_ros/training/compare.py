@@ -60,10 +60,7 @@ SPLIT_PLAYERS = {'scout in view, network exploring': True,
 
 
 def network_player(net, config, execution: Execution, seed: int):
-    return network_policy(net, config, seed, loop_guard=execution.loop_guard,
-                          loop_memory=execution.loop_memory, dc_guard=execution.dc_guard,
-                          gap_guard=execution.gap_guard, yield_steps=execution.yield_steps,
-                          memory_on_loops=execution.memory_on_loops)
+    return network_policy(net, config, seed, execution=execution)
 
 
 def split_player(scout_in_view: bool, net, config, seed: int):

@@ -34,7 +34,8 @@ from sfda_ros.core.checkpoint import build_net, CheckpointError, fit_team, load_
 from sfda_ros.core.config import ConfigError, GameConfig, load_config
 from sfda_ros.core.dc import aggregate_adc, DCError, load_scenario
 from sfda_ros.core.game import GameError
-from sfda_ros.core.guards import Execution, Guards, LOOP_MEMORY_AUTO, NODE_EXECUTION
+from sfda_ros.core.guards import (Execution, Guards, LOOP_MEMORY_AUTO, NODE_EXECUTION,
+                                  PAPER_EXECUTION)
 from sfda_ros.core.model import Planes
 from sfda_ros.core.observation import make_memory
 from sfda_ros.core.plots import save_heatmaps
@@ -44,30 +45,20 @@ from sfda_ros.core.world import load_world, WorldError
 
 
 def network_policy(net, config, seed: int, device='cpu', epsilon: float = 0.0,
-                   zero_adc: bool = False, loop_guard: bool = False,
-                   loop_memory: int = 0, dc_guard: bool = False, gap_guard: bool = False,
-                   yield_steps: int = NODE_EXECUTION.yield_steps,
-                   memory_on_loops: bool = False):
+                   zero_adc: bool = False, execution: Execution = PAPER_EXECUTION):
     """A rollout act function: greedy over the mean of K quantile samples (or epsilon-greedy,
     as DQN evaluations with a small eps_test, when epsilon > 0). zero_adc feeds an sfDA7
     network all-zero ADCs (an ablation: what it does without knowing the others' DCs).
-    loop_guard: the detected-loop fallback of core/loops.py (no repeated blocked move, no
-    step back in a 2-cycle; with loop_memory M > 0 also no move onto a cell of the last M
-    positions; -1, core.guards.LOOP_MEMORY_AUTO: 8, for a network with a seen memory only
-    after a detected loop; memory_on_loops: that, for M set by hand). dc_guard: keep
-    instructed agents in their DC; gap_guard: keep uninstructed agents in the area no other
-    DC covers (both core/dc_guard.py); yield_steps: with either,
-    the area rule is lifted for that many decisions after a move another agent blocked
-    (core.guards.Execution)."""
+    execution: the loop and area guards (core.guards.Execution; default the paper's pure
+    greedy), its loop memory resolved for this network here (Execution.for_network) if the
+    caller has not."""
     generator = torch.Generator(device=device)
     generator.manual_seed(seed)
     rng = np.random.default_rng(seed)
     dc_table = adc_table = None             # on the map of the game played (any map for a
     #                                         map-independent network)
     k = config.learner.n_action_quantiles
-    execution = Execution(loop_guard=loop_guard, loop_memory=loop_memory, dc_guard=dc_guard,
-                          gap_guard=gap_guard, yield_steps=yield_steps,
-                          memory_on_loops=memory_on_loops).for_network(net.has_memory)
+    execution = execution.for_network(net.has_memory)
     guards = None
     seen = None
 
@@ -413,12 +404,13 @@ def main(argv=None) -> int:
             if args.zero_adc and net.kind != 'sfda7':
                 raise CheckpointError(f'--zero-adc: {args.checkpoint!r} is {net.kind}, which '
                                       'reads no ADC')
-            resolved = Execution(loop_memory=args.loop_memory).for_network(net.has_memory)
-            memory = f'{resolved.loop_memory}' + (' after loops' if resolved.memory_on_loops
-                                                  else '')
+            execution = Execution(loop_guard=args.loop_guard, loop_memory=args.loop_memory,
+                                  dc_guard=args.dc_guard, gap_guard=args.gap_guard,
+                                  yield_steps=args.yield_steps).for_network(net.has_memory)
+            memory = f'{execution.loop_memory}' + (' after loops' if execution.memory_on_loops
+                                                   else '')
             act_fn = network_policy(net, config, args.seed, args.device, args.epsilon,
-                                    args.zero_adc, args.loop_guard, args.loop_memory,
-                                    args.dc_guard, args.gap_guard, args.yield_steps)
+                                    args.zero_adc, execution)
             policy = f'{net.kind}-IQN' + (f' (eps {args.epsilon:g})' if args.epsilon else '') \
                 + (' (ADC zeroed)' if args.zero_adc else '') \
                 + (f' (loop guard {memory})' if args.loop_guard else '') \

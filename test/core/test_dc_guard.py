@@ -1,5 +1,7 @@
 """The DC guard (core.dc_guard): instructed agents stay in their DC, or head for it."""
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -8,6 +10,7 @@ from sfda_ros.core.dc import aggregate_adc, named_dc, rect_dc
 from sfda_ros.core.dc_guard import (connected_area, DCGuard, distance_to_dc, guard_areas,
                                     UNREACHABLE)
 from sfda_ros.core.game import ACTION_DELTAS, Game
+from sfda_ros.core.guards import PAPER_EXECUTION
 from sfda_ros.core.loops import layered_avoid
 from sfda_ros.core.model import build_model
 from sfda_ros.core.world import load_world, World
@@ -131,13 +134,14 @@ def test_layered_avoid_drops_a_rule_that_would_leave_no_move():
 
 def guarded_game(starts, dcs, seed=0, n_objects=6, **guards):
     """A 2-agent box game (9 x 7) of an untrained network (weights from `seed`) under the given
-    guards (network_policy keywords), agents at `starts` with `dcs`; 3 parallel envs, reset."""
+    guards (Execution fields), agents at `starts` with `dcs`; 3 parallel envs, reset."""
     torch.manual_seed(seed)
     config = load_config('config/train/tiny.yaml')
     world = open_world(width=9, height=7, starts=starts)
     config = config.with_overrides(['game.n_agents=2', f'game.n_objects={n_objects}'])
     net = build_model(config, world.shape, 4)
-    act_fn = network_policy(net, config, 0, loop_guard=True, loop_memory=4, **guards)
+    execution = dataclasses.replace(PAPER_EXECUTION, loop_guard=True, loop_memory=4, **guards)
+    act_fn = network_policy(net, config, 0, execution=execution)
     game = Game(world, config.game, n_envs=3, seed=0)
     game.reset(np.broadcast_to(np.stack(dcs), (3, len(dcs)) + world.shape))
     return world, game, act_fn

@@ -5,6 +5,7 @@ two seeded episodes each, loop guard on (the policy node's default), on the chec
 map or on each of the manifest's `maps` (a map-independent policy: maps it never saw).
 models/manifest.yaml says what each file guarantees.
 """
+import dataclasses
 import glob
 import os
 
@@ -15,20 +16,27 @@ import yaml
 
 from sfda_ros.core.checkpoint import build_net, load_checkpoint
 from sfda_ros.core.dc import load_scenario
-from sfda_ros.core.guards import NODE_EXECUTION
+from sfda_ros.core.guards import NODE_EXECUTION, PAPER_EXECUTION
 from sfda_ros.core.model import SfdaNet
 from sfda_ros.core.rollout import RolloutStats, run_episodes
 from sfda_ros.core.world import load_world
 from sfda_ros.training.evaluate import network_policy, scripted_policy
 
-NODE_LOOP_GUARD = {'loop_guard': True, 'loop_memory': NODE_EXECUTION.loop_memory}
+NODE_LOOP_GUARD = dataclasses.replace(PAPER_EXECUTION, loop_guard=True,
+                                      loop_memory=NODE_EXECUTION.loop_memory)
 """The policy node's loop guard (its loop memory resolved per network by network_policy)."""
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS = os.path.join(ROOT, 'models')
 with open(os.path.join(MODELS, 'manifest.yaml'), encoding='utf-8') as _stream:
     MANIFEST = yaml.safe_load(_stream)
 CASES = ('k1_entire0', 'k2_entire1', 'k3_entire2', 'k4_entire3')
 EPISODES, SEED = 2, 20261215
+
+
+def node_player(net, config):
+    """net's rollout act function with the policy node's loop guard and no area guard."""
+    return network_policy(net, config, SEED, execution=NODE_LOOP_GUARD)
 
 
 def play(world, game_config, act_fn):
@@ -60,8 +68,7 @@ def test_shipped_policy_obeys_its_dc_and_beats_random(name, map_name):
     assert config.model.kind == promise['kind']
     net = build_net(data, name)
     world = load_world(map_name or config.game.map)
-    stats, parts, instructed = play(world, config.game,
-                                    network_policy(net, config, SEED, **NODE_LOOP_GUARD))
+    stats, parts, instructed = play(world, config.game, node_player(net, config))
     baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
     assert stats.team_objects.mean() >= promise['min_vs_random'] * baseline.team_objects.mean()
     assert stats.team_reward.mean() > 0 and stats.team_reward.min() > baseline.team_reward.mean()
@@ -78,7 +85,6 @@ TEAMED = sorted(name for name, promise in MANIFEST.items() if promise.get('team_
 def test_n_independent_policy_drives_other_team_sizes(name, map_name):
     """team_sizes: the policy drives teams of these sizes (everyone `entire`, one seeded
     episode) at min_vs_random times the random policy's objects."""
-    import dataclasses
     from sfda_ros.core.checkpoint import fit_team
     torch.set_num_threads(1)
     promise = MANIFEST[name]
@@ -90,8 +96,7 @@ def test_n_independent_policy_drives_other_team_sizes(name, map_name):
         fit_team(net, config, n, name)
         game = dataclasses.replace(config.game, n_agents=n)
         dcs = np.ones((n,) + world.shape, dtype=bool)
-        ours = run_episodes(world, game, dcs,
-                            network_policy(net, config, SEED, **NODE_LOOP_GUARD), 1, seed=SEED)
+        ours = run_episodes(world, game, dcs, node_player(net, config), 1, seed=SEED)
         rand = run_episodes(world, game, dcs, scripted_policy('random', SEED), 1, seed=SEED)
         assert ours.team_objects.mean() >= promise['min_vs_random'] * rand.team_objects.mean(), n
 
@@ -107,8 +112,7 @@ def test_the_check_rejects_an_untrained_network():
                         tuple(meta['grid_shape']), int(meta['n_members']),
                         float(meta['adc_scale'])).eval()
     world = load_world(config.game.map)
-    stats, _, _ = play(world, config.game, network_policy(untrained, config, SEED,
-                                                          **NODE_LOOP_GUARD))
+    stats, _, _ = play(world, config.game, node_player(untrained, config))
     baseline, _, _ = play(world, config.game, scripted_policy('random', SEED))
     assert stats.team_objects.mean() < 5.0 * baseline.team_objects.mean()
 
@@ -120,7 +124,7 @@ def network_alone_on(name, map_name):
     data = load_checkpoint(os.path.join(MODELS, name))
     config = data['config_object']
     world = load_world(map_name or config.game.map)
-    act_fn = network_policy(build_net(data, name), config, SEED, **NODE_LOOP_GUARD)
+    act_fn = node_player(build_net(data, name), config)
     return config, world, act_fn
 
 

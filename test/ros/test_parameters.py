@@ -38,10 +38,13 @@ def random_bytes_file(tmp_path):
     ('sim_node', 'resolution:=-1.0', 'resolution'), ('sim_node', 'seed:=-5', 'seed'),
     ('sim_node', 'n_objects:=-1', 'n_objects'), ('sim_node', 'map:=RANDOM_BYTES', 'map'),
     ('sim_node', 'markers_rate_hz:=-1.0', 'markers_rate_hz'),
-    ('manager_node', 'seed:=x', 'seed'), ('policy_node', 'dc_wait:=soon', 'dc_wait')])
+    ('manager_node', 'seed:=x', 'seed'), ('policy_node', 'dc_wait:=soon', 'dc_wait'),
+    ('policy_node', 'loop_memory:=-2', 'loop_memory'),
+    ('policy_node', 'yield_steps:=-1', 'yield_steps')])
 def test_bad_start_up_value_ends_in_one_line_naming_it(ros, tmp_path, module, raw, name):
     raw = raw.replace('RANDOM_BYTES', random_bytes_file(tmp_path))
-    proc = ros.start(module, extra=['--ros-args', '-p', raw])
+    proc = ros.start(module, ns='/agent_0' if module == 'policy_node' else None,
+                     extra=['--ros-args', '-p', raw])
     code = proc.popen.wait(timeout=60)
     out = proc.output()
     assert code == 2, out
