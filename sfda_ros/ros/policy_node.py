@@ -100,11 +100,11 @@ PARAMETERS = {
                                 'conditional module)'),
 }
 GUARD_PARAMETERS = ('loop_guard', 'loop_memory', 'dc_guard', 'gap_guard', 'yield_steps')
+"""Live: `ros2 param set` switches them from the next decision on (the loop guard's history
+starts afresh)."""
 LOWEST = {'dc_wait': 0, 'loop_memory': LOOP_MEMORY_AUTO, 'yield_steps': 0, 'seed': 0,
           'n_agents': 0}
 """The numeric parameters' least values, checked at start and (the guards) when set live."""
-"""Live: `ros2 param set` switches them from the next decision on (the loop guard's history
-starts afresh)."""
 
 
 # ------------------------------------------------------------------------------ node
