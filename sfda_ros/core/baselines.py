@@ -30,9 +30,11 @@ They keep one waypoint and the time each cell was last in view: a memory the net
   in a teammate's view where its ADC is above 0 (another agent's DC covers them, so that
   agent may have taken what was there; where the ADC is 0 only this agent works); and it
   leaves an object of its area to a teammate in its own view who is strictly nearer to it
-  (Chebyshev), where the ADC is above 0. The networks with `model.memory: team` hold the same
-  memory (core.observation.SeenMemory with the team's positions). It reads every agent's
-  position, which the state carries (the sim's and the fleet bridge's).
+  (Chebyshev) and whose work area holds it (an instructed teammate's DC, an uninstructed
+  one's open area: a teammate that would not take it is no reason to leave it). The
+  networks with `model.memory: team` hold the same memory (core.observation.SeenMemory with
+  the team's positions). It reads every agent's position, which the state carries (the sim's
+  and the fleet bridge's).
 
 Every policy is batched over B x N; `act(walls, objects, positions, dcs, adcs)` takes the
 full arrays and the local scripts read from them only what their view holds.
@@ -310,7 +312,7 @@ class LocalScriptedPolicy:
         seen = np.asarray(objects, dtype=bool)[:, None] & window & areas
         if self.team:
             b, n, x, y = np.nonzero(seen)           # the objects in view: few cells
-            left = self._nearer_teammate(positions, b, n, np.stack([x, y], -1)) & \
+            left = self._nearer_teammate(positions, b, n, np.stack([x, y], -1), areas) & \
                 shared[b, n, x, y]
             seen[b[left], n[left], x[left], y[left]] = False
         has_object = seen.any(axis=(-2, -1))
@@ -337,16 +339,18 @@ class LocalScriptedPolicy:
         return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS)), has_object
 
     def _nearer_teammate(self, positions: np.ndarray, b: np.ndarray, n: np.ndarray,
-                         cells: np.ndarray) -> np.ndarray:
+                         cells: np.ndarray, areas: np.ndarray) -> np.ndarray:
         """(M,) bool: whether a teammate in the view of agent n of environment b is strictly
-        nearer (Chebyshev distance) to the cell (M, 2) than the agent."""
+        nearer (Chebyshev distance) to the cell (M, 2) than the agent and works it (its work
+        area, areas (B, N, X, Y) bool, holds the cell)."""
         mine = positions[b, n]                                                # (M, 2)
         team = positions[b]                                                   # (M, N, 2)
         own = np.abs(cells - mine).max(-1)                                    # (M,)
         reach = np.abs(cells[:, None] - team).max(-1)                         # (M, N)
         in_view = np.abs(team - mine[:, None]).max(-1) <= self.radius        # (M, N)
         in_view[np.arange(len(b)), n] = False
-        return (in_view & (reach < own[:, None])).any(-1)
+        works_it = areas[b, :, cells[:, 0], cells[:, 1]]                      # (M, N)
+        return (in_view & works_it & (reach < own[:, None])).any(-1)
 
     def _waypoints(self, walls, positions, areas, window, wanted) -> np.ndarray:
         """(B, N, 2) each agent's waypoint, re-picked where it is missing, reached, in view or

@@ -77,7 +77,7 @@ What each script sees and does (`sfda_ros/core/baselines.py`):
 - `local_adc_team_scout` (the same, and every agent's position): `local_adc_scout` in a team.
   A cell counts as seen also when it was in a teammate's view where the agent's ADC is above 0
   (another agent's DC covers it), and an object of its area in view is left to a teammate in
-  view that is strictly nearer to it, where the ADC is above 0.
+  view that is strictly nearer to it and works it (its DC, or its open area if uninstructed).
 """
 
 

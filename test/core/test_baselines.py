@@ -225,6 +225,27 @@ def test_the_team_scout_leaves_an_object_to_a_nearer_teammate_where_others_work(
     assert sees[0, 0]
 
 
+def test_the_team_scout_leaves_an_object_only_to_a_teammate_who_works_it():
+    """Agent 0 works the lower half, the nearer agent 1 is uninstructed: agent 1 works the
+    open area (the upper half, where its ADC is 0), so it would not take the object in the
+    lower half (it does not count it as its own) and agent 0 goes for it, though its ADC is
+    1 there. With agent 1 sent to the lower half as well, agent 0 leaves it."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=2, n_objects=0), n_envs=1, seed=0)
+    place(game, [(10, 8), (13, 8)], objects=[(12, 8)])     # agent 1 is one cell from it
+    lower = named_dc('lower', world.shape)
+    for teammate_dc, agent_0_takes_it in (('entire', True), ('lower', False)):
+        dcs = np.stack([lower, named_dc(teammate_dc, world.shape)])[None]
+        game.set_dcs(dcs)
+        adcs = aggregate_adc(dcs)
+        assert adcs[0, 0, 12, 8] == 1                      # agent 1's DC covers the object
+        for seed in range(4):
+            policy = make_scripted_policy('local_adc_team_scout', seed=seed)
+            _, sees = policy.plan(game.walls, game.objects, game.positions, game.dcs, adcs)
+            assert sees[0, 0] == agent_0_takes_it, teammate_dc
+            assert sees[0, 1] != agent_0_takes_it, teammate_dc      # its area holds it
+
+
 def test_the_team_scouts_memory_counts_a_teammates_view_where_the_adc_is_above_0():
     world = load_world('central_room')
     game = Game(world, GameConfig(n_agents=2, n_objects=0), n_envs=1, seed=0)
