@@ -3,7 +3,8 @@
 Full state (they see every object; the teacher of core/imitation.py):
 - random: a uniformly random move.
 - greedy: one step along a shortest path (walls and the other agents are obstacles) to the
-  nearest object inside the agent's own DC; a random move when none is reachable.
+  nearest object inside the agent's own DC; a random move that stays in the DC when none is
+  reachable.
 - adc_greedy: greedy, except that an agent whose DC is the entire map only targets the objects
   lying where its ADC is lowest, i.e. where the fewest other agents were sent (the behaviour
   sfDA7-X should learn). Instructed agents act as in greedy.
@@ -125,6 +126,9 @@ class ScriptedPolicy:
         # The fallback is drawn for every agent every step, so one agent's draws never depend
         # on how many others are stuck (per-agent policy nodes then agree with the core).
         fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
+        fallback = _keep_in_area(fallback, np.asarray(walls, dtype=bool),
+                                 positions.reshape(-1, 2),
+                                 np.asarray(dcs, dtype=bool).reshape((-1,) + walls.shape))
         stuck = cost.min(axis=1) >= _UNREACHED
         best = np.where(stuck, fallback, cost.argmin(axis=1))
         return best.reshape(n_envs, n_agents)
@@ -168,6 +172,32 @@ class ScriptedPolicy:
         cost = dist[rows, clipped[..., 0], clipped[..., 1]].astype(np.float64)
         cost[~inside] = _UNREACHED
         return cost.reshape(n_envs, n_agents, len(ACTION_DELTAS))
+
+
+def _keep_in_area(drawn: np.ndarray, walls: np.ndarray, positions: np.ndarray,
+                  dcs: np.ndarray) -> np.ndarray:
+    """The fallback move of an agent with no target: the drawn one, or, where that leaves the
+    map, hits a wall or leaves the agent's DC, the next move in ACTION_DELTAS order (cyclic)
+    that does none of these; the drawn one where every move does. So an instructed agent whose
+    DC holds no object waits inside it instead of wandering into the other DCs (a fleet's
+    tasks do not respawn), and no extra random number is drawn.
+
+    Args:
+        drawn: (M,) int64 moves; walls: (X, Y) bool; positions: (M, 2) int64; dcs: (M, X, Y)
+            bool.
+    Returns:
+        (M,) int64.
+    """
+    n_moves = len(ACTION_DELTAS)
+    order = (drawn[:, None] + np.arange(n_moves)[None]) % n_moves             # (M, A)
+    cells = positions[:, None, :] + ACTION_DELTAS[order]                        # (M, A, 2)
+    inside = ((cells >= 0) & (cells < walls.shape)).all(-1)
+    x = np.clip(cells[..., 0], 0, walls.shape[0] - 1)
+    y = np.clip(cells[..., 1], 0, walls.shape[1] - 1)
+    rows = np.arange(len(drawn))[:, None]
+    allowed = inside & ~walls[x, y] & dcs[rows, x, y]
+    first = allowed.argmax(axis=1)
+    return np.where(allowed.any(axis=1), order[rows[:, 0], first], drawn)
 
 
 def _lowest_adc_targets(targets: np.ndarray, dcs: np.ndarray, adcs: np.ndarray,

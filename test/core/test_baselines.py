@@ -30,6 +30,26 @@ def test_greedy_steps_toward_nearest_object_in_own_dc():
     assert action[0, 0] in (0, 3)        # up or right lead to (5, 3); left is nearer but out
 
 
+def test_greedy_with_no_object_in_its_dc_waits_inside_it():
+    """The only objects lie outside the agents' DCs (as when a fleet's own tasks are done):
+    greedy's random fallback keeps each agent inside its DC, where a uniform move would walk
+    it out within the episode and onto the other DCs' objects."""
+    world = load_world('central_room')
+    game = Game(world, GameConfig(n_agents=2, n_objects=0), n_envs=8, seed=0)
+    dcs = np.stack([named_dc('half0', world.shape), named_dc('half1', world.shape)])
+    game.reset(np.broadcast_to(dcs, (8,) + dcs.shape).copy())
+    game.positions[:] = [(23, 12), (24, 12)]              # each on its DC's edge
+    game.objects[:] = False
+    game.objects[:, 30:33, 3:6] = True                    # in half1 only: agent 0's are none
+    dcs_now = game.dcs.copy()
+    policy = make_scripted_policy('greedy', seed=0)
+    for _ in range(100):
+        game.step(policy.act(game.walls, game.objects, game.positions, game.dcs, game.adcs))
+        b = np.arange(8)
+        assert dcs_now[b, 0, game.positions[:, 0, 0], game.positions[:, 0, 1]].all()
+    assert game.objects[:, 30:33, 3:6].sum() < 8 * 9     # agent 1 went for its own
+
+
 def test_adc_greedy_sends_entire_agent_where_nobody_was_sent():
     world = load_world('central_room')
     case = load_scenario('pattern1', world.shape, 4).cases[0]   # 1-3 lower, agent 0 entire
