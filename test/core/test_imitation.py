@@ -820,3 +820,19 @@ def test_the_training_doc_object_paths_command_runs(tmp_path, capsys):
     assert data['config_object'].model.object_paths
     before = _weights(gradients / 'last.pt')['local_embed.weight']
     assert data['weights']['local_embed.weight'].shape[1] == before.shape[1] + 2
+
+
+def test_the_training_doc_team_scout_objects_command_runs(tmp_path):
+    """docs/TRAINING.md, "The team scout's object rule": the command as written (from the
+    policy shipped before it, every path channel on), one short round on one mixed map."""
+    line = training_doc_command('runs/anymap_works')
+    config = run_doc_imitate(line, tmp_path / 'works',
+                             ['game.episode_steps=40', 'imitation.procedural_maps=1',
+                              'imitation.maps=[procedural/mixed/0]'],
+                             shipped='candidates/sfda7_anymap_objects_r16.pt')
+    assert config.imitation.teacher == 'local_adc_team_scout'
+    assert config.model.object_paths and config.model.path_gradients
+    source = load_checkpoint(os.path.join(ROOT, 'models', 'candidates',
+                                          'sfda7_anymap_objects_r16.pt'))['weights']
+    got = _weights(tmp_path / 'works' / 'last.pt')
+    assert got['local_embed.weight'].shape == source['local_embed.weight'].shape
