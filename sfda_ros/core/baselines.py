@@ -46,6 +46,7 @@ from __future__ import annotations
 import numpy as np
 
 from sfda_ros.core.game import ACTION_DELTAS
+from sfda_ros.core.guards import move_targets
 
 FULL_STATE_POLICIES = ('random', 'greedy', 'adc_greedy')
 ADC_POLICIES = ('adc_greedy', 'local_adc_greedy', 'local_adc_scout', 'local_adc_team_scout')
@@ -126,10 +127,12 @@ class ScriptedPolicy:
         # The fallback is drawn for every agent every step, so one agent's draws never depend
         # on how many others are stuck (per-agent policy nodes then agree with the core).
         fallback = self.rng.integers(len(ACTION_DELTAS), size=len(cost))
-        fallback = _keep_in_area(fallback, np.asarray(walls, dtype=bool),
-                                 positions.reshape(-1, 2),
-                                 np.asarray(dcs, dtype=bool).reshape((-1,) + walls.shape))
         stuck = cost.min(axis=1) >= _UNREACHED
+        if stuck.any():     # only the agents that take it: the DCs' copy is per agent
+            walls = np.asarray(walls, dtype=bool)
+            stuck_dcs = np.asarray(dcs).reshape((-1,) + walls.shape)[stuck].astype(bool)
+            fallback[stuck] = _keep_in_area(fallback[stuck], walls,
+                                            positions.reshape(-1, 2)[stuck], stuck_dcs)
         best = np.where(stuck, fallback, cost.argmin(axis=1))
         return best.reshape(n_envs, n_agents)
 
@@ -188,14 +191,12 @@ def _keep_in_area(drawn: np.ndarray, walls: np.ndarray, positions: np.ndarray,
     Returns:
         (M,) int64.
     """
+    x, y, inside = move_targets(positions, walls.shape)                        # (M, A)
+    rows = np.arange(len(drawn))[:, None]
+    allowed = inside & ~walls[x, y] & dcs[rows, x, y]                           # (M, A)
     n_moves = len(ACTION_DELTAS)
     order = (drawn[:, None] + np.arange(n_moves)[None]) % n_moves             # (M, A)
-    cells = positions[:, None, :] + ACTION_DELTAS[order]                        # (M, A, 2)
-    inside = ((cells >= 0) & (cells < walls.shape)).all(-1)
-    x = np.clip(cells[..., 0], 0, walls.shape[0] - 1)
-    y = np.clip(cells[..., 1], 0, walls.shape[1] - 1)
-    rows = np.arange(len(drawn))[:, None]
-    allowed = inside & ~walls[x, y] & dcs[rows, x, y]
+    allowed = allowed[rows, order]                                              # drawn first
     first = allowed.argmax(axis=1)
     return np.where(allowed.any(axis=1), order[rows[:, 0], first], drawn)
 

@@ -100,7 +100,7 @@ PAPER_EXECUTION = Execution(loop_guard=False, loop_memory=0, dc_guard=False, gap
 """The paper's pure greedy."""
 
 
-def _move_targets(positions: np.ndarray, shape: tuple[int, int]):
+def move_targets(positions: np.ndarray, shape: tuple[int, int]):
     """The cells each move from positions (..., 2) leads to: x, y (..., A) clipped to the
     map, and inside (..., A) bool (False: off the map)."""
     targets = positions[..., None, :] + ACTION_DELTAS                        # (..., A, 2)
@@ -111,7 +111,7 @@ def _move_targets(positions: np.ndarray, shape: tuple[int, int]):
 
 def wall_moves(positions: np.ndarray, walls: np.ndarray) -> np.ndarray:
     """(..., A) bool: the moves from positions (..., 2) into a wall or off the map."""
-    x, y, inside = _move_targets(positions, walls.shape)
+    x, y, inside = move_targets(positions, walls.shape)
     return ~inside | walls[x, y]
 
 
@@ -153,7 +153,7 @@ def foreign_object_moves(positions: np.ndarray, dcs: np.ndarray, objects: np.nda
     """(B, N, A) bool: for instructed agents (a DC other than entire), the moves onto a cell
     holding an object outside their own DC. positions (B, N, 2), dcs (B, N, X, Y), objects
     (B, X, Y)."""
-    x, y, inside = _move_targets(positions, walls.shape)
+    x, y, inside = move_targets(positions, walls.shape)
     env = np.arange(len(positions))[:, None, None]
     agent = np.arange(positions.shape[1])[None, :, None]
     instructed = ~(dcs | walls).all(axis=(-2, -1))                           # (B, N)
@@ -196,7 +196,7 @@ class Guards:
         counting a move that did not happen into a free cell since the last one."""
         if self.last_actions is not None and self.last_positions.shape == positions.shape:
             stayed = (positions == self.last_positions).all(-1) & (self.last_actions >= 0)
-            x, y, inside = _move_targets(positions, self.walls.shape)           # (B, N, A)
+            x, y, inside = move_targets(positions, self.walls.shape)           # (B, N, A)
             free = inside & ~self.walls[x, y]
             action = np.clip(self.last_actions, 0, len(ACTION_DELTAS) - 1)[..., None]
             blocked_by_other = stayed & np.take_along_axis(free, action, -1)[..., 0]
